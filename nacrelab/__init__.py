@@ -1,0 +1,1 @@
+"""NacreLab: DEM simulation of brick-and-mortar composites as a lab service."""

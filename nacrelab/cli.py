@@ -1,0 +1,75 @@
+"""The `nacrelab` console script: argument parsing only; each subcommand lives in its own module.
+
+Configuration is flags, else environment variables (`NACRELAB_DATA_DIR`, `REDIS_URL`,
+`DATABASE_URL`), the same for every subcommand.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+# subcommand -> "module:function"; the function takes the parsed namespace and returns an exit code.
+HANDLERS = {
+    "simulate": "nacrelab.cmd_simulate:main",
+    "serve": "nacrelab.cmd_serve:main",
+    "worker": "nacrelab.cmd_worker:main",
+    "user": "nacrelab.cmd_user:main",
+    "submit": "nacrelab.cmd_submit:main",
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="nacrelab",
+        description="DEM simulation of brick-and-mortar composites (Radi et al., JMPS 2019).",
+    )
+    p.add_argument("--data", default=None, help="data directory (default: $NACRELAB_DATA_DIR)")
+    p.add_argument("--redis-url", default=None, help="Redis URL (default: $REDIS_URL)")
+    p.add_argument("--database-url", default=None, help="SQLAlchemy URL (default: $DATABASE_URL)")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    s = sub.add_parser("simulate", help="run one job in this process, no service needed")
+    s.add_argument("spec", help="spec JSON file (SI units)")
+    s.add_argument("-o", "--output", required=True, help="HDF5 result file to write")
+    s.add_argument("--json", action="store_true", help="print the result summary as JSON")
+
+    s = sub.add_parser("serve", help="the whole service on this machine: API, worker, Redis, dashboard")
+    s.add_argument("--host", default="127.0.0.1")
+    s.add_argument("--port", type=int, default=8000)
+    s.add_argument("--workers", type=int, default=1, help="number of worker processes to start")
+
+    s = sub.add_parser("worker", help="one Celery worker")
+    s.add_argument("--threads", type=int, default=None, help="NUMBA_NUM_THREADS for this worker")
+    s.add_argument("--queues", default=None, help="comma-separated queues to consume")
+
+    s = sub.add_parser("user", help="manage users")
+    us = s.add_subparsers(dest="user_command", required=True)
+    a = us.add_parser("add", help="create a user and print its token")
+    a.add_argument("name")
+    a.add_argument("--admin", action="store_true")
+
+    s = sub.add_parser("submit", help="submit a spec to a running service ($NACRELAB_URL, $NACRELAB_TOKEN)")
+    s.add_argument("spec")
+    s.add_argument("--wait", action="store_true", help="show a progress bar until the job ends")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    target = HANDLERS[args.command]
+    module_name, func_name = target.split(":")
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        if exc.name != module_name:
+            raise
+        print(f"nacrelab {args.command}: not implemented yet", file=sys.stderr)
+        return 2
+    return int(getattr(module, func_name)(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
