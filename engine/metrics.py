@@ -1,0 +1,124 @@
+"""Homogenization (Eqs 22-23) and fracture metrics (Secs 4.2, 5) from stress-strain curves.
+
+Pure NumPy, no Numba: the backend may read these definitions too. Stresses in Pa, strains
+dimensionless, energies per unit volume in J/m³. Stress columns are Voigt: xx, yy, zz, yz, xz, xy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+XX, YY = 0, 1
+
+
+def elastic_slopes(strain: np.ndarray, stress: np.ndarray, broken: np.ndarray, load_col: int,
+                   fraction_of_peak: float = 0.3) -> np.ndarray:
+    """dΣ/dε (6,) [Pa] of the linear part of one loading curve.
+
+    The linear part is every point before the first broken bond and below `fraction_of_peak`
+    of the peak loading stress; the slope is a least-squares line through the origin (the cell
+    starts stress-free), so one noisy point does not dominate.
+    """
+    strain = np.asarray(strain, float)
+    stress = np.asarray(stress, float)
+    if strain.size < 2:
+        raise ValueError("a loading curve needs at least two points to give a slope")
+    peak = np.max(np.abs(stress[:, load_col]))
+    intact = np.asarray(broken) == 0
+    small = np.abs(stress[:, load_col]) <= fraction_of_peak * peak
+    use = intact & small & (strain != 0)
+    if use.sum() < 2:
+        use = (strain != 0) & intact
+    if use.sum() < 1:
+        use = strain != 0
+    e = strain[use]
+    return (e @ stress[use]) / (e @ e)
+
+
+def plane_strain_moduli(axial_slope: np.ndarray, transverse_slope: np.ndarray) -> tuple[float, float]:
+    """E_x and E_y [Pa] of Eqs 22-23 from the axial and transverse slopes dΣ/dε.
+
+    Axial test (ε_xx, ε_yy = ε_zz = 0): Σ_xx = C11 ε, Σ_yy = C21 ε; transverse test: Σ_xx = C12 ε,
+    Σ_yy = C22 ε. Eq 22: E_x = C11 − (C12/C22)·C21; Eq 23: E_y = C22 − (C21/C11)·C12.
+    """
+    c11, c21 = axial_slope[XX], axial_slope[YY]
+    c12, c22 = transverse_slope[XX], transverse_slope[YY]
+    e_x = c11 - (c12 / c22) * c21  # Eq 22
+    e_y = c22 - (c21 / c11) * c12  # Eq 23
+    return float(e_x), float(e_y)
+
+
+@dataclass
+class FractureMetrics:
+    """Fracture metrics of one loading curve (the loaded direction's normal stress)."""
+
+    sigma_init: float | None  # stress at `n_init` broken bonds [Pa]
+    strain_at_init: float | None
+    sigma_max: float  # peak stress [Pa]
+    strain_at_max: float
+    dissipated_energy: float  # ∫ Σ dε over crack propagation [J/m³]
+    residual_stress: float  # mean stress after propagation ended [Pa]
+    propagation_end_strain: float
+
+
+def fracture_metrics(strain: np.ndarray, stress_loaded: np.ndarray, broken_total: np.ndarray,
+                     n_init: int = 50, propagation_done: float = 0.99) -> FractureMetrics:
+    """Σ_init, Σ_max, dissipated energy and residual stress of one curve (Secs 4.2 and 5).
+
+    - Σ_init: the stress when `n_init` bonds have broken (linear interpolation between the two
+      recorded points around it); None if fewer broke.
+    - Dissipated energy: the area under the curve during crack propagation, from the strain at
+      Σ_init (or at the first break) to the strain at which `propagation_done` of all the breaks
+      of the run have happened. Frictional sliding after propagation is excluded, as in Sec. 5,
+      so for regime 1 it is a lower bound.
+    - Residual stress: the mean stress after propagation ended (friction and interlocking).
+    """
+    strain = np.asarray(strain, float)
+    s = np.asarray(stress_loaded, float)
+    nb = np.asarray(broken_total, float)
+    i_max = int(np.argmax(s))
+    sigma_max, strain_at_max = float(s[i_max]), float(strain[i_max])
+    sigma_init = strain_init = None
+    if nb[-1] >= n_init:
+        k = int(np.argmax(nb >= n_init))
+        if k == 0:
+            sigma_init, strain_init = float(s[0]), float(strain[0])
+        else:
+            w = (n_init - nb[k - 1]) / max(nb[k] - nb[k - 1], 1e-300)
+            sigma_init = float(s[k - 1] + w * (s[k] - s[k - 1]))
+            strain_init = float(strain[k - 1] + w * (strain[k] - strain[k - 1]))
+    if nb[-1] > 0:
+        start = strain_init if strain_init is not None else float(strain[int(np.argmax(nb > 0))])
+        k_end = int(np.argmax(nb >= propagation_done * nb[-1]))
+        end = float(strain[k_end])
+        sel = (strain >= start) & (strain <= end)
+        dissipated = float(np.trapezoid(s[sel], strain[sel])) if sel.sum() > 1 else 0.0
+        after = strain >= end
+        residual = float(np.mean(s[after])) if after.any() else float(s[-1])
+    else:
+        end, dissipated, residual = float(strain[-1]), 0.0, float(s[-1])
+    return FractureMetrics(sigma_init, strain_init, sigma_max, strain_at_max, dissipated, residual, end)
+
+
+def failure_regime(first_broken_phases: np.ndarray, broken_tablet: int, tablet_cross_section_bonds: float,
+                   tablet_share_for_regime_3: float = 0.5, crossed_fraction_for_regime_2: float = 0.5) -> int:
+    """The failure regime of Sec. 5 from broken bonds by phase.
+
+    Rule (documented in docs/validation.md):
+    - regime 3 (tablet initiation): at least `tablet_share_for_regime_3` of the first broken bonds
+      (the `n_init` that define Σ_init) are tablet-tablet bonds;
+    - otherwise initiation is in the interface (interface and mixed bonds), and
+      - regime 2 (interface initiation, propagation through tablets) if the broken tablet bonds
+        number at least `crossed_fraction_for_regime_2` of the tablet bonds that cross one tablet's
+        cross-section (the crack has cut through at least half a tablet);
+      - regime 1 (interface initiation and propagation) otherwise.
+    Phases: 0 tablet, 1 interface, 2 mixed.
+    """
+    phases = np.asarray(first_broken_phases)
+    if phases.size and np.mean(phases == 0) >= tablet_share_for_regime_3:
+        return 3
+    if broken_tablet >= crossed_fraction_for_regime_2 * tablet_cross_section_bonds:
+        return 2
+    return 1

@@ -1,0 +1,63 @@
+"""The HDF5 result file of DESIGN.md, written atomically (temp file in the same folder, then os.replace).
+
+Layout (keys that must exist; more are added):
+- root attributes: `spec`, `summary` (JSON), `status`, `engine_version`, `created`, `finished`;
+- `/curves/<direction>/{strain, stress (n×6: xx yy zz yz xz xy) [Pa], broken_interface, broken_tablet,
+  broken_mixed, kinetic_energy [J], ...}`, one group per loaded direction;
+- `/particles/{position [m], radius [m], phase, broken_bonds}`, `/bonds/{pairs, phase,
+  broken_at_strain}` (NaN where intact).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from collections.abc import Mapping
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+
+def _now() -> str:
+    return datetime.now(UTC).isoformat(timespec="seconds")
+
+
+def write_result(path: str | os.PathLike[str], *, spec: Mapping[str, Any], summary: Mapping[str, Any],
+                 curves: Mapping[str, Mapping[str, np.ndarray]], particles: Mapping[str, np.ndarray],
+                 bonds: Mapping[str, np.ndarray], status: str, engine_version: str, created: str | None = None,
+                 extra_groups: Mapping[str, Mapping[str, np.ndarray]] | None = None) -> Path:
+    """Write one result file atomically and return its path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        with h5py.File(tmp, "w") as f:
+            f.attrs["spec"] = json.dumps(spec, sort_keys=True)
+            f.attrs["summary"] = json.dumps(summary, sort_keys=True)
+            f.attrs["status"] = status
+            f.attrs["engine_version"] = engine_version
+            f.attrs["created"] = created or _now()
+            f.attrs["finished"] = _now()
+            for direction, arrays in curves.items():
+                g = f.create_group(f"curves/{direction}")
+                for key, arr in arrays.items():
+                    g.create_dataset(key, data=np.asarray(arr))
+            for group, arrays in (("particles", particles), ("bonds", bonds), *(extra_groups or {}).items()):
+                g = f.require_group(group)
+                for key, arr in arrays.items():
+                    g.create_dataset(key, data=np.asarray(arr), compression="gzip", compression_opts=1)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def read_summary(path: str | os.PathLike[str]) -> dict[str, Any]:
+    with h5py.File(path, "r") as f:
+        return json.loads(f.attrs["summary"])

@@ -1,0 +1,341 @@
+"""`engine.run`: one validated spec in, one result out (the entry point of the worker and the CLI).
+
+Stages, each timed (`timings`): packing (cached on disk), calibration lookup, compile (the first
+call of the compiled kernels, loaded from Numba's cache after the first run on a machine), solve
+(quasi-static loading, one run per direction, or the static solve of the intact network when the
+spec asks for elastic moduli only), io. The run can be stopped at any chunk boundary: its full state
+goes to `checkpoint.save()` and a run that finds `checkpoint.load()` resumes bit-identically.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from engine import ENGINE_VERSION
+from engine.results_io import write_result
+
+DIRECTION_AXIS = {"axial": "x", "transverse": "y"}
+DIRECTION_COL = {"axial": 0, "transverse": 1}
+PHASE_NAMES = {0: "tablet", 1: "interface", 2: "mixed"}
+
+
+@dataclass
+class Scene:
+    """Particles and bonds of one sample (SI units), with phases (0 tablet, 1 interface; bonds 2 mixed)."""
+
+    position: np.ndarray
+    radius: np.ndarray
+    box: np.ndarray
+    pairs: np.ndarray
+    particle_phase: np.ndarray
+    bond_phase: np.ndarray
+    stats: dict[str, Any]
+    tablet_cross_section_bonds: float = float("nan")
+
+
+@dataclass
+class RunResult:
+    """What `engine.run` returns: the summary of DESIGN.md and everything the HDF5 file holds."""
+
+    spec: dict[str, Any]
+    summary: dict[str, Any]
+    curves: dict[str, dict[str, np.ndarray]]
+    particles: dict[str, np.ndarray]
+    bonds: dict[str, np.ndarray]
+    created: str = ""
+    extra: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
+
+    def write_hdf5(self, path: Any) -> Any:
+        t0 = time.perf_counter()
+        out = write_result(path, spec=self.spec, summary=self.summary, curves=self.curves,
+                           particles=self.particles, bonds=self.bonds, status="succeeded",
+                           engine_version=ENGINE_VERSION, created=self.created or None, extra_groups=self.extra)
+        self.summary.setdefault("timings", {})["io"] = round(time.perf_counter() - t0, 4)
+        return out
+
+
+# ----------------------------------------------------------------------------------------------
+# scene and bond parameters
+
+
+def build_scene(spec: Mapping[str, Any]) -> Scene:
+    """The sample of the spec: a bulk periodic packing or the BM RVE of Fig. 5."""
+    geo, disc = spec["geometry"], spec["discretization"]
+    if geo["type"] == "bulk":
+        from engine.packing import make_packing
+
+        p = make_packing(int(disc["particles"]), seed=int(disc["seed"]), box_aspect=tuple(geo["box_aspect"]),
+                         kappa=float(disc["interaction_range"]), dispersion=float(disc["radius_dispersion"]))
+        n, nb = len(p.radius), len(p.pairs)
+        return Scene(p.position, p.radius, p.box, p.pairs, np.zeros(n, np.int8), np.zeros(nb, np.int8),
+                     dict(p.stats))
+    from engine.rve import build_rve
+
+    r = build_rve(geo, int(disc["particles"]), seed=int(disc["seed"]), kappa=float(disc["interaction_range"]),
+                  dispersion=float(disc["radius_dispersion"]))
+    return Scene(r.position, r.radius, r.box, r.pairs, np.asarray(r.particle_phase, np.int8),
+                 np.asarray(r.bond_phase, np.int8), dict(r.stats),
+                 float(getattr(r, "tablet_cross_section_bonds", float("nan"))))
+
+
+def phase_bond_parameters(spec: Mapping[str, Any]) -> dict[str, dict[str, float]]:
+    """(σ_N, σ_T, σ_Rc) of each phase from its macroscopic (E, ν, Σ) through the measured calibration."""
+    from engine.calibration import bond_parameters
+
+    out = {"tablet": bond_parameters(spec["tablet"]["young_modulus"], spec["tablet"]["poisson_ratio"],
+                                     spec["tablet"]["strength"])}
+    if spec["geometry"]["type"] == "brick_and_mortar":
+        m = spec["interface"]
+        out["interface"] = bond_parameters(m["young_modulus"], m["poisson_ratio"], m["strength"])
+    return {k: {kk: float(vv) for kk, vv in v.items()} for k, v in out.items()}
+
+
+def per_bond_parameters(bond_phase: np.ndarray, params: Mapping[str, Mapping[str, float]]
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-bond σ_N, σ_T, σ_Rc [Pa]; mixed bonds combine the phases in series (Eq 2) and take the
+    smaller strength (Sec. 3.1)."""
+    t = params["tablet"]
+    i = params.get("interface", t)
+
+    def series(a: float, b: float) -> float:  # Eq 2 in σ form: σ* = 2 σ1 σ2 / (σ1 + σ2)
+        return 2.0 * a * b / (a + b)
+
+    table = {
+        0: (t["sigma_n"], t["sigma_t"], t["strength"]),
+        1: (i["sigma_n"], i["sigma_t"], i["strength"]),
+        2: (series(t["sigma_n"], i["sigma_n"]), series(t["sigma_t"], i["sigma_t"]), min(t["strength"], i["strength"])),
+    }
+    sn = np.empty(len(bond_phase))
+    st = np.empty(len(bond_phase))
+    sr = np.empty(len(bond_phase))
+    for ph, (a, b, c) in table.items():
+        m = bond_phase == ph
+        sn[m], st[m], sr[m] = a, b, c
+    return sn, st, sr
+
+
+# ----------------------------------------------------------------------------------------------
+# the run
+
+
+def _make_loading(scene: Scene, sn: np.ndarray, st: np.ndarray, sr: np.ndarray, spec: Mapping[str, Any],
+                  direction: str) -> Any:
+    from engine.loading import LoadingRun
+    from engine.simulation import Simulation
+
+    solver = spec["solver"]
+    sim = Simulation(scene.position, scene.radius, scene.box, scene.pairs, sn, st, sr, scene.bond_phase,
+                     scene.particle_phase, friction=float(spec["friction"]))
+    lateral = "free" if spec["geometry"]["type"] == "bulk" else "fixed"
+    max_strain = spec["loading"].get("max_strain")
+    kwargs: dict[str, Any] = {"ke_tolerance": float(solver["kinetic_energy_tolerance"])}
+    if max_strain is not None:
+        kwargs["max_strain"] = float(max_strain)
+    return LoadingRun(sim, direction=DIRECTION_AXIS[direction], lateral=lateral, **kwargs)
+
+
+def _compile_time() -> float:
+    """Time of the first call of the compiled kernels on a 2-particle bond (cache load or compile)."""
+    from engine.loading import warmup
+
+    t0 = time.perf_counter()
+    warmup()
+    return time.perf_counter() - t0
+
+
+class _Clock:
+    """Progress and checkpoint pacing on wall time (it never changes the trajectory)."""
+
+    def __init__(self, progress: Callable[[dict], None] | None, checkpoint: Any) -> None:
+        self.progress, self.checkpoint = progress, checkpoint
+        self.interval = float(getattr(checkpoint, "interval_s", 30.0)) if checkpoint is not None else np.inf
+        self.t_start = self.t_save = time.perf_counter()
+
+
+def run(spec: Any, progress: Callable[[dict], None] | None = None, checkpoint: Any = None) -> RunResult:
+    """Run one spec (dict or `engine.spec.Spec`) and return its `RunResult`. See module docstring."""
+    from engine.spec import Spec, validate_spec
+
+    model = spec if isinstance(spec, Spec) else validate_spec(spec)
+    sd = model.model_dump(mode="json")
+    created = time.strftime("%Y-%m-%dT%H:%M:%S+00:00", time.gmtime())
+    wall0 = time.perf_counter()
+    timings: dict[str, float] = {}
+
+    t0 = time.perf_counter()
+    scene = build_scene(sd)
+    timings["packing"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    params = phase_bond_parameters(sd)
+    sn, st, sr = per_bond_parameters(scene.bond_phase, params)
+    timings["calibration"] = time.perf_counter() - t0
+
+    directions = list(sd["loading"]["directions"])
+    elastic_only = bool(sd["solver"].get("elastic_only", False))
+    clock = _Clock(progress, checkpoint)
+    saved = checkpoint.load() if checkpoint is not None else None
+    resumed = saved is not None
+    done_states: dict[str, dict[str, Any]] = dict(saved.get("done", {})) if saved else {}
+    steps_before = int(saved.get("steps_before", 0)) if saved else 0
+
+    timings["compile"] = 0.0 if elastic_only else _compile_time()
+    t_solve = time.perf_counter()
+    curves: dict[str, dict[str, np.ndarray]] = {}
+    runs: dict[str, Any] = {}
+    static = None
+    if elastic_only:
+        from engine.static_solve import rve_moduli
+
+        static = rve_moduli(scene.position, scene.radius, scene.box, scene.pairs, sn, st)
+    else:
+        from engine.loading import LoadingRun
+
+        for k, direction in enumerate(directions):
+            if direction in done_states:
+                runs[direction] = LoadingRun.from_state(done_states[direction])
+                continue
+            if saved is not None and saved.get("current") == direction:
+                lr = LoadingRun.from_state(saved["current_state"])
+            else:
+                lr = _make_loading(scene, sn, st, sr, sd, direction)
+            finished = False
+            while not finished:
+                finished = lr.advance(max_wall_s=1.0)
+                now = time.perf_counter()
+                frac = (k + min(max(float(lr.fraction_done), 0.0), 1.0)) / len(directions)
+                if progress is not None:
+                    c = lr.curve
+                    elapsed = now - clock.t_start
+                    stress = float(c["stress"][-1][DIRECTION_COL[direction]]) if len(c["strain"]) else 0.0
+                    progress({"direction": direction, "step": int(lr.steps), "strain": float(lr.strain),
+                              "stress": stress, "broken_bonds": int(lr.broken_bonds), "fraction": frac,
+                              "eta_s": elapsed * (1 - frac) / frac if frac > 1e-6 else None})
+                if checkpoint is not None and not finished and now - clock.t_save >= clock.interval:
+                    checkpoint.save({"done": done_states, "current": direction,
+                                     "current_state": lr.get_state(), "steps_before": steps_before})
+                    clock.t_save = time.perf_counter()
+            done_states[direction] = lr.get_state()
+            runs[direction] = lr
+        for direction, lr in runs.items():
+            curves[direction] = {k: np.asarray(v) for k, v in lr.curve.items()}
+    timings["solve"] = time.perf_counter() - t_solve
+
+    summary = _summarize(sd, scene, params, curves, runs, static, timings, wall0, resumed)
+    particles, bonds = _particle_and_bond_arrays(scene, runs, directions)
+    return RunResult(spec=sd, summary=summary, curves=curves, particles=particles, bonds=bonds, created=created)
+
+
+def _principal_direction(runs: Mapping[str, Any], directions: list[str]) -> str:
+    return "axial" if "axial" in directions else directions[0]
+
+
+def _summarize(sd: Mapping[str, Any], scene: Scene, params: Mapping[str, Any], curves: Mapping[str, Any],
+               runs: Mapping[str, Any], static: Any, timings: dict[str, float], wall0: float,
+               resumed: bool) -> dict[str, Any]:
+    from engine.analytic import analytic_for_spec
+    from engine.metrics import elastic_slopes, failure_regime, fracture_metrics, plane_strain_moduli
+
+    is_bulk = sd["geometry"]["type"] == "bulk"
+    n_init = int(sd["solver"].get("init_broken_bonds", 50))
+    s: dict[str, Any] = {
+        "E_x": None, "E_y": None, "sigma_init": None, "sigma_max": None, "strain_at_max": None,
+        "dissipated_energy": None, "residual_stress": None, "regime": None,
+        "broken_bonds": {"interface": 0, "tablet": 0, "mixed": 0},
+    }
+    slopes: dict[str, np.ndarray] = {}
+    for direction, c in curves.items():
+        broken = c["broken_interface"] + c["broken_tablet"] + c.get("broken_mixed", 0 * c["broken_tablet"])
+        slopes[direction] = elastic_slopes(c["strain"], c["stress"], broken, DIRECTION_COL[direction])
+    if "axial" in slopes and "transverse" in slopes:
+        s["E_x"], s["E_y"] = plane_strain_moduli(slopes["axial"], slopes["transverse"])
+    if static is not None:
+        s["E_x_static"], s["E_y_static"] = float(static["E_x"]), float(static["E_y"])
+        if s["E_x"] is None:
+            s["E_x"], s["E_y"] = s["E_x_static"], s["E_y_static"]
+    if is_bulk and "axial" in curves:
+        c = curves["axial"]
+        s["E"] = float(slopes["axial"][0])
+        if "cell_strain" in c and len(c["strain"]) > 1:
+            e = np.asarray(c["strain"], float)
+            lat = np.asarray(c["cell_strain"], float)[:, 1:3].mean(axis=1)
+            use = e != 0
+            s["nu"] = float(-(e[use] @ lat[use]) / (e[use] @ e[use])) if use.any() else None
+
+    per_direction: dict[str, Any] = {}
+    for direction, c in curves.items():
+        col = DIRECTION_COL[direction]
+        broken = c["broken_interface"] + c["broken_tablet"] + c.get("broken_mixed", 0 * c["broken_tablet"])
+        fm = fracture_metrics(c["strain"], c["stress"][:, col], broken, n_init=n_init)
+        per_direction[direction] = {
+            "sigma_init": fm.sigma_init, "strain_at_init": fm.strain_at_init, "sigma_max": fm.sigma_max,
+            "strain_at_max": fm.strain_at_max, "dissipated_energy": fm.dissipated_energy,
+            "residual_stress": fm.residual_stress, "slope": [float(v) for v in slopes[direction]],
+            "broken_bonds": {"interface": int(c["broken_interface"][-1]), "tablet": int(c["broken_tablet"][-1]),
+                             "mixed": int(c["broken_mixed"][-1]) if "broken_mixed" in c else 0},
+            "steps": int(runs[direction].steps),
+        }
+    main = _principal_direction(runs, list(curves)) if curves else None
+    if main is not None:
+        d = per_direction[main]
+        for key in ("sigma_init", "sigma_max", "strain_at_max", "dissipated_energy", "residual_stress"):
+            s[key] = d[key]
+        s["broken_bonds"] = d["broken_bonds"]
+        if not is_bulk:
+            lr = runs[main]
+            at = np.asarray(lr.broken_at_strain, float)
+            order = np.argsort(np.where(np.isnan(at), np.inf, at), kind="stable")[: min(n_init, int(np.sum(~np.isnan(at))))]
+            s["regime"] = failure_regime(scene.bond_phase[order], d["broken_bonds"]["tablet"],
+                                         scene.tablet_cross_section_bonds)
+    steps = int(sum(int(r.steps) for r in runs.values()))
+    nb = len(scene.pairs)
+    timings = {k: round(float(v), 4) for k, v in timings.items()}
+    s.update({
+        "directions": per_direction,
+        "particles": int(len(scene.radius)),
+        "bonds": int(nb),
+        "bond_coordination": float(scene.stats.get("Z_b", 2.0 * nb / max(len(scene.radius), 1))),
+        "density": float(scene.stats.get("D", np.nan)),
+        "interface_thickness_diameters": scene.stats.get("interface_thickness_diameters"),
+        "steps": steps,
+        "wall_time_s": round(time.perf_counter() - wall0, 4),
+        "ns_per_bond_step": (timings["solve"] * 1e9 / (steps * nb)) if steps and nb else None,
+        "timings": timings,
+        "engine_version": ENGINE_VERSION,
+        "analytic": analytic_for_spec(sd),
+        "calibration": dict(params),
+        "friction": float(sd["friction"]),
+        "resumed_from_checkpoint": bool(resumed),
+        "energy_balance_error": _energy_error(runs),
+        "scene": {k: v for k, v in scene.stats.items() if isinstance(v, int | float | str | bool | None)},
+    })
+    return s
+
+
+def _energy_error(runs: Mapping[str, Any]) -> float | None:
+    errs = [float(getattr(r, "energy_balance_error", np.nan)) for r in runs.values()]
+    errs = [e for e in errs if np.isfinite(e)]
+    return max(errs) if errs else None
+
+
+def _particle_and_bond_arrays(scene: Scene, runs: Mapping[str, Any], directions: list[str]
+                              ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    n, nb = len(scene.radius), len(scene.pairs)
+    at = np.full(nb, np.nan)
+    if runs:
+        main = _principal_direction(runs, [d for d in directions if d in runs])
+        at = np.asarray(runs[main].broken_at_strain, float)
+    broken = ~np.isnan(at)
+    per_particle = (np.bincount(scene.pairs[broken, 0], minlength=n)
+                    + np.bincount(scene.pairs[broken, 1], minlength=n)).astype(np.int32)
+    particles = {"position": scene.position, "radius": scene.radius, "phase": scene.particle_phase,
+                 "broken_bonds": per_particle}
+    bonds = {"pairs": scene.pairs, "phase": scene.bond_phase, "broken_at_strain": at}
+    for direction in directions:
+        if direction in runs and direction != "axial":
+            bonds[f"broken_at_strain_{direction}"] = np.asarray(runs[direction].broken_at_strain, float)
+    return particles, bonds
