@@ -288,7 +288,8 @@ def _summarize(sd: Mapping[str, Any], scene: Scene, params: Mapping[str, Any], c
         if not is_bulk:
             lr = runs[main]
             at = np.asarray(lr.broken_at_strain, float)
-            order = np.argsort(np.where(np.isnan(at), np.inf, at), kind="stable")[: min(n_init, int(np.sum(~np.isnan(at))))]
+            n_first = min(n_init, int(np.sum(~np.isnan(at))))
+            order = np.argsort(np.where(np.isnan(at), np.inf, at), kind="stable")[:n_first]
             s["regime"] = failure_regime(scene.bond_phase[order], d["broken_bonds"]["tablet"],
                                          scene.tablet_cross_section_bonds)
     steps = int(sum(int(r.steps) for r in runs.values()))
