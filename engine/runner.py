@@ -78,9 +78,33 @@ def build_scene(spec: Mapping[str, Any]) -> Scene:
 
     r = build_rve(geo, int(disc["particles"]), seed=int(disc["seed"]), kappa=float(disc["interaction_range"]),
                   dispersion=float(disc["radius_dispersion"]))
-    return Scene(r.position, r.radius, r.box, r.pairs, np.asarray(r.particle_phase, np.int8),
-                 np.asarray(r.bond_phase, np.int8), dict(r.stats),
-                 float(getattr(r, "tablet_cross_section_bonds", float("nan"))))
+    bond_phase = np.asarray(r.bond_phase, np.int8)
+    return Scene(r.position, r.radius, r.box, r.pairs, np.asarray(r.particle_phase, np.int8), bond_phase,
+                 dict(r.stats), tablet_cross_section_bonds(r.position, r.box, r.pairs, bond_phase))
+
+
+def tablet_cross_section_bonds(position: np.ndarray, box: np.ndarray, pairs: np.ndarray,
+                               bond_phase: np.ndarray, planes: int = 16) -> float:
+    """Tablet-tablet bonds that cross one tablet's cross-section (a plane x = const), for the regime rule.
+
+    Counted on `planes` evenly spaced planes through the periodic cell (minimum-image branch
+    vectors); a plane cuts both tablet rows except where it passes through an end gap, so the
+    median count over planes, halved, is the number of bonds a crack must break to cut one tablet.
+    """
+    tab = pairs[bond_phase == 0]
+    if len(tab) == 0:
+        return 0.0
+    xi, xj = position[tab[:, 0], 0], position[tab[:, 1], 0]
+    dx = xj - xi
+    dx -= box[0] * np.round(dx / box[0])
+    counts = []
+    for c in (np.arange(planes) + 0.5) * box[0] / planes:
+        # the bond's segment [xi, xi + dx] crosses x = c (mod L) when c lies between its ends
+        a = np.minimum(xi, xi + dx)
+        b = np.maximum(xi, xi + dx)
+        shift = np.floor((c - a) / box[0]) * box[0]
+        counts.append(int(np.sum(a + shift + box[0] * 0 <= c) - np.sum(b + shift < c)))
+    return float(np.median(counts)) / 2.0
 
 
 def phase_bond_parameters(spec: Mapping[str, Any]) -> dict[str, dict[str, float]]:
@@ -130,35 +154,56 @@ def _make_loading(scene: Scene, sn: np.ndarray, st: np.ndarray, sr: np.ndarray, 
 
     solver = spec["solver"]
     sim = Simulation(scene.position, scene.radius, scene.box, scene.pairs, sn, st, sr, scene.bond_phase,
-                     scene.particle_phase, friction=float(spec["friction"]))
-    lateral = "free" if spec["geometry"]["type"] == "bulk" else "fixed"
+                     scene.particle_phase, friction=float(spec["friction"]),
+                     density=float(solver["particle_density"]), damping=float(solver["damping"]),
+                     dt_safety=float(solver["time_step_factor"]))
+    lateral = spec["loading"].get("lateral", "auto")
+    if lateral == "auto":
+        lateral = "free" if spec["geometry"]["type"] == "bulk" else "fixed"
     max_strain = spec["loading"].get("max_strain")
-    kwargs: dict[str, Any] = {"ke_tolerance": float(solver["kinetic_energy_tolerance"])}
-    if max_strain is not None:
-        kwargs["max_strain"] = float(max_strain)
-    return LoadingRun(sim, direction=DIRECTION_AXIS[direction], lateral=lateral, **kwargs)
+    return LoadingRun(sim, direction=DIRECTION_AXIS[direction], lateral=lateral,
+                      max_strain=None if max_strain is None else float(max_strain),
+                      ke_tolerance=float(solver["kinetic_energy_tolerance"]))
 
 
 def _compile_time() -> float:
-    """Time of the first call of the compiled kernels on a 2-particle bond (cache load or compile)."""
-    from engine.loading import warmup
+    """Wall time of the first call of every compiled kernel on a 2-particle bond.
+
+    After the first run on a machine this is the time to load Numba's on-disk cache; it is kept
+    out of `solve` so that solve times measure the physics only.
+    """
+    from engine.loading import LoadingRun
+    from engine.simulation import Simulation
 
     t0 = time.perf_counter()
-    warmup()
+    r = 1e-6
+    sim = Simulation(np.array([[2 * r, 2 * r, 2 * r], [4 * r, 2 * r, 2 * r]]), np.array([r, r]),
+                     np.array([6 * r, 4 * r, 4 * r]), np.array([[0, 1]]), np.array([1e11]), np.array([2e10]),
+                     np.array([1e9]))
+    LoadingRun(sim, direction="x", lateral="fixed", max_strain=1e-3).advance(max_steps=3)
     return time.perf_counter() - t0
 
 
-class _Clock:
-    """Progress and checkpoint pacing on wall time (it never changes the trajectory)."""
+def _flatten(prefix: str, state: Mapping[str, Any]) -> dict[str, Any]:
+    return {f"{prefix}::{k}": v for k, v in state.items()}
 
-    def __init__(self, progress: Callable[[dict], None] | None, checkpoint: Any) -> None:
-        self.progress, self.checkpoint = progress, checkpoint
-        self.interval = float(getattr(checkpoint, "interval_s", 30.0)) if checkpoint is not None else np.inf
-        self.t_start = self.t_save = time.perf_counter()
+
+def _unflatten(prefix: str, flat: Mapping[str, Any]) -> dict[str, Any]:
+    head = f"{prefix}::"
+    return {k[len(head):]: v for k, v in flat.items() if k.startswith(head)}
+
+
+def _scalar(v: Any) -> Any:
+    return v.item() if isinstance(v, np.ndarray) and v.ndim == 0 else v
 
 
 def run(spec: Any, progress: Callable[[dict], None] | None = None, checkpoint: Any = None) -> RunResult:
-    """Run one spec (dict or `engine.spec.Spec`) and return its `RunResult`. See module docstring."""
+    """Run one spec (dict or `engine.spec.Spec`) and return its `RunResult`. See module docstring.
+
+    The checkpoint state is a flat dict (str -> array, scalar or str): `runner.*` entries and, per
+    direction, the `LoadingRun` state under `<direction>::<key>`.
+    """
+    from engine.loading import LoadingRun
     from engine.spec import Spec, validate_spec
 
     model = spec if isinstance(spec, Spec) else validate_spec(spec)
@@ -176,16 +221,13 @@ def run(spec: Any, progress: Callable[[dict], None] | None = None, checkpoint: A
     timings["calibration"] = time.perf_counter() - t0
 
     directions = list(sd["loading"]["directions"])
-    elastic_only = bool(sd["solver"].get("elastic_only", False))
-    clock = _Clock(progress, checkpoint)
+    elastic_only = sd["solver"].get("mode") == "moduli"
     saved = checkpoint.load() if checkpoint is not None else None
     resumed = saved is not None
-    done_states: dict[str, dict[str, Any]] = dict(saved.get("done", {})) if saved else {}
-    steps_before = int(saved.get("steps_before", 0)) if saved else 0
+    interval = float(getattr(checkpoint, "interval_s", 30.0)) if checkpoint is not None else np.inf
 
     timings["compile"] = 0.0 if elastic_only else _compile_time()
     t_solve = time.perf_counter()
-    curves: dict[str, dict[str, np.ndarray]] = {}
     runs: dict[str, Any] = {}
     static = None
     if elastic_only:
@@ -193,37 +235,42 @@ def run(spec: Any, progress: Callable[[dict], None] | None = None, checkpoint: A
 
         static = rve_moduli(scene.position, scene.radius, scene.box, scene.pairs, sn, st)
     else:
-        from engine.loading import LoadingRun
-
+        t_start = t_save = time.perf_counter()
+        done = [str(d) for d in str(_scalar(saved.get("runner.done", ""))).split(",") if d] if saved else []
+        current = str(_scalar(saved.get("runner.current", ""))) if saved else ""
+        max_steps = sd["solver"].get("max_steps")
         for k, direction in enumerate(directions):
-            if direction in done_states:
-                runs[direction] = LoadingRun.from_state(done_states[direction])
+            if direction in done:
+                runs[direction] = LoadingRun.from_state(_unflatten(direction, saved))
                 continue
-            if saved is not None and saved.get("current") == direction:
-                lr = LoadingRun.from_state(saved["current_state"])
+            if saved is not None and current == direction:
+                lr = LoadingRun.from_state(_unflatten(direction, saved))
             else:
                 lr = _make_loading(scene, sn, st, sr, sd, direction)
-            finished = False
-            while not finished:
-                finished = lr.advance(max_wall_s=1.0)
-                now = time.perf_counter()
-                frac = (k + min(max(float(lr.fraction_done), 0.0), 1.0)) / len(directions)
-                if progress is not None:
-                    c = lr.curve
-                    elapsed = now - clock.t_start
-                    stress = float(c["stress"][-1][DIRECTION_COL[direction]]) if len(c["strain"]) else 0.0
-                    progress({"direction": direction, "step": int(lr.steps), "strain": float(lr.strain),
-                              "stress": stress, "broken_bonds": int(lr.broken_bonds), "fraction": frac,
-                              "eta_s": elapsed * (1 - frac) / frac if frac > 1e-6 else None})
-                if checkpoint is not None and not finished and now - clock.t_save >= clock.interval:
-                    checkpoint.save({"done": done_states, "current": direction,
-                                     "current_state": lr.get_state(), "steps_before": steps_before})
-                    clock.t_save = time.perf_counter()
-            done_states[direction] = lr.get_state()
             runs[direction] = lr
-        for direction, lr in runs.items():
-            curves[direction] = {k: np.asarray(v) for k, v in lr.curve.items()}
+            finished = lr.finished
+            while not finished:
+                budget = None if max_steps is None else int(max_steps) - lr.steps
+                finished = lr.advance(max_steps=budget, max_wall_s=1.0) or (budget is not None and budget <= 0)
+                now = time.perf_counter()
+                frac = (k + min(max(float(lr.fraction_done()), 0.0), 1.0)) / len(directions)
+                if progress is not None:
+                    elapsed = now - t_start
+                    progress({"direction": direction, "step": int(lr.steps),
+                              "strain": float(lr.sim.eps[lr.axis]),
+                              "stress": float(lr.sim.stress_voigt()[lr.axis]),
+                              "broken_bonds": int(lr.sim.broken_count), "fraction": frac,
+                              "eta_s": elapsed * (1 - frac) / frac if frac > 1e-6 else None})
+                if checkpoint is not None and not finished and now - t_save >= interval:
+                    state: dict[str, Any] = {"runner.done": ",".join(done), "runner.current": direction}
+                    for d in done:
+                        state.update(_flatten(d, runs[d].get_state()))
+                    state.update(_flatten(direction, lr.get_state()))
+                    checkpoint.save(state)
+                    t_save = time.perf_counter()
+            done.append(direction)
     timings["solve"] = time.perf_counter() - t_solve
+    curves = {d: {k: np.asarray(v) for k, v in lr.curve.items()} for d, lr in runs.items()}
 
     summary = _summarize(sd, scene, params, curves, runs, static, timings, wall0, resumed)
     particles, bonds = _particle_and_bond_arrays(scene, runs, directions)
@@ -260,9 +307,9 @@ def _summarize(sd: Mapping[str, Any], scene: Scene, params: Mapping[str, Any], c
     if is_bulk and "axial" in curves:
         c = curves["axial"]
         s["E"] = float(slopes["axial"][0])
-        if "cell_strain" in c and len(c["strain"]) > 1:
+        if "lateral_strain" in c and len(c["strain"]) > 1:
             e = np.asarray(c["strain"], float)
-            lat = np.asarray(c["cell_strain"], float)[:, 1:3].mean(axis=1)
+            lat = np.asarray(c["lateral_strain"], float).mean(axis=1)
             use = e != 0
             s["nu"] = float(-(e[use] @ lat[use]) / (e[use] @ e[use])) if use.any() else None
 
@@ -318,8 +365,15 @@ def _summarize(sd: Mapping[str, Any], scene: Scene, params: Mapping[str, Any], c
 
 
 def _energy_error(runs: Mapping[str, Any]) -> float | None:
-    errs = [float(getattr(r, "energy_balance_error", np.nan)) for r in runs.values()]
-    errs = [e for e in errs if np.isfinite(e)]
+    """Largest |energy residual| / |external work| over the loading runs (the balance of the
+    bookkeeping: work = stored + kinetic + friction + damping + released + residual)."""
+    errs = []
+    for r in runs.values():
+        c = r.curve
+        if "energy_residual" in c and len(c["energy_residual"]):
+            w = float(np.max(np.abs(c["work_cell"])))
+            if w > 0:
+                errs.append(float(np.max(np.abs(c["energy_residual"]))) / w)
     return max(errs) if errs else None
 
 

@@ -40,10 +40,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--host", default="127.0.0.1")
     s.add_argument("--port", type=int, default=8000)
     s.add_argument("--workers", type=int, default=1, help="number of worker processes to start")
+    s.add_argument("--data", default=argparse.SUPPRESS, help="data directory (same as the global --data)")
 
     s = sub.add_parser("worker", help="one Celery worker")
     s.add_argument("--threads", type=int, default=None, help="NUMBA_NUM_THREADS for this worker")
     s.add_argument("--queues", default=None, help="comma-separated queues to consume")
+    s.add_argument("--name", default=None, help="Celery node name (default: nacrelab-<pid>@<host>)")
+    s.add_argument("--loglevel", default="INFO", help="Celery log level")
 
     s = sub.add_parser("user", help="manage users")
     us = s.add_subparsers(dest="user_command", required=True)
@@ -54,6 +57,9 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("submit", help="submit a spec to a running service ($NACRELAB_URL, $NACRELAB_TOKEN)")
     s.add_argument("spec")
     s.add_argument("--wait", action="store_true", help="show a progress bar until the job ends")
+    s.add_argument("--url", default=None, help="service URL (default: $NACRELAB_URL or http://127.0.0.1:8000)")
+    s.add_argument("--token", default=None, help="API token (default: $NACRELAB_TOKEN)")
+    s.add_argument("--json", action="store_true", help="print the final job (or study) as JSON")
     return p
 
 

@@ -1,0 +1,21 @@
+# One image for the API and the workers (docker-compose.yml picks the command).
+FROM python:3.11-slim
+
+ENV PYTHONDONTWRITEBYTECODE=1 \
+    PYTHONUNBUFFERED=1 \
+    PIP_NO_CACHE_DIR=1 \
+    NACRELAB_DATA_DIR=/data
+
+WORKDIR /app
+COPY pyproject.toml README.md* ./
+COPY engine ./engine
+COPY worker ./worker
+COPY backend ./backend
+COPY nacrelab ./nacrelab
+COPY frontend ./frontend
+RUN pip install . && useradd --create-home --uid 1000 nacrelab && mkdir -p /data && chown nacrelab /data
+
+USER nacrelab
+VOLUME ["/data"]
+EXPOSE 8000
+CMD ["uvicorn", "backend.main:app", "--host", "0.0.0.0", "--port", "8000"]

@@ -1,0 +1,88 @@
+"""Dependencies of the routes (aliases in the fastapi template's style)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Annotated
+
+import redis
+from fastapi import Depends, HTTPException, Request, status
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from backend.core.config import Settings
+from backend.crud import authenticate
+from backend.models import Job, Study, User
+from backend.state import AppState
+
+_bearer = HTTPBearer(auto_error=False, description="API token printed by `nacrelab user add NAME`")
+
+NOT_AUTHENTICATED = "Not authenticated"
+INVALID_TOKEN = "Invalid token"
+JOB_NOT_FOUND = "Job not found"
+STUDY_NOT_FOUND = "Study not found"
+
+
+def get_state(request: Request) -> AppState:
+    return request.app.state.nacrelab
+
+
+StateDep = Annotated[AppState, Depends(get_state)]
+
+
+def get_settings(state: StateDep) -> Settings:
+    return state.settings
+
+
+def get_redis(state: StateDep) -> redis.Redis:
+    return state.redis
+
+
+def get_session(state: StateDep) -> Iterator[Session]:
+    with state.db.session() as session:
+        yield session
+
+
+SettingsDep = Annotated[Settings, Depends(get_settings)]
+RedisDep = Annotated[redis.Redis, Depends(get_redis)]
+SessionDep = Annotated[Session, Depends(get_session)]
+
+
+def get_current_user(session: SessionDep,
+                     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]) -> User:
+    if credentials is None or not credentials.credentials:
+        raise HTTPException(status.HTTP_401_UNAUTHORIZED, NOT_AUTHENTICATED,
+                            headers={"WWW-Authenticate": "Bearer"})
+    user = authenticate(session, credentials.credentials)
+    if user is None:
+        raise HTTPException(status.HTTP_401_UNAUTHORIZED, INVALID_TOKEN,
+                            headers={"WWW-Authenticate": "Bearer"})
+    return user
+
+
+CurrentUser = Annotated[User, Depends(get_current_user)]
+
+
+def visible_job(session: Session, user: User, job_id: str) -> Job:
+    """The job if it exists and the user may see it; 404 either way otherwise (no existence leak)."""
+    job = session.get(Job, job_id) if len(job_id) <= 64 else None
+    if job is None or (job.owner_id != user.id and not user.is_admin):
+        raise HTTPException(status.HTTP_404_NOT_FOUND, JOB_NOT_FOUND)
+    return job
+
+
+def visible_study(session: Session, user: User, study_id: str) -> Study:
+    study = session.get(Study, study_id) if len(study_id) <= 64 else None
+    if study is None or (study.owner_id != user.id and not user.is_admin):
+        raise HTTPException(status.HTTP_404_NOT_FOUND, STUDY_NOT_FOUND)
+    return study
+
+
+def owned(stmt, user: User, column):  # noqa: ANN001, ANN201
+    """Restrict a select to the user's rows unless the user is an admin."""
+    return stmt if user.is_admin else stmt.where(column == user.id)
+
+
+__all__ = ["CurrentUser", "RedisDep", "SessionDep", "SettingsDep", "StateDep", "owned", "select",
+           "visible_job", "visible_study"]

@@ -1,0 +1,152 @@
+"""Jobs: submit, list, read, cancel, download, plot."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+import redis
+from fastapi import APIRouter, Body, HTTPException, Path, Query, Response, status
+from fastapi.responses import FileResponse, PlainTextResponse
+from sqlalchemy import func, select
+
+from backend.api.deps import CurrentUser, RedisDep, SessionDep, SettingsDep, owned, visible_job
+from backend.broker import decode_progress, progress_key
+from backend.core.config import API_PREFIX
+from backend.models import ACTIVE, STATUSES, SUCCEEDED, Job, StudyPoint, User
+from backend.plots import JOB_PLOTS, job_figure
+from backend.results import curves_csv, read_summary_attr
+from backend.schemas import JobDetail, JobPublic, JobsPublic, JobSubmitted, Message, job_public
+from backend.services import submit_job
+from backend.sync import cancel, sync_job
+
+router = APIRouter(prefix="/jobs", tags=["jobs"])
+
+SPEC_BODY = {"requestBody": {"required": True, "description": "a spec (DESIGN.md; SI units)",
+                             "content": {"application/json": {"schema": {"$ref": "#/components/schemas/Spec"}}}}}
+ERRORS = {401: {"model": Message, "description": "no token or a wrong token"},
+          404: {"model": Message, "description": "no such job visible to you"}}
+INPUT_ERRORS = {422: {"model": Message, "description": "invalid input: field, value and allowed range"},
+                413: {"model": Message, "description": "request body above the size limit"}}
+RESULT_NOT_AVAILABLE = "Result not available"
+JobId = Annotated[str, Path(max_length=64, description="job id (32 hex digits)")]
+PlotName = Literal["stress_strain", "broken_bonds", "broken_bonds_map"]
+assert set(PlotName.__args__) == set(JOB_PLOTS)  # type: ignore[attr-defined]
+
+
+def live_progress(r: redis.Redis, job: Job) -> dict[str, Any] | None:
+    if job.status not in ACTIVE:
+        return None
+    try:
+        raw = r.hgetall(progress_key(job.id))
+    except redis.RedisError:
+        return None
+    return decode_progress(raw) if raw else None
+
+
+@router.post("", status_code=status.HTTP_202_ACCEPTED, response_model=JobSubmitted,
+             openapi_extra=SPEC_BODY,
+             responses={200: {"model": JobSubmitted, "description": "an identical job of yours already "
+                                                                    "exists: it is returned, nothing is computed"},
+                        **ERRORS, **INPUT_ERRORS,
+                        429: {"model": Message, "description": "too many unfinished jobs for this user"}})
+def submit(session: SessionDep, settings: SettingsDep, user: CurrentUser, response: Response,
+           spec: Annotated[dict[str, Any], Body(description="a spec (DESIGN.md)")]) -> JobSubmitted:
+    """Submit one spec: 202 with the new job's id, or 200 with your identical job (same spec, same
+    engine version) so that nothing is computed twice."""
+    job, deduplicated = submit_job(session, settings, user, spec)
+    if deduplicated:
+        response.status_code = status.HTTP_200_OK
+    return job_public(job, API_PREFIX, cls=JobSubmitted, deduplicated=deduplicated)
+
+
+@router.get("", response_model=JobsPublic, responses={401: ERRORS[401], 422: INPUT_ERRORS[422]})
+def list_jobs(session: SessionDep, user: CurrentUser,
+              status_: Annotated[Literal[STATUSES] | None, Query(alias="status")] = None,  # type: ignore[valid-type]
+              name: Annotated[str | None, Query(max_length=200, description="substring of the name")] = None,
+              study: Annotated[str | None, Query(max_length=64, description="jobs of this study")] = None,
+              owner: Annotated[str | None, Query(max_length=100, description="owner's name (admins)")] = None,
+              limit: Annotated[int, Query(ge=1, le=1000)] = 100,
+              offset: Annotated[int, Query(ge=0, le=10**9)] = 0) -> JobsPublic:
+    """Your jobs (an admin's: everyone's), newest first, with filters and paging."""
+    stmt = owned(select(Job), user, Job.owner_id)
+    if status_ is not None:
+        stmt = stmt.where(Job.status == status_)
+    if name:
+        escaped = name.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_")
+        stmt = stmt.where(Job.name.ilike(f"%{escaped}%", escape="\\"))
+    if study:
+        stmt = stmt.where(Job.id.in_(select(StudyPoint.job_id).where(StudyPoint.study_id == study)))
+    if owner and user.is_admin:
+        stmt = stmt.where(Job.owner_id.in_(select(User.id).where(User.name == owner)))
+    count = session.scalar(select(func.count()).select_from(stmt.subquery())) or 0
+    jobs = session.scalars(stmt.order_by(Job.created.desc(), Job.id).limit(limit).offset(offset)).all()
+    return JobsPublic(data=[job_public(j, API_PREFIX) for j in jobs], count=count)
+
+
+@router.get("/{job_id}", response_model=JobDetail, responses=ERRORS)
+def read_job(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
+             job_id: JobId) -> JobDetail:
+    """Status, progress, summary, error, attempts, times and owner of one job."""
+    job = visible_job(session, user, job_id)
+    sync_job(session, settings, r, job)
+    return job_public(job, API_PREFIX, progress=live_progress(r, job), cls=JobDetail)
+
+
+@router.delete("/{job_id}", response_model=JobPublic,
+               responses={**ERRORS, 202: {"model": JobPublic, "description": "running: cancel requested"},
+                          409: {"model": Message, "description": "the job had already ended"}})
+def cancel_job(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
+               job_id: JobId, response: Response) -> JobPublic:
+    """Cancel: a queued job is cancelled at once (200); a running one is asked to stop (202; its worker
+    stops at its next progress report and the job ends `cancelled`)."""
+    job = visible_job(session, user, job_id)
+    sync_job(session, settings, r, job)
+    if job.terminal:
+        raise HTTPException(status.HTTP_409_CONFLICT, f"Job already {job.status}")
+    immediate = cancel(session, settings, r, job)
+    if not immediate:
+        response.status_code = status.HTTP_202_ACCEPTED
+    return job_public(job, API_PREFIX)
+
+
+def _result_path(session: SessionDep, settings: SettingsDep, r: RedisDep, user: User, job_id: str):  # noqa: ANN202
+    job = visible_job(session, user, job_id)
+    sync_job(session, settings, r, job)
+    path = settings.result_path(job.id)  # built from the registry's id, never from the request
+    if job.status != SUCCEEDED or not path.is_file():
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"{RESULT_NOT_AVAILABLE} (job {job.status})")
+    return job, path
+
+
+@router.get("/{job_id}/result.h5", response_class=FileResponse, responses=ERRORS,
+            summary="The HDF5 result file")
+def download_result(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
+                    job_id: JobId) -> FileResponse:
+    job, path = _result_path(session, settings, r, user, job_id)
+    return FileResponse(path, media_type="application/x-hdf5", filename=f"{job.id}.h5")
+
+
+@router.get("/{job_id}/curves.csv", response_class=PlainTextResponse, responses=ERRORS,
+            summary="Stress-strain and broken-bond curves as CSV")
+def download_curves(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
+                    job_id: JobId) -> Response:
+    job, path = _result_path(session, settings, r, user, job_id)
+    return Response(curves_csv(path), media_type="text/csv",
+                    headers={"Content-Disposition": f'attachment; filename="{job.id}-curves.csv"'})
+
+
+@router.get("/{job_id}/summary.json", responses=ERRORS, summary="The result summary as JSON")
+def download_summary(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
+                     job_id: JobId) -> dict[str, Any]:
+    job, path = _result_path(session, settings, r, user, job_id)
+    return job.summary or read_summary_attr(path) or {}
+
+
+@router.get("/{job_id}/plots/{name}", responses={**ERRORS, 422: INPUT_ERRORS[422]},
+            summary="A plotly figure (JSON) of the result")
+def job_plot(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
+             job_id: JobId, name: PlotName) -> Response:
+    """`stress_strain` (per direction, Σ_init and Σ_max marked), `broken_bonds` (against strain, by
+    phase), `broken_bonds_map` (broken bonds per particle on the x-y plane, Fig. 14)."""
+    job, path = _result_path(session, settings, r, user, job_id)
+    return Response(job_figure(name, path, job.summary), media_type="application/json")

@@ -1,0 +1,139 @@
+"""Studies: a spec plus a sweep, fanned out to one job per point, aggregated over seeds."""
+
+from __future__ import annotations
+
+import re
+from typing import Annotated, Any, Literal
+
+from fastapi import APIRouter, Body, Path, Query, Response, status
+from sqlalchemy import func, select
+
+from backend.aggregate import SEED, aggregate, flatten_numeric, overall_status, parameters, status_counts
+from backend.api.deps import CurrentUser, RedisDep, SessionDep, SettingsDep, owned, visible_study
+from backend.api.routes.jobs import ERRORS, INPUT_ERRORS
+from backend.errors import input_error
+from backend.models import ACTIVE, Study
+from backend.plots import sweep_figure
+from backend.schemas import (
+    Message,
+    StudiesPublic,
+    StudyBrief,
+    StudyPointPublic,
+    StudyPublic,
+    StudySubmitted,
+)
+from backend.services import submit_study
+from backend.sync import cancel, sync_job
+from backend.timeutil import aware
+
+router = APIRouter(prefix="/studies", tags=["studies"])
+STUDY_BODY = {"requestBody": {"required": True, "description": "a spec plus `sweep`",
+                              "content": {"application/json": {
+                                  "schema": {"$ref": "#/components/schemas/StudySpec"}}}}}
+StudyId = Annotated[str, Path(max_length=64, description="study id (32 hex digits)")]
+_KEY = re.compile(r"^[A-Za-z0-9_.]{1,100}$")
+
+
+def _sync_points(session: SessionDep, settings: SettingsDep, r: RedisDep, study: Study) -> None:
+    for p in study.points:
+        sync_job(session, settings, r, p.job, commit=False)
+    session.commit()
+
+
+def study_public(study: Study, cls: type[StudyPublic] = StudyPublic, **extra: Any) -> StudyPublic:
+    counts = status_counts(study)
+    return cls(id=study.id, name=study.name, owner=study.owner.name, status=overall_status(counts),
+               counts=counts, created=aware(study.created), sweep=study.sweep, parameters=parameters(study),
+               jobs=[StudyPointPublic(index=p.index, params=p.params, job_id=p.job_id, status=p.job.status,
+                                      summary=p.job.summary) for p in study.points],
+               aggregate=aggregate(study), **extra)
+
+
+@router.post("", status_code=status.HTTP_202_ACCEPTED, response_model=StudySubmitted, openapi_extra=STUDY_BODY,
+             responses={**ERRORS, **INPUT_ERRORS,
+                        409: {"model": Message, "description": "a concurrent identical submission; retry"},
+                        429: {"model": Message, "description": "too many unfinished jobs for this user"}})
+def submit(session: SessionDep, settings: SettingsDep, user: CurrentUser,
+           body: Annotated[dict[str, Any], Body(description="spec fields plus sweep")]) -> StudySubmitted:
+    """One job per point of the product of the sweep lists (identical specs of yours are reused)."""
+    study, dedup = submit_study(session, settings, user, body)
+    return study_public(study, StudySubmitted, deduplicated_jobs=dedup)
+
+
+@router.get("", response_model=StudiesPublic, responses={401: ERRORS[401], 422: INPUT_ERRORS[422]})
+def list_studies(session: SessionDep, user: CurrentUser,
+                 limit: Annotated[int, Query(ge=1, le=1000)] = 100,
+                 offset: Annotated[int, Query(ge=0, le=10**9)] = 0) -> StudiesPublic:
+    stmt = owned(select(Study), user, Study.owner_id)
+    count = session.scalar(select(func.count()).select_from(stmt.subquery())) or 0
+    studies = session.scalars(stmt.order_by(Study.created.desc(), Study.id).limit(limit).offset(offset)).all()
+    data = []
+    for s in studies:
+        counts = status_counts(s)
+        data.append(StudyBrief(id=s.id, name=s.name, owner=s.owner.name, status=overall_status(counts),
+                               counts=counts, created=aware(s.created), sweep=s.sweep))
+    return StudiesPublic(data=data, count=count)
+
+
+@router.get("/{study_id}", response_model=StudyPublic, responses=ERRORS)
+def read_study(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
+               study_id: StudyId) -> StudyPublic:
+    """The study's jobs and, per swept point, the mean and std over `discretization.seed`."""
+    study = visible_study(session, user, study_id)
+    _sync_points(session, settings, r, study)
+    return study_public(study)
+
+
+@router.delete("/{study_id}", response_model=StudyPublic, responses=ERRORS)
+def cancel_study(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
+                 study_id: StudyId) -> StudyPublic:
+    """Cancel every unfinished job of the study (queued ones at once, running ones by flag)."""
+    study = visible_study(session, user, study_id)
+    _sync_points(session, settings, r, study)
+    for job in {p.job_id: p.job for p in study.points if p.job.status in ACTIVE}.values():
+        cancel(session, settings, r, job)
+    return study_public(study)
+
+
+@router.get("/{study_id}/plots/{name}", responses={**ERRORS, 422: INPUT_ERRORS[422]},
+            summary="A plotly figure (JSON) of a summary value against a swept parameter")
+def study_plot(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
+               study_id: StudyId, name: Literal["sweep"],
+               y: Annotated[str, Query(max_length=100, description="summary key, e.g. E_x, sigma_max, "
+                                                                   "broken_bonds.interface")] = "sigma_max",
+               x: Annotated[str | None, Query(max_length=100, description="swept parameter (default: "
+                                                                          "the first one but the seed)")] = None,
+               ) -> Response:
+    """`sweep`: mean ± std over seeds of `y` against the swept parameter `x`, points coloured by
+    failure regime, with the analytic model values for `y` beside them."""
+    study = visible_study(session, user, study_id)
+    _sync_points(session, settings, r, study)
+    params = parameters(study)
+    if not params:
+        params_x = [SEED]
+    else:
+        params_x = params
+    if x is None:
+        x = params_x[0]
+    if x not in params_x:
+        raise input_error("x", x, f"one of {params_x}", f"x = {x!r} is not a swept parameter of this study",
+                          "enum", "query")
+    known = sorted({k for p in study.points for k in flatten_numeric(p.job.summary)})
+    if not _KEY.match(y) or (known and y not in known):
+        raise input_error("y", y, f"one of {known}" if known else "a numeric summary key",
+                          f"y = {y!r} is not a numeric summary value of this study's jobs", "enum", "query")
+    points = aggregate(study)
+    if not params:  # only seeds swept: one point per seed
+        points = [{"params": {SEED: pt.params.get(SEED)}, "seeds": [pt.params.get(SEED)],
+                   "job_ids": [pt.job_id], "n": 1, "n_succeeded": int(pt.job.summary is not None),
+                   "mean": flatten_numeric(pt.job.summary), "std": {},
+                   "regime": (pt.job.summary or {}).get("regime")} for pt in study.points]
+    others = [p for p in params if p != x]
+    base = study.spec
+
+    def analytic(point_params: dict[str, Any]) -> dict[str, Any] | None:
+        from backend.api.routes.analytic import analytic_values_for_point
+
+        return analytic_values_for_point(base, point_params)
+
+    return Response(sweep_figure(points, x, y, others, analytic), media_type="application/json")

@@ -1,0 +1,104 @@
+"""Builds the app; nothing else lives here (`uvicorn backend.main:app`, or `create_app(settings)`)."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from pathlib import Path
+from typing import Any
+
+import plotly
+from fastapi import FastAPI
+from fastapi.openapi.utils import get_openapi
+from fastapi.responses import FileResponse
+from fastapi.staticfiles import StaticFiles
+
+from backend.api.routes import analytic, health, jobs, studies
+from backend.broker import make_celery, make_redis
+from backend.core.config import API_PREFIX, Settings, get_settings
+from backend.db import Database
+from backend.errors import BodyLimitMiddleware, install_exception_handlers
+from backend.scheduler import Scheduler
+from backend.state import AppState
+from engine import ENGINE_VERSION
+from engine.spec import Spec, SpecError, StudySpec
+
+log = logging.getLogger("nacrelab.api")
+PLOTLY_JS = Path(plotly.__file__).resolve().parent / "package_data" / "plotly.min.js"
+
+
+class _Frontend(StaticFiles):
+    """The dashboard's static files; the package's Python files are not served."""
+
+    async def get_response(self, path: str, scope):  # noqa: ANN001, ANN201
+        if path.endswith((".py", ".pyc")) or "__pycache__" in path:
+            from starlette.exceptions import HTTPException
+
+            raise HTTPException(404)
+        return await super().get_response(path, scope)
+
+
+def _openapi(app: FastAPI) -> dict[str, Any]:
+    if app.openapi_schema:
+        return app.openapi_schema
+    schema = get_openapi(title=app.title, version=app.version, description=app.description, routes=app.routes)
+    components = schema.setdefault("components", {}).setdefault("schemas", {})
+    for model in (Spec, StudySpec):
+        s = model.model_json_schema(ref_template="#/components/schemas/{model}")
+        for name, sub in s.pop("$defs", {}).items():
+            components.setdefault(name, sub)
+        components[model.__name__] = s
+    app.openapi_schema = schema
+    return schema
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or get_settings()
+    db = Database(settings)
+    state = AppState(settings=settings, db=db, redis=make_redis(settings), celery=make_celery(settings))
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        db.create_all()
+        scheduler = Scheduler(settings, db, state.redis, state.celery)
+        if settings.scheduler_enabled:
+            scheduler.start()
+        app.state.scheduler = scheduler
+        try:
+            yield
+        finally:
+            scheduler.stop()
+            db.dispose()
+
+    app = FastAPI(title="NacreLab", version=ENGINE_VERSION, lifespan=lifespan,
+                  description="DEM simulation of nacre-like composites as a lab service. Authenticate with "
+                              "`Authorization: Bearer <token>` (`nacrelab user add NAME` prints one).")
+    app.state.nacrelab = state
+    install_exception_handlers(app, SpecError)
+    app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
+    for module in (jobs, studies, analytic, health):
+        app.include_router(module.router, prefix=API_PREFIX)
+    app.add_api_route("/healthz", health.health, methods=["GET"], include_in_schema=False)
+
+    @app.get("/static/plotly.min.js", include_in_schema=False)
+    def plotly_js() -> FileResponse:
+        return FileResponse(PLOTLY_JS, media_type="application/javascript")
+
+    if (settings.frontend_dir / "index.html").is_file():
+        app.mount("/", _Frontend(directory=settings.frontend_dir, html=True), name="frontend")
+    app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
+    return app
+
+
+_app: FastAPI | None = None
+
+
+def __getattr__(name: str) -> Any:
+    """`backend.main:app`, built on first access (importing this module has no side effects)."""
+    global _app
+    if name == "app":
+        if _app is None:
+            _app = create_app()
+        return _app
+    raise AttributeError(name)

@@ -1,0 +1,182 @@
+"""Plotly figure JSON, built from the result HDF5 (jobs) or the registry (studies); the page draws it
+with Plotly.react. Names are a fixed set: a request never names a file."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import plotly.graph_objects as go
+
+from backend.results import DIRECTION_COLUMN, read_curves, read_particles
+
+JOB_PLOTS = ("stress_strain", "broken_bonds", "broken_bonds_map")
+STUDY_PLOTS = ("sweep",)
+MAX_MAP_POINTS = 200_000
+MPA = 1e6
+UIREVISION = "nacrelab"  # fixed, so a user's zoom survives live updates
+REGIME_COLORS = {1: "#1f77b4", 2: "#ff7f0e", 3: "#2ca02c", None: "#7f7f7f"}
+# Model values drawn beside a study's summary value (keys of engine.analytic.analytic_for_spec).
+ANALYTIC_FOR = {
+    "E_x": ("E_x_barthelat", "E_x_begley"),
+    "E_y": ("E_y_bertoldi", "E_y_laminate"),
+    "sigma_init": ("sigma_init_uniform", "sigma_init_shear_lag"),
+    "E": ("E",),
+    "nu": ("nu",),
+}
+
+
+def _list(a: Any, scale: float = 1.0) -> list[float | None]:
+    arr = np.asarray(a, dtype=float).ravel() / scale
+    return [float(v) if math.isfinite(v) else None for v in arr.tolist()]
+
+
+def _layout(title: str, x: str, y: str, **kw: Any) -> dict[str, Any]:
+    return dict(title=title, xaxis={"title": {"text": x}}, yaxis={"title": {"text": y}},
+                uirevision=UIREVISION, template="plotly_white", **kw)
+
+
+def _num(v: Any) -> float | None:
+    return float(v) if isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) else None
+
+
+def stress_strain(path: Path, summary: Mapping[str, Any] | None) -> go.Figure:
+    """Loaded stress against strain, one line per direction; Σ_init and Σ_max marked on the axial one."""
+    curves = read_curves(path)
+    summary = summary or {}
+    fig = go.Figure()
+    for direction, c in curves.items():
+        col = DIRECTION_COLUMN.get(direction, 0)
+        strain = np.asarray(c.get("strain", []), float)
+        stress = np.asarray(c.get("stress", np.zeros((0, 6))), float)
+        y = stress[:, col] if stress.ndim == 2 and len(stress) else np.zeros(0)
+        comp = "xx" if col == 0 else "yy"
+        fig.add_trace(go.Scatter(x=_list(strain), y=_list(y, MPA), mode="lines",
+                                 name=f"{direction} (σ_{comp})"))
+    axial = curves.get("axial")
+    if axial is not None:
+        strain = np.asarray(axial.get("strain", []), float)
+        s_init, s_max, e_max = (_num(summary.get(k)) for k in ("sigma_init", "sigma_max", "strain_at_max"))
+        if s_init is not None and len(strain):
+            broken = sum(np.asarray(axial[k], float) for k in ("broken_interface", "broken_tablet",
+                                                               "broken_mixed") if k in axial)
+            threshold = int((summary.get("calibration") or {}).get("init_broken_bonds", 50)) \
+                if isinstance(summary.get("calibration"), dict) else 50
+            idx = np.nonzero(np.asarray(broken) >= threshold)[0] if np.ndim(broken) else []
+            x = float(strain[idx[0]]) if len(idx) else None
+            if x is not None:
+                fig.add_trace(go.Scatter(x=[x], y=[s_init / MPA], mode="markers+text", name="Σ_init",
+                                         text=["Σ_init"], textposition="top left",
+                                         marker={"symbol": "circle-open", "size": 12}))
+        if s_max is not None and e_max is not None:
+            fig.add_trace(go.Scatter(x=[e_max], y=[s_max / MPA], mode="markers+text", name="Σ_max",
+                                     text=["Σ_max"], textposition="top right",
+                                     marker={"symbol": "star", "size": 12}))
+    fig.update_layout(**_layout("Stress-strain", "strain", "stress [MPa]"))
+    return fig
+
+
+def broken_bonds(path: Path) -> go.Figure:
+    """Cumulative broken bonds against strain, by bond phase, per direction."""
+    curves = read_curves(path)
+    fig = go.Figure()
+    dash = {"axial": "solid", "transverse": "dot"}
+    for direction, c in curves.items():
+        strain = c.get("strain", [])
+        for key, label in (("broken_interface", "interface"), ("broken_tablet", "tablet"),
+                           ("broken_mixed", "mixed")):
+            if key in c:
+                fig.add_trace(go.Scatter(x=_list(strain), y=_list(c[key]), mode="lines",
+                                         name=f"{label} ({direction})",
+                                         line={"dash": dash.get(direction, "dash")}))
+    fig.update_layout(**_layout("Broken bonds", "strain", "broken bonds"))
+    return fig
+
+
+def broken_bonds_map(path: Path) -> go.Figure:
+    """Broken bonds per particle on the x-y plane (the view of Fig. 14)."""
+    p = read_particles(path)
+    pos = np.asarray(p.get("position", np.zeros((0, 3))), float)
+    count = np.asarray(p.get("broken_bonds", np.zeros(len(pos))), float)
+    if len(pos) > MAX_MAP_POINTS:  # keep the JSON light: every k-th particle, and every damaged one
+        keep = np.zeros(len(pos), bool)
+        keep[:: math.ceil(len(pos) / MAX_MAP_POINTS)] = True
+        keep |= count > 0
+        pos, count = pos[keep], count[keep]
+    order = np.argsort(count, kind="stable")  # damaged particles drawn on top
+    pos, count = pos[order], count[order]
+    um = 1e-6
+    fig = go.Figure(go.Scattergl(
+        x=_list(pos[:, 0] if len(pos) else [], um), y=_list(pos[:, 1] if len(pos) else [], um),
+        mode="markers", name="particles",
+        marker={"color": _list(count), "colorscale": "Viridis", "size": 4, "showscale": True,
+                "colorbar": {"title": {"text": "broken bonds"}}},
+        hovertemplate="x %{x:.3g} µm<br>y %{y:.3g} µm<br>broken bonds %{marker.color}<extra></extra>"))
+    fig.update_layout(**_layout("Broken bonds per particle", "x [µm]", "y [µm]"))
+    fig.update_yaxes(scaleanchor="x", scaleratio=1)
+    return fig
+
+
+def job_figure(name: str, path: Path, summary: Mapping[str, Any] | None) -> str:
+    if name == "stress_strain":
+        fig = stress_strain(path, summary)
+    elif name == "broken_bonds":
+        fig = broken_bonds(path)
+    elif name == "broken_bonds_map":
+        fig = broken_bonds_map(path)
+    else:  # the route only passes names of JOB_PLOTS
+        raise ValueError(name)
+    return fig.to_json()
+
+
+def sweep_figure(aggregate: Sequence[Mapping[str, Any]], x: str, y: str, others: Sequence[str],
+                 analytic: Callable[[Mapping[str, Any]], Mapping[str, Any] | None] | None) -> str:
+    """A summary value `y` against the swept parameter `x`: mean ± std over seeds, one trace per
+    regime (points coloured by failure regime), and the analytic model values beside them. Other
+    swept parameters (`others`) split the points into separate series."""
+    fig = go.Figure()
+    groups: dict[tuple, list[Mapping[str, Any]]] = {}
+    for point in aggregate:
+        key = tuple((o, _hashable(point["params"].get(o))) for o in others)
+        groups.setdefault(key, []).append(point)
+    for key, points in groups.items():
+        label = ", ".join(f"{o}={v}" for o, v in key)
+        by_regime: dict[Any, list[Mapping[str, Any]]] = {}
+        for pt in points:
+            if pt["mean"].get(y) is not None:
+                by_regime.setdefault(pt.get("regime"), []).append(pt)
+        for regime, pts in sorted(by_regime.items(), key=lambda kv: (kv[0] is None, kv[0] or 0)):
+            name = f"regime {regime}" if regime is not None else "no regime"
+            fig.add_trace(go.Scatter(
+                x=[pt["params"].get(x) for pt in pts], y=[pt["mean"][y] for pt in pts],
+                error_y={"type": "data", "array": [pt["std"].get(y, 0.0) for pt in pts], "visible": True},
+                mode="markers", name=f"{name}{' · ' + label if label else ''}",
+                marker={"color": REGIME_COLORS.get(regime, "#7f7f7f"), "size": 9},
+                customdata=[[pt["n_succeeded"]] for pt in pts],
+                hovertemplate=f"{x} %{{x}}<br>{y} %{{y:.4g}} ± %{{error_y.array:.2g}}"
+                              "<br>seeds %{customdata[0]}<extra></extra>"))
+        if analytic is not None:
+            ordered = sorted(points, key=lambda pt: _sort_key(pt["params"].get(x)))
+            models: dict[str, list[tuple[Any, float | None]]] = {}
+            for pt in ordered:
+                values = analytic(pt["params"]) or {}
+                for m in ANALYTIC_FOR.get(y, ()):
+                    models.setdefault(m, []).append((pt["params"].get(x), _num(values.get(m))))
+            for m, xy in models.items():
+                if any(v is not None for _, v in xy):
+                    fig.add_trace(go.Scatter(x=[a for a, _ in xy], y=[b for _, b in xy], mode="lines",
+                                             name=f"{m} (analytic){' · ' + label if label else ''}",
+                                             line={"dash": "dash"}))
+    fig.update_layout(**_layout(f"{y} against {x}", x, y))
+    return fig.to_json()
+
+
+def _hashable(v: Any) -> Any:
+    return v if isinstance(v, str | int | float | bool | type(None)) else str(v)
+
+
+def _sort_key(v: Any) -> tuple:
+    return (0, v, "") if isinstance(v, int | float) and not isinstance(v, bool) else (1, 0, str(v))

@@ -1,0 +1,141 @@
+"""Response schemas, one family per resource (Public, list with `data` and `count`); shared with the
+CLI (`nacrelab submit`) so that both read the same fields."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any
+
+from pydantic import BaseModel, Field
+
+from backend.models import Job
+from backend.timeutil import aware
+
+
+class JobLinks(BaseModel):
+    self: str
+    result: str = Field(description="HDF5 result file (GET; 404 until the job succeeded)")
+    curves: str
+    summary: str
+    plots: dict[str, str]
+
+
+class JobPublic(BaseModel):
+    id: str
+    name: str
+    status: str = Field(description="queued, running, succeeded, failed or cancelled")
+    owner: str
+    progress: dict[str, Any] | None = Field(
+        None, description="last progress: status, step, strain, stress, broken_bonds, fraction, eta_s, ...")
+    summary: dict[str, Any] | None = Field(None, description="the DESIGN.md result summary once succeeded")
+    error: str | None = None
+    attempts: int = Field(description="deliveries to a worker so far")
+    cancel_requested: bool = False
+    created: datetime
+    started: datetime | None = None
+    finished: datetime | None = None
+    wall_time_s: float | None = None
+    wall_time_limit_s: float
+    particles: int
+    spec_hash: str
+    engine_version: str
+    links: JobLinks
+
+
+class JobDetail(JobPublic):
+    spec: dict[str, Any] = Field(description="the validated spec, defaults filled")
+
+
+class JobSubmitted(JobDetail):
+    deduplicated: bool = Field(
+        False, description="true: an identical spec (same engine version) of yours already existed; "
+                           "this is that job, nothing new is computed")
+
+
+class JobsPublic(BaseModel):
+    data: list[JobPublic]
+    count: int = Field(description="jobs matching the filters (before paging)")
+
+
+class StudyPointPublic(BaseModel):
+    index: int
+    params: dict[str, Any]
+    job_id: str
+    status: str
+    summary: dict[str, Any] | None = None
+
+
+class StudyAggregate(BaseModel):
+    params: dict[str, Any] = Field(description="the swept values of this point, seeds excluded")
+    seeds: list[Any]
+    job_ids: list[str]
+    n: int
+    n_succeeded: int
+    mean: dict[str, float] = Field(description="mean over seeds of each numeric summary value")
+    std: dict[str, float] = Field(description="sample standard deviation over seeds (0 for one seed)")
+    regime: int | None = Field(None, description="most frequent failure regime over seeds")
+
+
+class StudyPublic(BaseModel):
+    id: str
+    name: str
+    owner: str
+    status: str
+    counts: dict[str, int]
+    created: datetime
+    sweep: dict[str, list[Any]]
+    parameters: list[str] = Field(description="swept paths other than discretization.seed")
+    jobs: list[StudyPointPublic]
+    aggregate: list[StudyAggregate]
+
+
+class StudyBrief(BaseModel):
+    id: str
+    name: str
+    owner: str
+    status: str
+    counts: dict[str, int]
+    created: datetime
+    sweep: dict[str, list[Any]]
+
+
+class StudiesPublic(BaseModel):
+    data: list[StudyBrief]
+    count: int
+
+
+class StudySubmitted(StudyPublic):
+    deduplicated_jobs: int = Field(0, description="points served by an identical job of yours")
+
+
+class Health(BaseModel):
+    status: str
+    db: str
+    redis: str
+    engine_version: str
+
+
+class Message(BaseModel):
+    detail: Any
+
+
+def job_links(job_id: str, prefix: str) -> JobLinks:
+    base = f"{prefix}/jobs/{job_id}"
+    from backend.plots import JOB_PLOTS
+
+    return JobLinks(self=base, result=f"{base}/result.h5", curves=f"{base}/curves.csv",
+                    summary=f"{base}/summary.json", plots={n: f"{base}/plots/{n}" for n in JOB_PLOTS})
+
+
+def job_public(job: Job, prefix: str, progress: dict[str, Any] | None = None,
+               cls: type[JobPublic] = JobPublic, **extra: Any) -> JobPublic:
+    fields = dict(
+        id=job.id, name=job.name, status=job.status, owner=job.owner.name,
+        progress=progress if progress is not None else job.progress, summary=job.summary, error=job.error,
+        attempts=job.attempts, cancel_requested=job.cancel_requested, created=aware(job.created),
+        started=aware(job.started), finished=aware(job.finished), wall_time_s=job.wall_time_s,
+        wall_time_limit_s=job.wall_time_limit_s, particles=job.particles, spec_hash=job.spec_hash,
+        engine_version=job.engine_version, links=job_links(job.id, prefix))
+    if issubclass(cls, JobDetail):
+        fields["spec"] = job.spec
+    return cls(**fields, **extra)

@@ -1,0 +1,244 @@
+"""Submission: validate (engine.spec), apply the per-user limits, deduplicate, write the boundary's
+`D/jobs/<id>/spec.json`, and record the job as queued (the dispatcher sends it later)."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import os
+import shutil
+import tempfile
+import typing
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel
+from sqlalchemy import func, select
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session
+
+from backend.core.config import Settings
+from backend.errors import InputError, input_error, reject_non_finite
+from backend.models import ACTIVE, Job, Study, StudyPoint, User, new_id
+from engine import ENGINE_VERSION
+from engine.spec import Spec, expand_study, spec_hash, validate_spec, validate_study
+
+
+@dataclass
+class Limits:
+    max_queued_jobs: int
+    max_particles: int
+    max_sweep_size: int
+    max_wall_time_s: float
+
+
+def limits_for(user: User, settings: Settings) -> Limits:
+    def pick(name: str) -> Any:
+        own = getattr(user, name)
+        return own if own is not None else getattr(settings, name)
+
+    # a user's wall time may be lower than the service's, never higher: the workers' broker
+    # visibility timeout is sized by the service-wide limit
+    wall = min(float(pick("max_wall_time_s")), float(settings.max_wall_time_s))
+    return Limits(pick("max_queued_jobs"), pick("max_particles"), pick("max_sweep_size"), wall)
+
+
+def check_particles(spec: Spec, limits: Limits, prefix: str = "") -> None:
+    n = spec.discretization.particles
+    if n > limits.max_particles:
+        raise input_error(f"{prefix}discretization.particles", n, f"<= {limits.max_particles}",
+                          f"discretization.particles = {n} is above this user's limit of "
+                          f"{limits.max_particles} particles per job", "limit_exceeded")
+
+
+def check_queue_room(session: Session, user: User, limits: Limits, new_jobs: int) -> None:
+    active = session.scalar(select(func.count()).select_from(Job).where(
+        Job.owner_id == user.id, Job.status.in_(ACTIVE))) or 0
+    if active + new_jobs > limits.max_queued_jobs:
+        raise InputError([{"field": "jobs", "loc": ["body"], "value": active + new_jobs,
+                           "allowed": f"<= {limits.max_queued_jobs} unfinished jobs per user",
+                           "msg": f"{active} unfinished job(s) + {new_jobs} new would exceed this user's "
+                                  f"limit of {limits.max_queued_jobs} queued or running jobs",
+                           "type": "limit_exceeded"}], status_code=429)
+
+
+def _models_in(annotation: Any) -> list[type[BaseModel]]:
+    out: list[type[BaseModel]] = []
+    stack = [annotation]
+    while stack:
+        a = stack.pop()
+        if isinstance(a, type) and issubclass(a, BaseModel):
+            out.append(a)
+        else:
+            stack.extend(typing.get_args(a))
+    return out
+
+
+def _accepts_bool(annotation: Any) -> bool:
+    stack = [annotation]
+    while stack:
+        a = stack.pop()
+        if a is bool or a is Any:
+            return True
+        stack.extend(typing.get_args(a))
+    return False
+
+
+def _bool_allowed(parts: list[str], model: type[BaseModel] = Spec) -> bool:
+    """Whether the spec field at `parts` may hold true/false (unknown paths: left to engine.spec)."""
+    models = [model]
+    annotation: Any = None
+    for part in parts:
+        if part.isdigit():  # a list item: the list's own annotation decides
+            continue
+        found = [m.model_fields[part] for m in models if part in m.model_fields]
+        if not found:
+            return True
+        annotation = found[0].annotation
+        models = [sub for f in found for sub in _models_in(f.annotation)]
+    return annotation is None or _accepts_bool(annotation)
+
+
+def reject_booleans(body: Any, root: str = "body") -> None:
+    """JSON true/false where the spec wants a number or text: pydantic's lax mode would read them
+    as 1 and 0, so they are refused here as wrong types."""
+    stack: list[tuple[list[str], Any]] = [([], body)]
+    while stack:
+        parts, v = stack.pop()
+        if isinstance(v, bool):
+            spec_parts = parts
+            if parts[:1] == ["sweep"] and len(parts) >= 2:
+                spec_parts = parts[1].split(".")
+            if not _bool_allowed(spec_parts):
+                field = ".".join(parts)
+                raise input_error(field, v, "a number or text, not true/false",
+                                  f"{field} = {str(v).lower()}: wrong type (a boolean)", "bool_type", root)
+        elif isinstance(v, dict):
+            stack.extend(([*parts, str(k)], x) for k, x in v.items())
+        elif isinstance(v, list):
+            stack.extend(([*parts, str(i)], x) for i, x in enumerate(v))
+
+
+def validate_job_body(body: Any, root: str = "body") -> Spec:
+    reject_non_finite(body, root=root)
+    reject_booleans(body, root=root)
+    return validate_spec(body)
+
+
+def _write_spec_file(settings: Settings, job_id: str, spec: dict[str, Any]) -> Path:
+    d = settings.job_dir(job_id)
+    d.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".spec.", suffix=".tmp", dir=d)
+    with os.fdopen(fd, "w") as f:
+        json.dump(spec, f, sort_keys=True, indent=1)
+    os.replace(tmp, d / "spec.json")
+    return d / "spec.json"
+
+
+def _dedupe_key(user: User, digest: str) -> str:
+    return f"{user.id}:{ENGINE_VERSION}:{digest}"
+
+
+def find_duplicate(session: Session, user: User, digest: str) -> Job | None:
+    return session.scalar(select(Job).where(Job.dedupe_key == _dedupe_key(user, digest)))
+
+
+def create_job(session: Session, settings: Settings, user: User, spec: Spec, limits: Limits,
+               commit: bool = True) -> tuple[Job, bool]:
+    """The job for `spec`: an identical one of this user's (queued, running or succeeded, same engine
+    version) if any, else a new queued job. Returns (job, deduplicated)."""
+    digest = spec_hash(spec, ENGINE_VERSION)
+    existing = find_duplicate(session, user, digest)
+    if existing is not None:
+        return existing, True
+    data = spec.model_dump(mode="json")
+    job_id = new_id()
+    _write_spec_file(settings, job_id, data)
+    job = Job(id=job_id, owner_id=user.id, owner=user, name=spec.name, spec=data, spec_hash=digest,
+              engine_version=ENGINE_VERSION, particles=spec.discretization.particles,
+              dedupe_key=_dedupe_key(user, digest), wall_time_limit_s=limits.max_wall_time_s)
+    session.add(job)
+    if not commit:
+        session.flush()
+        return job, False
+    try:
+        session.commit()
+    except IntegrityError:  # an identical submission won the race
+        session.rollback()
+        shutil.rmtree(settings.job_dir(job_id), ignore_errors=True)
+        existing = find_duplicate(session, user, digest)
+        if existing is None:
+            raise
+        return existing, True
+    return job, False
+
+
+def submit_job(session: Session, settings: Settings, user: User, body: Any) -> tuple[Job, bool]:
+    spec = validate_job_body(body)
+    limits = limits_for(user, settings)
+    check_particles(spec, limits)
+    digest = spec_hash(spec, ENGINE_VERSION)
+    existing = find_duplicate(session, user, digest)
+    if existing is not None:
+        return existing, True
+    check_queue_room(session, user, limits, 1)
+    return create_job(session, settings, user, spec, limits)
+
+
+def sweep_size(body: Any) -> int | None:
+    sweep = body.get("sweep") if isinstance(body, dict) else None
+    if not isinstance(sweep, dict):
+        return None
+    sizes = [len(v) for v in sweep.values() if isinstance(v, list)]
+    return math.prod(sizes) if sizes else 0
+
+
+def submit_study(session: Session, settings: Settings, user: User, body: Any) -> tuple[Study, int]:
+    """Validate a study, fan it out into one job per sweep point; returns (study, deduplicated jobs)."""
+    reject_non_finite(body)
+    reject_booleans(body)
+    limits = limits_for(user, settings)
+    size = sweep_size(body)
+    if size is not None and size > limits.max_sweep_size:
+        raise input_error("sweep", size, f"<= {limits.max_sweep_size} jobs",
+                          f"sweep expands to {size} jobs; this user's limit is {limits.max_sweep_size}",
+                          "limit_exceeded")
+    if isinstance(body, dict) and "sweep" not in body:
+        raise input_error("sweep", None, "an object of dotted spec paths to lists of values",
+                          "a study needs a sweep", "missing")
+    study_spec = validate_study(body)
+    specs = expand_study(study_spec)
+    for s in specs:
+        check_particles(s, limits)
+    keys = list(study_spec.sweep)
+    combos = list(itertools.product(*(study_spec.sweep[k] for k in keys)))
+    digests = [spec_hash(s, ENGINE_VERSION) for s in specs]
+    new = len({d for d in digests if find_duplicate(session, user, d) is None})
+    check_queue_room(session, user, limits, new)
+    base = study_spec.model_dump(mode="json", exclude={"sweep"})
+    study = Study(id=new_id(), owner_id=user.id, owner=user, name=study_spec.name, spec=base,
+                  sweep={k: list(v) for k, v in study_spec.sweep.items()})
+    session.add(study)
+    deduplicated = 0
+    seen: dict[str, Job] = {}
+    for index, (s, combo, digest) in enumerate(zip(specs, combos, digests, strict=True)):
+        if digest in seen:
+            job, dup = seen[digest], True
+        else:
+            job, dup = create_job(session, settings, user, s, limits, commit=False)
+            seen[digest] = job
+        deduplicated += dup
+        session.add(StudyPoint(study_id=study.id, index=index, job_id=job.id,
+                               params=dict(zip(keys, combo, strict=True))))
+    try:
+        session.commit()
+    except IntegrityError:
+        session.rollback()
+        for job in seen.values():
+            shutil.rmtree(settings.job_dir(job.id), ignore_errors=True)
+        raise InputError([{"field": "body", "loc": ["body"], "value": None, "allowed": "retry",
+                           "msg": "an identical job was submitted at the same time; submit the study again",
+                           "type": "conflict"}], status_code=409) from None
+    return study, deduplicated

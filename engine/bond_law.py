@@ -1,0 +1,284 @@
+"""The beam bond law of Radi et al. (2019), Secs. 2.1-2.2, for one bond and its parameters.
+
+Three tiers (after jax-md): `beam_bond` is the law for one bond (compiled, called by the step
+kernel in `engine.integrate` and by the tests), `bond_parameters` applies Eqs 1-2 to arrays of
+bonds, and the drivers live in `engine.simulation`.
+
+Sign conventions. l = x_j - x_i (minimum image), n = l/|l|. delta_N = |l| - L0 (extension positive).
+N = k_n delta_N is the normal force, tension positive; the force of the bond on particle i is
+F_i = N n + k_t u_s (the opposite acts on j), where u_s is the tangential displacement of j's
+contact point relative to i's. The paper's Eqs 3-4 (N = -4 sigma_N R* delta_N n, with its delta_N
+counted positive in approach) are the same law. theta_N and theta_T are the rotations of j relative
+to i; the moments on i are +k_twist theta_N n + k_bend theta_T (minus on j), i.e. Eqs 5-6 acting on j.
+
+Contact points: i's lever arm is a_i = |l| R_i/(R_i + R_j), so a_i + a_j = |l| even when the rest
+length differs from R_i + R_j (kappa up to 1.075): a rigid rotation then moves both contact points
+alike (objectivity) and the bond conserves angular momentum exactly.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+import engine._numba_env  # noqa: F401
+from engine.config import FASTMATH
+from engine.state import H_BEND, H_DIST, H_SHEAR, H_TWIST, L_TORQUE_I, L_TORQUE_J, P_FRAC, P_KB, P_KN, P_KT, P_KTW, P_L0
+
+PHASE_TABLET, PHASE_INTERFACE, PHASE_MIXED = 0, 1, 2
+
+
+def effective_radius(r1: np.ndarray, r2: np.ndarray) -> np.ndarray:
+    """R* = (1/R1 + 1/R2)^-1 [m] (Eq 1)."""
+    return r1 * r2 / (r1 + r2)
+
+
+def series(s1: np.ndarray, s2: np.ndarray) -> np.ndarray:
+    """Series combination of two phases' sigma parameters [Pa] (Eq 2): 2 s1 s2/(s1 + s2).
+
+    Eq 2 combines K_N = 2 sigma R_i of the two particles in series; for equal radii, and in the
+    form used with R* (PHYSICS.md), sigma* = 2 sigma_1 sigma_2/(sigma_1 + sigma_2).
+    """
+    return 2.0 * s1 * s2 / (s1 + s2)
+
+
+def bond_parameters(
+    pairs: np.ndarray,
+    particle_phase: np.ndarray,
+    sigma_n: tuple[float, float],
+    sigma_t: tuple[float, float],
+    strength: tuple[float, float],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per-bond (sigma_N*, sigma_T*, sigma_Rc, bond phase) from per-phase values (Eq 2).
+
+    sigma_n, sigma_t, strength: (tablet, interface) values [Pa]. A mixed bond (one particle of each
+    phase, bond phase 2) has the series stiffness of Eq 2 and the smaller strength.
+    Returns arrays of shape (nb,) [Pa], [Pa], [Pa] and int8.
+    """
+    p = np.asarray(particle_phase)[np.asarray(pairs)]
+    pi, pj = p[:, 0].astype(np.int64), p[:, 1].astype(np.int64)
+    sn, st, sr = (np.asarray(v, dtype=float) for v in (sigma_n, sigma_t, strength))
+    phase = np.where(pi == pj, pi, PHASE_MIXED).astype(np.int8)
+    return series(sn[pi], sn[pj]), series(st[pi], st[pj]), np.minimum(sr[pi], sr[pj]), phase
+
+
+def stiffnesses(sigma_n: np.ndarray, sigma_t: np.ndarray, r_eff: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(k_n, k_t, k_twist, k_bend) of Eqs 3-6: 4 sigma_N R*, 4 sigma_T R* [N/m], 8 sigma_T R*^3,
+    4 sigma_N R*^3 [N m/rad] (a beam of radius 2R*)."""
+    return 4.0 * sigma_n * r_eff, 4.0 * sigma_t * r_eff, 8.0 * sigma_t * r_eff**3, 4.0 * sigma_n * r_eff**3
+
+
+def beam_area(r_eff: np.ndarray) -> np.ndarray:
+    """Cross-section of the beam of radius 2R* [m^2]: 4 pi R*^2 (Eq 7)."""
+    return 4.0 * np.pi * r_eff**2
+
+
+def rankine_stress(normal_force: np.ndarray, tangential_force: np.ndarray, r_eff: np.ndarray) -> np.ndarray:
+    """Rankine equivalent stress of the beam [Pa] (Eq 7), tension positive:
+    sigma_bR = (sigma_bN + sqrt(sigma_bN^2 + 4 sigma_bT^2))/2, sigma_b = force/(4 pi R*^2)."""
+    a = beam_area(r_eff)
+    sn, st = normal_force / a, tangential_force / a
+    return 0.5 * (sn + np.sqrt(sn * sn + 4.0 * st * st))
+
+
+@numba.njit(cache=True, fastmath=FASTMATH, inline="always")
+def rotation_coefficients(px: float, py: float, pz: float) -> tuple[float, float]:
+    """c1 = sin(phi)/phi, c2 = (1 - cos phi)/phi^2 of the finite rotation Q(phi) (Rodrigues), so that
+    (Q - I) v = c1 (phi x v) + c2 phi x (phi x v). Series below 1e-2 rad (truncation < 1e-16);
+    below 1e-8 rad c2 is returned as 0 (its term is under 1e-16 of the first-order one) so that the
+    bond law can skip it."""
+    p2 = px * px + py * py + pz * pz
+    if p2 < 1e-16:  # phi < 1e-8 rad: (1 - cos)/phi^2 term below round-off of the first order
+        return 1.0, 0.0
+    if p2 < 1e-4:
+        return 1.0 - p2 / 6.0 + p2 * p2 / 120.0, 0.5 - p2 / 24.0 + p2 * p2 / 720.0
+    p = math.sqrt(p2)
+    return math.sin(p) / p, (1.0 - math.cos(p)) / p2
+
+
+@numba.njit(cache=True, fastmath=FASTMATH, inline="always")
+def _rot_minus_identity(c1, c2, px, py, pz, vx, vy, vz):
+    ax = py * vz - pz * vy
+    ay = pz * vx - px * vz
+    az = px * vy - py * vx
+    if c2 == 0.0:  # rotation below 1e-8 rad: the second-order term is under round-off
+        return c1 * ax, c1 * ay, c1 * az
+    bx = py * az - pz * ay
+    by = pz * ax - px * az
+    bz = px * ay - py * ax
+    return c1 * ax + c2 * bx, c1 * ay + c2 * by, c1 * az + c2 * bz
+
+
+@numba.njit(cache=True, fastmath=FASTMATH, inline="always")
+def _carry2(vx, vy, vz, ux, uy, uz, ox, oy, oz, nx, ny, nz, psi):
+    """Carry two tangential vectors v, u with the bond: the minimal rotation taking the old normal o
+    to the new normal n, then a twist psi about n (the mean spin of the two particles), then a
+    projection on the tangent plane of n (round-off only)."""
+    kx = oy * nz - oz * ny
+    ky = oz * nx - ox * nz
+    kz = ox * ny - oy * nx
+    c = ox * nx + oy * ny + oz * nz
+    e1 = 1.0 - c
+    if e1 < 1e-5:  # 1/(1 + c) = 1/(2 - e1) by its series (truncation < 1e-16): no division
+        ic = 0.5 + e1 * (0.25 + e1 * (0.125 + e1 * 0.0625))
+    else:
+        ic = 1.0 / (1.0 + c)
+    kv = (kx * vx + ky * vy + kz * vz) * ic
+    rx = c * vx + (ky * vz - kz * vy) + kv * kx
+    ry = c * vy + (kz * vx - kx * vz) + kv * ky
+    rz = c * vz + (kx * vy - ky * vx) + kv * kz
+    ku = (kx * ux + ky * uy + kz * uz) * ic
+    qx = c * ux + (ky * uz - kz * uy) + ku * kx
+    qy = c * uy + (kz * ux - kx * uz) + ku * ky
+    qz = c * uz + (kx * uy - ky * ux) + ku * kz
+    if psi != 0.0:
+        p2 = psi * psi
+        if p2 < 1e-4:
+            cs = 1.0 - 0.5 * p2 + p2 * p2 / 24.0
+            sn = psi * (1.0 - p2 / 6.0 + p2 * p2 / 120.0)
+        else:
+            cs = math.cos(psi)
+            sn = math.sin(psi)
+        tx = ny * rz - nz * ry
+        ty = nz * rx - nx * rz
+        tz = nx * ry - ny * rx
+        rx = rx * cs + tx * sn
+        ry = ry * cs + ty * sn
+        rz = rz * cs + tz * sn
+        tx = ny * qz - nz * qy
+        ty = nz * qx - nx * qz
+        tz = nx * qy - ny * qx
+        qx = qx * cs + tx * sn
+        qy = qy * cs + ty * sn
+        qz = qz * cs + tz * sn
+    d = rx * nx + ry * ny + rz * nz
+    e = qx * nx + qy * ny + qz * nz
+    return rx - d * nx, ry - d * ny, rz - d * nz, qx - e * nx, qy - e * ny, qz - e * nz
+
+
+@numba.njit(cache=True, fastmath=FASTMATH)
+def beam_bond(b, lx, ly, lz, drot, i, j, params, history, load, broken, mu):
+    """Update bond b to the branch vector l = (lx, ly, lz) [m] and write its force and torques.
+
+    drot: (n, 5) per-particle rotation increments of the step (phi [rad], c1, c2). params,
+    history, load: the packed per-bond arrays of `engine.state.BondState`. broken: 0 intact
+    (Eqs 3-6), 1 broken (compression only, Coulomb-capped tangential force, M_T only). mu: Coulomb
+    friction coefficient of broken bonds.
+
+    Returns (N [N] tension positive, |T|^2 [N^2], stored elastic energy [J], frictional dissipation of
+    this step [J]).
+    """
+    onx = history[b, 0]
+    ony = history[b, 1]
+    onz = history[b, 2]
+    lo = history[b, H_DIST]
+    ox = onx * lo
+    oy = ony * lo
+    oz = onz * lo
+    dist = math.sqrt(lx * lx + ly * ly + lz * lz)
+    inv = 1.0 / dist
+    nx = lx * inv
+    ny = ly * inv
+    nz = lz * inv
+    f = params[b, P_FRAC]
+    # Relative displacement of the contact points over the step (exact finite rotations):
+    # du = dl - (Q_i - I)(f l_old) - (Q_j - I)((1 - f) l_old); zero for any rigid motion.
+    pix = drot[i, 0]
+    piy = drot[i, 1]
+    piz = drot[i, 2]
+    pjx = drot[j, 0]
+    pjy = drot[j, 1]
+    pjz = drot[j, 2]
+    qix, qiy, qiz = _rot_minus_identity(drot[i, 3], drot[i, 4], pix, piy, piz, f * ox, f * oy, f * oz)
+    g = 1.0 - f
+    qjx, qjy, qjz = _rot_minus_identity(drot[j, 3], drot[j, 4], pjx, pjy, pjz, g * ox, g * oy, g * oz)
+    dux = (lx - ox) - qix - qjx
+    duy = (ly - oy) - qiy - qjy
+    duz = (lz - oz) - qiz - qjz
+    dn_ = dux * nx + duy * ny + duz * nz
+    dux -= dn_ * nx
+    duy -= dn_ * ny
+    duz -= dn_ * nz
+    psi = 0.5 * ((pix + pjx) * nx + (piy + pjy) * ny + (piz + pjz) * nz)
+    sx, sy, sz, tx, ty, tz = _carry2(history[b, H_SHEAR], history[b, H_SHEAR + 1], history[b, H_SHEAR + 2],
+                                     history[b, H_BEND], history[b, H_BEND + 1], history[b, H_BEND + 2],
+                                     onx, ony, onz, nx, ny, nz, psi)
+    sx += dux
+    sy += duy
+    sz += duz
+    # Relative rotation of j with respect to i: twist (normal part) and bending (tangential part).
+    rx = pjx - pix
+    ry = pjy - piy
+    rz = pjz - piz
+    rn = rx * nx + ry * ny + rz * nz
+    tx += rx - rn * nx
+    ty += ry - rn * ny
+    tz += rz - rn * nz
+    twist = history[b, H_TWIST] + rn
+    kn = params[b, P_KN]
+    kt = params[b, P_KT]
+    kb = params[b, P_KB]
+    ktw = params[b, P_KTW]
+    dN = dist - params[b, P_L0]
+    fric = 0.0
+    if broken == 0:
+        N = kn * dN  # Eq 3
+    elif dN < 0.0:
+        # Broken bond in contact: the same normal stiffness, compression only; tangential force
+        # incremental (Mindlin sticking) capped by Coulomb mu |N|; no twisting moment.
+        N = kn * dN
+        ktw = 0.0
+        twist = 0.0
+        s = math.sqrt(sx * sx + sy * sy + sz * sz)
+        smax = -mu * N / kt
+        if s > smax:
+            fric = kt * smax * (s - smax)  # mu |N| times the slip of this step
+            sc = smax / s
+            sx *= sc
+            sy *= sc
+            sz *= sc
+    else:
+        # Broken bond, open: no force, no moment; the history restarts at the next closure.
+        N = 0.0
+        kt = 0.0
+        kb = 0.0
+        ktw = 0.0
+        sx = sy = sz = 0.0
+        tx = ty = tz = 0.0
+        twist = 0.0
+    history[b, 0] = nx
+    history[b, 1] = ny
+    history[b, 2] = nz
+    history[b, H_DIST] = dist
+    history[b, H_SHEAR] = sx
+    history[b, H_SHEAR + 1] = sy
+    history[b, H_SHEAR + 2] = sz
+    history[b, H_BEND] = tx
+    history[b, H_BEND + 1] = ty
+    history[b, H_BEND + 2] = tz
+    history[b, H_TWIST] = twist
+    fsx = kt * sx  # Eq 4 (tangential force on i)
+    fsy = kt * sy
+    fsz = kt * sz
+    load[b, 0] = N * nx + fsx
+    load[b, 1] = N * ny + fsy
+    load[b, 2] = N * nz + fsz
+    mn = ktw * twist  # Eq 5
+    # n x T, the lever arms a_i = f |l|, a_j = (1 - f)|l|; bending moment Eq 6.
+    cx = ny * fsz - nz * fsy
+    cy = nz * fsx - nx * fsz
+    cz = nx * fsy - ny * fsx
+    ai = f * dist
+    aj = g * dist
+    load[b, L_TORQUE_I] = ai * cx + mn * nx + kb * tx
+    load[b, L_TORQUE_I + 1] = ai * cy + mn * ny + kb * ty
+    load[b, L_TORQUE_I + 2] = ai * cz + mn * nz + kb * tz
+    load[b, L_TORQUE_J] = aj * cx - mn * nx - kb * tx
+    load[b, L_TORQUE_J + 1] = aj * cy - mn * ny - kb * ty
+    load[b, L_TORQUE_J + 2] = aj * cz - mn * nz - kb * tz
+    T2 = fsx * fsx + fsy * fsy + fsz * fsz
+    energy = 0.5 * (N * dN + kt * (sx * sx + sy * sy + sz * sz) + ktw * twist * twist
+                    + kb * (tx * tx + ty * ty + tz * tz))
+    return N, T2, energy, fric

@@ -1,0 +1,66 @@
+"""Every tunable of the engine core and every `fastmath` choice, in one place (after stumpy's config).
+
+Changing a value here changes the compiled kernels (they are cached per source, so the next run
+recompiles).
+"""
+
+from __future__ import annotations
+
+import os
+
+# Idle OpenMP threads sleep instead of spinning between the parallel regions of a step: on a
+# machine shared with other jobs, spinning threads steal the cores that the step needs. Read when
+# the OpenMP runtime starts (the first parallel kernel call), so it must be set before.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+#: Bonds per reduction chunk. Reductions (stress, energies, max |N|R*) are summed per fixed-size
+#: chunk and then over chunks in index order, so results do not depend on the thread count.
+BOND_CHUNK = 1024
+#: Particles per reduction chunk (kinetic energy, external work, damping work).
+PARTICLE_CHUNK = 1024
+
+#: Systems with fewer particles run the serial build of the step kernel (thread launches would
+#: dominate; results are identical by construction).
+SERIAL_BELOW = 4096
+
+#: fastmath is off everywhere: the serial == parallel and resume tests require strict IEEE
+#: semantics, and no measured gain justified it (the step is memory bound).
+FASTMATH = False
+
+#: Default time step as a fraction of the stability limit 2/omega_max (rigorous upper bound on
+#: omega_max, translations and rotations included). Contacts formed after breakage add springs
+#: that the setup bound does not see: the margin covers them.
+DT_SAFETY = 0.5
+
+#: Local non-viscous (Cundall) damping coefficient for quasi-static loading: each force and torque
+#: component is reduced by alpha*|F| opposing the velocity. It does not change static equilibria
+#: and needs no mass or time scale. 0 gives undamped dynamics (conservation tests).
+DEFAULT_DAMPING = 0.7
+
+#: Default particle density [kg/m^3] (alumina). Mass scaling multiplies it (Sec. 2.3).
+DEFAULT_DENSITY = 3950.0
+#: Default Coulomb friction of broken bonds and new contacts (the paper gives none).
+DEFAULT_FRICTION = 0.5
+
+#: Verlet skin of the contact neighbour list, as a fraction of the mean radius.
+CONTACT_SKIN = 0.2
+
+#: Quasi-static controller (Eq 8): normalised kinetic energy tolerance, the strain increment per
+#: step limits, and the multiplicative adaptation factors.
+KE_TOLERANCE = 1e-7
+STRAIN_STEP_MAX = 2e-6
+STRAIN_STEP_MIN = 1e-9
+RATE_INCREASE = 1.02
+RATE_DECREASE = 0.8
+#: Lateral stress servo gain (fraction of the affine estimate of the lateral correction per step).
+LATERAL_GAIN = 0.05
+
+#: Kinetic-energy runaway: a run stops when E_kin exceeds this multiple of the energy put in
+#: (initial energy + external work) plus a floor; a stable integrator can never reach it.
+KE_RUNAWAY_FACTOR = 10.0
+
+#: Finishing rule: failure is complete when, after the peak, the axial stress falls below this
+#: fraction of its peak.
+FINISH_FRACTION = 0.05
+#: Default cap on the imposed strain when max_strain is None.
+SAFE_MAX_STRAIN = 0.1

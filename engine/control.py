@@ -1,0 +1,69 @@
+"""Quasi-static control (Sec. 2.3, Eq 8) and the mixed strain/stress control of the cell.
+
+The compiled step loop (`engine.integrate.run_steps`) applies the rules each step:
+
+- normalised kinetic energy E~ = E_kin/(n max |N| R*) (Eq 8) of the previous step;
+- E~ > tol: the loading is held (no strain increment this step) and the strain increment per step
+  is reduced by RATE_DECREASE, down to STRAIN_STEP_MIN: a fracture burst decays before loading on;
+- E~ < tol/10: the increment grows by RATE_INCREASE, up to STRAIN_STEP_MAX;
+- lateral = "fixed": the lateral strains stay 0 (plane strain for the RVE);
+- lateral = "free": each lateral strain follows a servo d eps_a = -g Sigma_aa / C_aa, with C_aa the
+  affine (Voigt) estimate of the lateral modulus, an upper bound of the true one (so the servo
+  under-corrects and is stable), until Sigma_aa = 0.
+
+This module sets the controller's slots from Python.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from engine import config
+from engine import integrate as K
+from engine.errors import SetupError
+
+AXES = {"x": 0, "y": 1, "z": 2, "axial": 0, "transverse": 1}
+LATERAL = {"fixed": 0, "free": 1}
+
+
+def affine_modulus(branch: np.ndarray, k_n: np.ndarray, k_t: np.ndarray, axis: int, volume: float) -> float:
+    """Affine (Voigt) estimate of C_aaaa [Pa]: (1/V) sum (k_n n_a^4 + k_t n_a^2 (1 - n_a^2)) |l|^2."""
+    l2 = np.sum(branch**2, axis=1)
+    na2 = branch[:, axis] ** 2 / np.where(l2 > 0, l2, 1.0)
+    return float(np.sum((k_n * na2**2 + k_t * na2 * (1 - na2)) * l2) / volume)
+
+
+def configure(sim, direction: str, lateral: str, max_strain: float, ke_tolerance: float, step_max: float,
+              step_min: float, step_initial: float | None, lateral_gain: float, adaptive: bool = True) -> None:
+    """Write the loading controller into `sim.ctrl` / `sim.ictrl` (validated)."""
+    if direction not in AXES:
+        raise SetupError(f"direction: {direction!r} is not one of {sorted(AXES)}")
+    if lateral not in LATERAL:
+        raise SetupError(f"lateral: {lateral!r} is not one of {sorted(LATERAL)}")
+    for name, v in (("ke_tolerance", ke_tolerance), ("strain_step_max", step_max), ("strain_step_min", step_min)):
+        if not (np.isfinite(v) and v > 0):
+            raise SetupError(f"{name}: must be > 0, got {v}")
+    if not (max_strain > 0):
+        raise SetupError(f"max_strain: must be > 0, got {max_strain}")
+    axis = AXES[direction]
+    c, ic = sim.ctrl, sim.ictrl
+    ic[K.I_AXIS] = axis
+    ic[K.I_LATERAL] = LATERAL[lateral]
+    ic[K.I_LOADING] = 1
+    ic[K.I_ADAPT] = 1 if adaptive else 0
+    c[K.C_TOL] = ke_tolerance
+    c[K.C_RATE_MAX] = step_max
+    c[K.C_RATE_MIN] = min(step_min, step_max)
+    c[K.C_RATE] = step_max * 0.1 if step_initial is None else step_initial
+    c[K.C_INC] = config.RATE_INCREASE
+    c[K.C_DEC] = config.RATE_DECREASE
+    c[K.C_LAT_GAIN] = lateral_gain
+    c[K.C_LAT_MAX] = 10.0 * step_max
+    c[K.C_MAX_STRAIN] = max_strain
+    c[K.C_PEAK] = -np.inf
+    c[K.C_PEAK_STRAIN] = 0.0
+    b = sim.bonds
+    vol = float(np.prod(sim.box))
+    lat = [a for a in range(3) if a != axis]
+    mods = [affine_modulus(b.branch, b.k_n, b.k_t, a, vol) for a in lat] if sim.nb else [1.0]
+    c[K.C_LAT_MOD] = max(float(np.mean(mods)), np.finfo(float).tiny)

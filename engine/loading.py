@@ -1,0 +1,217 @@
+"""`LoadingRun`: a quasi-static tension test of a `Simulation` under imposed cell strain.
+
+direction "x" (axial) or "y" (transverse) is loaded in tension; lateral = "fixed" keeps the other
+strains at 0 (plane strain, the RVE tests), lateral = "free" drives the lateral stresses to 0 (the
+calibration tension tests). The run finishes when failure is complete (after the peak, the axial
+stress falls below `finish_fraction` of the peak) or max_strain is reached. State, controller and
+curves export to a dict (`get_state`) from which `from_state` resumes bit-identically.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from engine import config
+from engine import integrate as K
+from engine.control import AXES, configure
+from engine.simulation import Simulation
+
+CURVE_KEYS = ("step", "strain", "stress", "lateral_strain", "broken_interface", "broken_tablet", "broken_mixed",
+              "kinetic_energy", "ke_normalized", "work_cell", "stored_energy", "friction_energy",
+              "damping_energy", "released_energy", "energy_residual")
+
+
+class LoadingRun:
+    """Quasi-static loading of `sim` (see module docstring).
+
+    Parameters: direction ("x", "y", "z"; "axial" = x, "transverse" = y), lateral ("fixed",
+    "free"), max_strain (engineering strain cap; None: failure complete or SAFE_MAX_STRAIN),
+    ke_tolerance (Eq 8 tolerance), strain_step_max / strain_step_min / strain_step_initial (strain
+    increment per step), finish_fraction, record_every (steps between curve points), progress
+    (callable receiving a dict: strain, stress [Pa], broken, fraction, step), progress_every_s.
+    """
+
+    def __init__(self, sim: Simulation, direction: str = "x", lateral: str = "fixed",
+                 max_strain: float | None = None, ke_tolerance: float = config.KE_TOLERANCE,
+                 strain_step_max: float = config.STRAIN_STEP_MAX, strain_step_min: float = config.STRAIN_STEP_MIN,
+                 strain_step_initial: float | None = None, finish_fraction: float = config.FINISH_FRACTION,
+                 record_every: int = 50, progress: Callable[[dict], None] | None = None,
+                 progress_every_s: float = 1.0, lateral_gain: float = config.LATERAL_GAIN,
+                 adaptive: bool = True) -> None:
+        self.sim = sim
+        self.direction = direction
+        self.lateral = lateral
+        self.max_strain = max_strain
+        self._cap = float(config.SAFE_MAX_STRAIN if max_strain is None else max_strain)
+        configure(sim, direction, lateral, self._cap, ke_tolerance, strain_step_max, strain_step_min,
+                  strain_step_initial, lateral_gain, adaptive)
+        self.axis = AXES[direction]
+        self.finish_fraction = float(finish_fraction)
+        self.record_every = int(record_every)
+        self.progress = progress
+        self.progress_every_s = float(progress_every_s)
+        self.finished = False
+        self.reason = ""
+        self.steps = 0
+        self.wall_s = 0.0
+        self._curve: dict[str, list] = {k: [] for k in CURVE_KEYS}
+        self._last_progress = -np.inf
+
+    # -- running ---------------------------------------------------------------------------------
+    def advance(self, max_steps: int | None = None, max_wall_s: float | None = None) -> bool:
+        """Run until finished, or max_steps more steps, or max_wall_s seconds; True when finished."""
+        t0 = time.perf_counter()
+        done = 0
+        sim = self.sim
+        while not self.finished:
+            chunk = self.record_every - (self.steps % self.record_every)
+            if max_steps is not None:
+                chunk = min(chunk, max_steps - done)
+                if chunk <= 0:
+                    break
+            if max_wall_s is not None and time.perf_counter() - t0 > max_wall_s:
+                break
+            before = sim.step_count
+            code = sim._advance(chunk)
+            ran = sim.step_count - before
+            done += ran
+            self.steps += ran
+            if self.steps % self.record_every == 0 or code == K.MAX_STRAIN:
+                self._record()
+                self._check_finished(code)
+            self._maybe_progress()
+        self.wall_s += time.perf_counter() - t0
+        if self.finished:
+            self._maybe_progress(force=True)
+        return self.finished
+
+    def _check_finished(self, code: int) -> None:
+        sim = self.sim
+        c = sim.ctrl
+        sa = sim.stress_tensor[4 * self.axis]
+        peak, eps = c[K.C_PEAK], sim.eps[self.axis]
+        if (sim.broken_count > 0 and peak > 0 and eps > c[K.C_PEAK_STRAIN]
+                and sa < self.finish_fraction * peak):
+            self.finished, self.reason = True, "failure complete"
+        elif code == K.MAX_STRAIN or eps >= self._cap:
+            self.finished, self.reason = True, "max_strain"
+
+    def _record(self) -> None:
+        sim, cv = self.sim, self._curve
+        e = sim.energy()
+        br = sim.broken_by_phase()
+        cv["step"].append(sim.step_count)
+        cv["strain"].append(float(sim.eps[self.axis]))
+        cv["stress"].append(sim.stress_voigt())
+        cv["lateral_strain"].append(np.array([sim.eps[a] for a in range(3) if a != self.axis]))
+        cv["broken_interface"].append(br["interface"])
+        cv["broken_tablet"].append(br["tablet"])
+        cv["broken_mixed"].append(br["mixed"])
+        cv["kinetic_energy"].append(e["kinetic"])
+        cv["ke_normalized"].append(sim.normalized_kinetic_energy)
+        cv["work_cell"].append(e["work_cell"])
+        cv["stored_energy"].append(e["stored"])
+        cv["friction_energy"].append(e["friction"])
+        cv["damping_energy"].append(e["damping"])
+        cv["released_energy"].append(e["released"])
+        cv["energy_residual"].append(e["residual"])
+
+    def fraction_done(self) -> float:
+        """Rough estimate of the fraction done: strain over the cap, or the post-peak stress drop."""
+        sim = self.sim
+        if self.finished:
+            return 1.0
+        f = float(sim.eps[self.axis]) / self._cap
+        peak = sim.ctrl[K.C_PEAK]
+        if sim.broken_count > 0 and peak > 0:
+            drop = (1.0 - sim.stress_tensor[4 * self.axis] / peak) / (1.0 - self.finish_fraction)
+            f = max(f, 0.5 + 0.5 * drop)
+        return float(min(max(f, 0.0), 0.999))
+
+    def _maybe_progress(self, force: bool = False) -> None:
+        if self.progress is None:
+            return
+        now = time.perf_counter()
+        if not force and now - self._last_progress < self.progress_every_s:
+            return
+        self._last_progress = now
+        sim = self.sim
+        self.progress({"strain": float(sim.eps[self.axis]), "stress": float(sim.stress_tensor[4 * self.axis]),
+                       "broken": sim.broken_count, "fraction": self.fraction_done(), "step": sim.step_count,
+                       "ke_normalized": sim.normalized_kinetic_energy, "finished": self.finished})
+
+    # -- results ---------------------------------------------------------------------------------
+    @property
+    def curve(self) -> dict[str, np.ndarray]:
+        """Curves so far: strain (m,), stress (m, 6) xx yy zz yz xz xy [Pa], broken_* (m,), kinetic_energy
+        [J], energy terms [J] (see CURVE_KEYS)."""
+        out = {}
+        for k, v in self._curve.items():
+            if k == "stress":
+                out[k] = np.array(v, dtype=float).reshape(-1, 6)
+            elif k == "lateral_strain":
+                out[k] = np.array(v, dtype=float).reshape(-1, 2)
+            elif k in ("step", "broken_interface", "broken_tablet", "broken_mixed"):
+                out[k] = np.array(v, dtype=np.int64)
+            else:
+                out[k] = np.array(v, dtype=float)
+        return out
+
+    @property
+    def broken_at_strain(self) -> np.ndarray:
+        """(nb,) imposed axial strain at which each bond broke; NaN where intact."""
+        return self.sim.bonds.broken_at_strain.copy()
+
+    def particle_broken_bonds(self) -> np.ndarray:
+        """(n,) number of broken bonds per particle."""
+        return self.sim.particle_broken_bonds()
+
+    @property
+    def peak_stress(self) -> float:
+        """Peak axial stress so far [Pa] (tracked every step)."""
+        return float(self.sim.ctrl[K.C_PEAK])
+
+    # -- checkpoint ------------------------------------------------------------------------------
+    def get_state(self) -> dict:
+        """Simulation state, controller state and curves so far: a dict of arrays and scalars."""
+        st = self.sim.get_state()
+        st.update({"run.direction": self.direction, "run.lateral": self.lateral,
+                   "run.max_strain": np.nan if self.max_strain is None else float(self.max_strain),
+                   "run.cap": self._cap, "run.finish_fraction": self.finish_fraction,
+                   "run.record_every": self.record_every, "run.finished": int(self.finished),
+                   "run.reason": self.reason, "run.steps": self.steps, "run.wall_s": self.wall_s,
+                   "run.progress_every_s": self.progress_every_s})
+        for k, v in self.curve.items():
+            st[f"curve.{k}"] = v
+        return st
+
+    @classmethod
+    def from_state(cls, state: dict, progress: Callable[[dict], None] | None = None) -> LoadingRun:
+        """Resume a run exported by `get_state` (bit-identical continuation)."""
+        self = cls.__new__(cls)
+        self.sim = Simulation.from_state(state)
+
+        def sc(k):
+            v = state[k]
+            return v.item() if isinstance(v, np.ndarray) else v
+
+        self.direction = str(sc("run.direction"))
+        self.lateral = str(sc("run.lateral"))
+        ms = float(sc("run.max_strain"))
+        self.max_strain = None if np.isnan(ms) else ms
+        self._cap = float(sc("run.cap"))
+        self.axis = AXES[self.direction]
+        self.finish_fraction = float(sc("run.finish_fraction"))
+        self.record_every = int(sc("run.record_every"))
+        self.finished = bool(sc("run.finished"))
+        self.reason = str(sc("run.reason"))
+        self.steps = int(sc("run.steps"))
+        self.wall_s = float(sc("run.wall_s"))
+        self.progress = progress
+        self.progress_every_s = float(sc("run.progress_every_s"))
+        self._last_progress = -np.inf
+        self._curve = {k: list(np.asarray(state[f"curve.{k}"])) for k in CURVE_KEYS}
+        return self

@@ -1,0 +1,195 @@
+"""`nacrelab submit SPEC.json [--wait]`: a client of a running service over its REST API.
+
+`NACRELAB_URL` (default http://127.0.0.1:8000) and `NACRELAB_TOKEN` (or `--url`, `--token`). A spec
+with a `"sweep"` is a study (`POST /studies`), otherwise a job (`POST /jobs`). The job id is printed
+at once. With `--wait`, a progress bar (strain, broken bonds, ETA) is drawn until the job ends, then
+its summary is printed; the exit code is 0 only for `succeeded`. An invalid spec prints the API's
+422 message, one line per field, and exits 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import httpx
+
+TERMINAL = ("succeeded", "failed", "cancelled")
+
+
+class ClientError(Exception):
+    def __init__(self, message: str, code: int = 1) -> None:
+        super().__init__(message)
+        self.code = code
+
+
+def error_text(resp: httpx.Response) -> str:
+    """The API's error body as text: one `field: message` line per entry of a 422."""
+    try:
+        body = resp.json()
+    except ValueError:
+        return resp.text.strip() or resp.reason_phrase
+    detail = body.get("detail", body) if isinstance(body, dict) else body
+    if isinstance(detail, list):
+        lines = []
+        for d in detail:
+            if isinstance(d, dict):
+                loc = d.get("field") or ".".join(str(x) for x in d.get("loc", []) if x != "body")
+                lines.append(f"{loc}: {d.get('message') or d.get('msg') or d}" if loc else str(d.get("msg", d)))
+            else:
+                lines.append(str(d))
+        return "\n".join(lines)
+    return detail if isinstance(detail, str) else json.dumps(detail)
+
+
+class Client:
+    def __init__(self, url: str, token: str | None, timeout_s: float = 30.0) -> None:
+        headers = {"Authorization": f"Bearer {token}"} if token else {}
+        self.http = httpx.Client(base_url=url.rstrip("/") + "/api/v1", headers=headers, timeout=timeout_s)
+
+    def request(self, method: str, path: str, **kwargs: Any) -> Any:
+        try:
+            resp = self.http.request(method, path, **kwargs)
+        except httpx.HTTPError as exc:
+            raise ClientError(f"cannot reach {self.http.base_url}: {exc}") from None
+        if resp.status_code in (401, 403):
+            raise ClientError(f"{resp.status_code}: {error_text(resp)} (set NACRELAB_TOKEN)")
+        if resp.status_code == 422:
+            raise ClientError(f"the spec was refused:\n{error_text(resp)}", code=2)
+        if resp.status_code >= 400:
+            raise ClientError(f"{resp.status_code}: {error_text(resp)}")
+        return resp.json()
+
+
+def _fmt_eta(eta: Any) -> str:
+    if not isinstance(eta, int | float) or eta < 0:
+        return "--:--"
+    eta = int(eta)
+    if eta >= 3600:
+        return f"{eta // 3600:d}:{eta % 3600 // 60:02d}:{eta % 60:02d}"
+    return f"{eta // 60:02d}:{eta % 60:02d}"
+
+
+def progress_line(status: str, progress: dict[str, Any] | None, width: int = 30) -> str:
+    """`[#####.....]  42%  running  axial  strain 1.23e-03  broken 17  ETA 00:12`."""
+    p = progress or {}
+    frac = p.get("fraction")
+    frac = min(max(float(frac), 0.0), 1.0) if isinstance(frac, int | float) else (1.0 if status == "succeeded" else 0.0)
+    bar = "#" * int(round(frac * width))
+    parts = [f"[{bar:.<{width}}] {frac * 100:3.0f}%", f"{status:<9}"]
+    if p.get("direction"):
+        parts.append(str(p["direction"]))
+    if isinstance(p.get("strain"), int | float):
+        parts.append(f"strain {p['strain']:.3e}")
+    if isinstance(p.get("broken_bonds"), int | float):
+        parts.append(f"broken {int(p['broken_bonds'])}")
+    parts.append(f"ETA {_fmt_eta(p.get('eta_s'))}")
+    return "  ".join(parts)
+
+
+def _draw(line: str, tty: bool, last: list[str]) -> None:
+    if tty:
+        sys.stderr.write("\r" + line.ljust(len(last[0]) if last else 0))
+        sys.stderr.flush()
+    elif not last or line != last[0]:
+        print(line, file=sys.stderr, flush=True)
+    last[:] = [line]
+
+
+def wait_job(client: Client, job_id: str, poll_s: float = 1.0) -> dict[str, Any]:
+    tty = sys.stderr.isatty()
+    last: list[str] = []
+    while True:
+        job = client.request("GET", f"/jobs/{job_id}")
+        status = job.get("status", "?")
+        _draw(progress_line(status, job.get("progress")), tty, last)
+        if status in TERMINAL:
+            if tty:
+                sys.stderr.write("\n")
+            return job
+        time.sleep(poll_s)
+
+
+def _study_counts(study: dict[str, Any]) -> dict[str, int]:
+    counts = study.get("counts")
+    if isinstance(counts, dict):
+        return {str(k): int(v) for k, v in counts.items() if isinstance(v, int)}
+    out: dict[str, int] = {}
+    for j in study.get("jobs") or []:
+        s = j.get("status", "?") if isinstance(j, dict) else "?"
+        out[s] = out.get(s, 0) + 1
+    return out
+
+
+def wait_study(client: Client, study_id: str, poll_s: float = 1.0) -> dict[str, Any]:
+    tty = sys.stderr.isatty()
+    last: list[str] = []
+    while True:
+        study = client.request("GET", f"/studies/{study_id}")
+        counts = _study_counts(study)
+        total = sum(counts.values()) or int(study.get("n_jobs") or 0) or 1
+        done = sum(counts.get(s, 0) for s in TERMINAL)
+        status = study.get("status") or ("succeeded" if done == total else "running")
+        bar = "#" * int(round(30 * done / total))
+        text = ", ".join(f"{k} {v}" for k, v in sorted(counts.items()))
+        _draw(f"[{bar:.<30}] {done}/{total} jobs  {status:<9}  {text}", tty, last)
+        if done >= total:
+            if tty:
+                sys.stderr.write("\n")
+            return study
+        time.sleep(poll_s)
+
+
+def print_summary(job: dict[str, Any]) -> None:
+    s = job.get("summary") or {}
+    print(f"job {job.get('id')}: {job.get('status')}" + (f" ({job['error']})" if job.get("error") else ""))
+    for key in ("E_x", "E_y", "E", "nu", "sigma_init", "sigma_max", "strain_at_max", "dissipated_energy",
+                "regime", "broken_bonds", "particles", "bonds", "steps", "wall_time_s"):
+        if s.get(key) is not None:
+            v = s[key]
+            print(f"  {key:<18} {v:.4g}" if isinstance(v, float) else f"  {key:<18} {v}")
+
+
+def main(args: argparse.Namespace) -> int:
+    url = getattr(args, "url", None) or os.environ.get("NACRELAB_URL") or "http://127.0.0.1:8000"
+    token = getattr(args, "token", None) or os.environ.get("NACRELAB_TOKEN")
+    try:
+        spec = json.loads(Path(args.spec).read_text())
+    except FileNotFoundError:
+        print(f"nacrelab submit: no such file: {args.spec}", file=sys.stderr)
+        return 2
+    except ValueError as exc:
+        print(f"nacrelab submit: {args.spec} is not valid JSON: {exc}", file=sys.stderr)
+        return 2
+    client = Client(url, token)
+    study = isinstance(spec, dict) and "sweep" in spec
+    try:
+        created = client.request("POST", "/studies" if study else "/jobs", json=spec)
+        ident = created.get("id")
+        kind = "study" if study else "job"
+        print(f"{kind} {ident}: {created.get('status', 'accepted')}", flush=True)
+        if not args.wait:
+            if getattr(args, "json", False):
+                print(json.dumps(created, indent=1))
+            return 0
+        final = wait_study(client, ident) if study else wait_job(client, ident)
+    except ClientError as exc:
+        print(f"nacrelab submit: {exc}", file=sys.stderr)
+        return exc.code
+    except KeyboardInterrupt:
+        print("\nnacrelab submit: stopped waiting (the job keeps running)", file=sys.stderr)
+        return 130
+    if getattr(args, "json", False):
+        print(json.dumps(final, indent=1))
+    elif study:
+        print(f"study {ident}: {final.get('status')}  {_study_counts(final)}")
+    else:
+        print_summary(final)
+    if study:
+        return 0 if _study_counts(final).get("succeeded", 0) == sum(_study_counts(final).values()) else 1
+    return 0 if final.get("status") == "succeeded" else 1

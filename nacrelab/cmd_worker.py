@@ -1,0 +1,73 @@
+"""`nacrelab worker`: one Celery worker consuming the `jobs` queue.
+
+Pool and threads. Each worker runs one job at a time, and that job is parallel inside Numba
+(`NUMBA_NUM_THREADS` threads). Numba's OpenMP threading layer is not fork-safe: a process that forks
+after OpenMP started its thread pool gives a child whose first parallel region hangs. So:
+
+- pool `prefork`, concurrency 1. The parent (Celery's MainProcess) never imports Numba (the task
+  module imports the engine inside the task only), so it can fork a fresh child at any time: at
+  start, and again after a child died (`kill -9`, a crash in compiled code, the hard time limit).
+  The child imports Numba on its first job and keeps its compiled kernels for the next ones; it
+  never forks (the heartbeat sidecar is started with fork+exec, which is safe).
+- Why not `solo`: time limits (a user's wall time per job) need a pool that can kill the process
+  running the task, and `task_reject_on_worker_lost` needs a parent that sees its child die and
+  puts the message back; with `solo` a crash takes the consumer down with the job.
+- Why not threads or more concurrency: one job already uses every core it is given; running two
+  in one worker would oversubscribe them. To use more cores for more jobs, run more workers, each
+  with `--threads cores/N` (the default divides by `NACRELAB_WORKERS_PER_HOST`, default 1).
+
+`NUMBA_NUM_THREADS` (and the BLAS/OpenMP thread counts, which must not oversubscribe either) are set
+in the environment here, before anything imports Numba, and the forked child inherits them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import socket
+
+
+def available_cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def default_threads(workers_per_host: int | None = None) -> int:
+    n = workers_per_host or int(os.environ.get("NACRELAB_WORKERS_PER_HOST", "1") or 1)
+    return max(1, available_cores() // max(1, n))
+
+
+def configure_environment(args: argparse.Namespace) -> int:
+    """Set the data dir, Redis URL and thread counts in the environment; return the thread count."""
+    if getattr(args, "data", None):
+        os.environ["NACRELAB_DATA_DIR"] = str(args.data)
+    if getattr(args, "redis_url", None):
+        os.environ["REDIS_URL"] = args.redis_url
+    if getattr(args, "database_url", None):
+        os.environ["DATABASE_URL"] = args.database_url
+    threads = args.threads or default_threads()
+    os.environ["NUMBA_NUM_THREADS"] = str(threads)
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = str(threads)
+    return threads
+
+
+def main(args: argparse.Namespace) -> int:
+    threads = configure_environment(args)
+    if "numba" in __import__("sys").modules:  # a programming error: the pool must fork before Numba
+        raise RuntimeError("numba was imported before the worker forked its pool")
+    from nacrelab.config import data_dir, redis_url
+    from worker.celery_app import QUEUE, app
+
+    data_dir()  # create it
+    queues = args.queues or QUEUE
+    name = getattr(args, "name", None) or f"nacrelab-{os.getpid()}@{socket.gethostname()}"
+    print(f"nacrelab worker {name}: queues {queues}, {threads} Numba thread(s), broker {redis_url()}",
+          flush=True)
+    argv = ["worker", "--pool=prefork", "--concurrency=1", f"--queues={queues}", f"--hostname={name}",
+            f"--loglevel={getattr(args, 'loglevel', None) or 'INFO'}", "--prefetch-multiplier=1",
+            "--without-gossip", "--without-mingle", "--without-heartbeat"]
+    app.worker_main(argv)
+    return 0

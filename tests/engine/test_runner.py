@@ -1,0 +1,119 @@
+"""engine.run end to end on small scenes: summary keys, HDF5 layout, elastic part, checkpoint resume.
+
+These are small (hundreds to a few thousand particles) so they run in the fast suite; the physics
+acceptance at the paper's resolution is in the validation suite.
+"""
+
+from __future__ import annotations
+
+import json
+
+import h5py
+import numpy as np
+import pytest
+
+import engine
+
+SUMMARY_KEYS = {
+    "E_x", "E_y", "sigma_init", "sigma_max", "strain_at_max", "dissipated_energy", "regime", "broken_bonds",
+    "particles", "bonds", "bond_coordination", "density", "interface_thickness_diameters", "steps",
+    "wall_time_s", "timings", "engine_version", "analytic", "calibration",
+}
+ANALYTIC_KEYS = {"E_x_barthelat", "E_x_begley", "E_y_bertoldi", "sigma_init_uniform", "sigma_init_shear_lag"}
+
+
+def bulk_spec(n: int = 600, seed: int = 1) -> dict:
+    return {
+        "name": "bulk",
+        "geometry": {"type": "bulk", "box_aspect": [3, 1, 1]},
+        "tablet": {"young_modulus": 1.0e11, "poisson_ratio": 0.2, "strength": 1.0e9},
+        "loading": {"directions": ["axial"], "max_strain": None},
+        "discretization": {"particles": n, "seed": seed},
+    }
+
+
+def rve_spec(n: int = 2500) -> dict:
+    return {
+        "name": "small alumina",
+        "geometry": {"type": "brick_and_mortar", "aspect_ratio": 6, "overlap_ratio": 0.5,
+                     "tablet_fraction": 0.75, "thickness_layers": 3},
+        "tablet": {"young_modulus": 4.0e11, "poisson_ratio": 0.2, "strength": 5.3e9},
+        "interface": {"young_modulus": 4.0e10, "poisson_ratio": 0.2, "strength": 5.3e8},
+        "loading": {"directions": ["axial", "transverse"], "max_strain": None},
+        "discretization": {"particles": n, "seed": 1},
+    }
+
+
+class MemoryCheckpoint:
+    """A checkpoint store in memory that asks the engine to stop after its first save."""
+
+    interval_s = 0.0
+
+    def __init__(self, stop_after_save: bool) -> None:
+        self.state = None
+        self.stop_after_save = stop_after_save
+        self.saves = 0
+
+    def load(self):
+        return self.state
+
+    def save(self, state):
+        self.state = state
+        self.saves += 1
+        if self.stop_after_save:
+            raise KeyboardInterrupt  # stands for a killed worker: the saved state is all that survives
+
+
+def test_bulk_run_summary_and_hdf5(tmp_path):
+    res = engine.run(bulk_spec())
+    s = res.summary
+    assert SUMMARY_KEYS <= set(s), SUMMARY_KEYS - set(s)
+    assert ANALYTIC_KEYS <= set(s["analytic"])
+    assert s["regime"] is None  # bulk has no regime
+    # The calibrated engine must return the requested modulus; 600 particles is a coarse sample,
+    # so the tolerance (20%) is sized to its seed-to-seed scatter, not to the calibration's 3%.
+    assert s["E"] == pytest.approx(1.0e11, rel=0.2)
+    # A brittle bulk sample fails near its calibrated tensile strength (coarse n: 35%).
+    assert s["sigma_max"] == pytest.approx(1.0e9, rel=0.35)
+    assert s["steps"] > 0 and s["wall_time_s"] > 0
+    out = res.write_hdf5(tmp_path / "r.h5")
+    with h5py.File(out) as f:
+        for key in ("spec", "summary", "status", "engine_version", "created", "finished"):
+            assert key in f.attrs
+        assert json.loads(f.attrs["summary"])["particles"] == s["particles"]
+        g = f["curves/axial"]
+        for key in ("strain", "stress", "broken_interface", "broken_tablet", "kinetic_energy"):
+            assert key in g
+        assert g["stress"].shape[1] == 6
+        for key in ("particles/position", "particles/radius", "particles/phase", "particles/broken_bonds",
+                    "bonds/pairs", "bonds/phase", "bonds/broken_at_strain"):
+            assert key in f
+        at = f["bonds/broken_at_strain"][:]
+        assert np.isnan(at).any() and (~np.isnan(at)).any()  # some bonds broke, most did not
+
+
+def test_checkpoint_resume_is_bit_identical():
+    straight = engine.run(bulk_spec(400, seed=2))
+    ck = MemoryCheckpoint(stop_after_save=True)
+    with pytest.raises(KeyboardInterrupt):
+        engine.run(bulk_spec(400, seed=2), checkpoint=ck)
+    assert ck.state is not None
+    ck.stop_after_save = False
+    resumed = engine.run(bulk_spec(400, seed=2), checkpoint=ck)
+    assert resumed.summary["resumed_from_checkpoint"]
+    for key, arr in straight.curves["axial"].items():
+        np.testing.assert_array_equal(arr, resumed.curves["axial"][key], err_msg=key)
+
+
+def test_small_rve_end_to_end():
+    res = engine.run(rve_spec())
+    s = res.summary
+    assert SUMMARY_KEYS <= set(s)
+    assert s["regime"] in (1, 2, 3)
+    assert s["E_x"] > s["E_y"] > 0  # Fig. 6: the RVE is stiffer along the tablets
+    c = res.curves["axial"]
+    broken = c["broken_interface"] + c["broken_tablet"]
+    elastic = broken == 0
+    # the elastic part is monotone: stress grows with strain until the first break
+    assert np.all(np.diff(c["stress"][elastic, 0]) > 0)
+    assert set(s["broken_bonds"]) == {"interface", "tablet", "mixed"}

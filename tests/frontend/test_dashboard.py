@@ -1,0 +1,257 @@
+"""The dashboard in a real headless Chromium against the real service (API, Celery worker, Redis).
+
+One session-scoped `nacrelab serve` on a free port with a temporary data directory. The tests wait
+on page content, never on fixed sleeps, and each ends by asserting that the console holds no error
+(the only ones allowed are the HTTP statuses a test provokes on purpose: a 422 for a bad value, a 401
+for a wrong token). Screenshots of every page at laptop and phone widths go to docs/screenshots/.
+
+The job is the nacre-like alumina preset (Sec. 5) at small n: φ = 0.9 needs about 9,400 particles
+for one particle diameter of interface with 3 layers through z, so the test uses 3 layers, the least
+n the API accepts, axial loading only and a strain cap, to finish in well under a minute on 2 cores.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import httpx
+import pytest
+from playwright.sync_api import Page, expect
+
+pytestmark = pytest.mark.e2e
+
+ROOT = Path(__file__).resolve().parents[2]
+SHOTS = ROOT / "docs" / "screenshots"
+JOB_TIMEOUT_MS = 150_000  # the first job of a machine may also pay the Numba compile
+LAPTOP = {"width": 1366, "height": 900}
+PHONE = {"width": 390, "height": 844}
+SMALL = {"geometry.thickness_layers": "3", "discretization.particles": "9400", "loading.max_strain": "0.6"}
+
+
+def shot(page: Page, name: str) -> None:
+    """Screenshots at laptop then phone width (the layout reflows, plots resize), back to laptop."""
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    page.evaluate("window.scrollTo(0, 0)")
+    page.screenshot(path=str(SHOTS / f"{name}-laptop.png"), full_page=True)
+    page.set_viewport_size(PHONE)
+    page.wait_for_function("() => document.documentElement.scrollWidth <= window.innerWidth + 1")
+    page.wait_for_function("""() => [...document.querySelectorAll('.plot-ready .main-svg')]
+        .every(s => Number(s.getAttribute('width')) <= window.innerWidth)""")
+    page.screenshot(path=str(SHOTS / f"{name}-phone.png"), full_page=True)
+    page.set_viewport_size(LAPTOP)
+
+
+def login(page: Page, service) -> None:
+    page.goto(service.url)
+    expect(page.locator("#nav")).to_be_visible()
+
+
+def fill(page: Page, values: dict[str, str]) -> None:
+    for path, value in values.items():
+        page.fill(f"#f-{path.replace('.', '-')}", value)
+
+
+def assert_clean(console) -> None:  # the `console` fixture of conftest.py
+    assert console.unexpected() == [], console.unexpected()
+
+
+def wait_fraction_between(page: Page, selector: str) -> float:
+    """Wait until the progress bar shows a fraction strictly between 0 and 1 (the bar moved)."""
+    handle = page.wait_for_function(
+        f"""() => {{ const b = document.querySelector('{selector} [role=progressbar]');
+            const v = b ? Number(b.getAttribute('aria-valuenow')) : 0; return v > 0 && v < 100 ? v : null; }}""",
+        timeout=JOB_TIMEOUT_MS)
+    return float(handle.json_value())
+
+
+def test_login_token_kept_and_sign_out(page: Page, service, console) -> None:
+    login(page, service)
+    assert "token=" not in page.url  # taken out of the address bar ...
+    assert page.evaluate("localStorage.getItem('nacrelab.token')") == service.token  # ... into the browser
+    page.reload()
+    expect(page.locator("#page-jobs")).to_be_visible()  # still signed in after a reload
+    page.click("#sign-out")
+    expect(page.locator("#login")).to_be_visible()
+    assert page.evaluate("localStorage.getItem('nacrelab.token')") is None
+    shot(page, "login")
+    console.allow(r"status of 401")
+    page.fill("#token-input", "nl_wrong")
+    page.click("#token-submit")
+    expect(page.locator("#login-error")).to_contain_text("not accepted")
+    page.fill("#token-input", service.token)
+    page.click("#token-submit")
+    expect(page.locator("#page-jobs")).to_be_visible()
+    assert_clean(console)
+
+
+def test_bad_values_show_the_api_message_on_the_field(page: Page, service, console) -> None:
+    login(page, service)
+    page.click("#nav a[data-nav=submit]")
+    page.click("#preset-alumina")
+    expect(page.locator("#f-tablet-young_modulus")).to_have_value("400")  # GPa in the form
+    expect(page.locator("#f-interface-strength")).to_have_value("530")  # MPa
+    console.allow(r"status of 422")
+    fill(page, {"tablet.poisson_ratio": "0.45"})
+    page.click("#submit-button")
+    err = page.locator("#f-tablet-poisson_ratio-error")
+    expect(err).to_be_visible()
+    expect(err).to_contain_text("tablet.poisson_ratio")
+    expect(err).to_contain_text("0.3")  # the allowed range, as the API words it
+    expect(page.locator(".field.invalid")).to_have_count(1)
+    fill(page, {"tablet.poisson_ratio": "0.2", "discretization.particles": "2000"})
+    page.click("#submit-button")
+    err = page.locator("#f-discretization-particles-error")
+    expect(err).to_contain_text("discretization.particles")
+    expect(err).to_contain_text(re.compile(r"particles >= \d+"))  # the API says how many are needed
+    assert not page.locator("#f-tablet-poisson_ratio-error").is_visible()
+    shot(page, "submit-error")
+    assert_clean(console)
+
+
+def test_alumina_job_live_then_result(page: Page, service, console) -> None:
+    login(page, service)
+    page.click("#nav a[data-nav=submit]")
+    page.click("#preset-alumina")
+    page.uncheck("input[name='loading.directions.transverse']")
+    fill(page, {"name": "alumina small (browser test)", **SMALL})
+    shot(page, "submit")
+    with page.expect_response(re.compile(r"/api/v1/jobs$")) as resp:
+        page.click("#submit-button")
+    body = resp.value.json()
+    assert resp.value.status in (200, 202), body
+    sent = json.loads(resp.value.request.post_data or "{}")
+    assert sent["tablet"]["young_modulus"] == 4.0e11 and sent["interface"]["strength"] == 5.3e8  # SI
+    assert sent["geometry"]["aspect_ratio"] == 14 and sent["loading"]["max_strain"] == 0.006
+    job_id = body["id"]
+    expect(page.locator("#page-job")).to_have_attribute("data-id", job_id)
+
+    # live: the bar moves and the stress-strain curve grows while the job runs
+    first = wait_fraction_between(page, "#job-progress")
+    page.wait_for_function(f"""() => {{ const b = document.querySelector('#job-progress [role=progressbar]');
+        return b && Number(b.getAttribute('aria-valuenow')) > {first}; }}""", timeout=JOB_TIMEOUT_MS)
+    page.wait_for_function("() => (document.querySelector('#plot-stress').data?.[0]?.x?.length || 0) >= 2",
+                           timeout=JOB_TIMEOUT_MS)  # the curve itself has grown (Plotly keeps .data on the div)
+    shot(page, "job-running")
+
+    # the jobs table shows it too, with owner and a progress bar, and updates without a reload
+    page.click("#nav a[data-nav=jobs]")
+    row = page.locator(f"#jobs-body tr[data-id='{job_id}']")
+    expect(row).to_be_visible()
+    expect(row.locator("[role=progressbar]")).to_have_count(1)
+    expect(row).to_have_attribute("data-status", "succeeded", timeout=JOB_TIMEOUT_MS)
+    shot(page, "jobs")
+
+    row.locator("a").click()
+    expect(page.locator("#page-job")).to_have_attribute("data-status", "succeeded")
+    stress = page.locator("#plot-stress")
+    expect(stress).to_have_attribute("data-state", "ready")
+    assert int(stress.get_attribute("data-points") or 0) > 10  # the full curve from the result file
+    expect(page.locator("#plot-stress .scatterlayer .trace")).not_to_have_count(0)
+    expect(page.locator("#plot-broken")).to_have_attribute("data-state", "ready")
+    expect(page.locator("#summary dd[data-key=E_x], #summary dd[data-key=sigma_max]").first).to_be_visible()
+    expect(page.locator("#cost")).to_contain_text("Particles")
+
+    page.click("#open-map")
+    expect(page.locator("#plot-map")).to_have_attribute("data-state", "ready")
+    assert int(page.locator("#plot-map").get_attribute("data-points") or 0) > 1000  # one point per particle
+
+    with page.expect_download() as dl:
+        page.click("#dl-h5")
+    path = dl.value.path()
+    assert dl.value.suggested_filename == f"{job_id}.h5"
+    assert Path(path).read_bytes()[:8] == b"\x89HDF\r\n\x1a\n"
+    with page.expect_download() as png:
+        page.click("#dl-png")
+    assert png.value.suggested_filename.endswith(".png")
+    shot(page, "job")
+    assert_clean(console)
+
+
+def test_study_builder_two_by_two(page: Page, service, console) -> None:
+    """A 2 × 2 study built in the form (interface modulus × seeds, elastic moduli by the static solve)."""
+    login(page, service)
+    page.click("#nav a[data-nav=submit]")
+    page.click("#preset-alumina")
+    fill(page, {"name": "2x2 study (browser test)", **SMALL, "loading.max_strain": ""})
+    page.select_option("#f-solver-mode", "moduli")
+    page.click("#mode-study")
+    page.click("#add-sweep")
+    row = page.locator(".sweep-row").nth(0)
+    row.locator("select").select_option("interface.young_modulus")
+    row.locator("input").fill("20, 40")
+    expect(row.locator(".preview")).to_contain_text("2 values")
+    page.fill("#seeds", "1, 2")
+    expect(page.locator("#job-count-n")).to_have_text("4")  # shown before submitting
+    expect(page.locator("#submit-button")).to_have_text(re.compile("4 jobs"))
+    expect(page.locator("#f-interface-young_modulus")).to_have_attribute("readonly", "")  # swept, not typed
+    shot(page, "study-builder")
+    with page.expect_response(re.compile(r"/api/v1/studies$")) as resp:
+        page.click("#submit-button")
+    assert resp.value.status in (200, 202), resp.value.text()
+    sent = json.loads(resp.value.request.post_data or "{}")
+    assert sent["sweep"] == {"interface.young_modulus": [2.0e10, 4.0e10], "discretization.seed": [1, 2]}
+    assert sent["solver"]["mode"] == "moduli"
+    expect(page.locator("#page-study")).to_be_visible()
+    expect(page.locator("#study-jobs tr")).to_have_count(4)
+    expect(page.locator("#page-study")).to_have_attribute("data-status", "succeeded", timeout=4 * JOB_TIMEOUT_MS)
+    expect(page.locator("#study-count")).to_contain_text("4 of 4")
+    plot = page.locator("#plot-study")
+    expect(plot).to_have_attribute("data-state", "ready")
+    expect(page.locator("#study-y")).to_have_value("E_x")
+    expect(page.locator("#plot-study .scatterlayer .trace")).not_to_have_count(0)
+    names = page.evaluate("() => document.querySelector('#plot-study').data.map(t => t.name)")
+    assert any("analytic" in n for n in names), names  # the model curve beside the simulated points
+    page.select_option("#study-y", "E_y")  # any summary value
+    page.wait_for_function("() => document.querySelector('#plot-study').layout.title.text.includes('E_y')")
+    page.click("#nav a[data-nav=studies]")
+    expect(page.locator("#studies-body tr")).not_to_have_count(0)
+    shot(page, "studies")
+    page.go_back()
+    expect(plot).to_have_attribute("data-state", "ready")
+    shot(page, "study")
+    assert_clean(console)
+
+
+def test_jobs_table_filter_paging_cancel(page: Page, service, console) -> None:
+    spec = {"name": "to cancel", "geometry": {"type": "brick_and_mortar", "thickness_layers": 3},
+            "discretization": {"particles": 9400, "seed": 7}, "loading": {"directions": ["axial"]}}
+    headers = {"Authorization": f"Bearer {service.token}"}
+    ids = []
+    for seed in (7, 8):
+        spec["discretization"]["seed"] = seed
+        r = httpx.post(f"{service.base}/api/v1/jobs", json=spec, headers=headers, timeout=30)
+        assert r.status_code == 202, r.text
+        ids.append(r.json()["id"])
+    login(page, service)
+    page.fill("#filter-name", "to cancel")
+    expect(page.locator("#jobs-body tr[data-id]")).to_have_count(2)
+    for job_id in ids:
+        page.locator(f"#jobs-body tr[data-id='{job_id}'] [data-action=cancel]").click()
+    for job_id in ids:
+        expect(page.locator(f"#jobs-body tr[data-id='{job_id}']")).to_have_attribute(
+            "data-status", "cancelled", timeout=JOB_TIMEOUT_MS)
+    page.select_option("#filter-status", "cancelled")
+    expect(page.locator("#jobs-body tr[data-id]")).to_have_count(2)
+    page.fill("#filter-name", "no such name")
+    expect(page.locator("#jobs-body")).to_contain_text("No job matches")
+    page.goto(f"{service.base}/#/jobs?limit=1")  # paging, one job a page
+    expect(page.locator("#pager-text")).to_have_text(re.compile(r"^1–1 of \d+$"))
+    page.click("#next-page")
+    expect(page.locator("#pager-text")).to_have_text(re.compile(r"^2–2 of \d+$"))
+    page.click("#prev-page")
+    expect(page.locator("#pager-text")).to_have_text(re.compile(r"^1–1 of"))
+    assert_clean(console)
+
+
+def test_a_bad_figure_shows_an_error_in_its_place(page: Page, service, console) -> None:
+    """One figure that cannot be drawn leaves the rest of the page alone."""
+    login(page, service)
+    ok = page.evaluate("""() => {
+        const d = document.createElement('div'); d.id = 'bad-plot'; document.getElementById('app').append(d);
+        return window.nacrelab.draw(d, {data: 'not a list'}); }""")
+    assert ok is False
+    expect(page.locator("#bad-plot .plot-error")).to_contain_text("could not be drawn")
+    expect(page.locator("#page-jobs")).to_be_visible()
+    assert_clean(console)

@@ -1,0 +1,127 @@
+"""Faults, with real processes only: a private redis-server (free port, own directory, AOF on; the
+machine's Redis on 6379 is never touched), the API (uvicorn), Celery workers.
+
+- `kill -9` a whole worker (process group: pool parent, child, heartbeat sidecar) mid-job: the
+  reaper sees the heartbeat stop and requeues, a new worker resumes the job from its checkpoint,
+  and the result's curves equal an uninterrupted run's, exactly;
+- Redis killed and restarted with its files deleted while jobs are queued: every job still finishes;
+- the API killed (-9) and restarted mid-job: nothing is lost;
+- every accepted job ends in exactly one terminal state, the same in the registry and on disk.
+
+Timings are shortened for the test (heartbeat TTL 4 s, checkpoints every 1 s: worker/testing.py).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from worker.testing import RedisServer, Service, bulk_spec, curves_of, engine_ready, reference_curves, wait_for
+
+needs_engine = pytest.mark.skipif(not engine_ready(), reason="engine.run is not complete yet")
+pytestmark = [pytest.mark.e2e, needs_engine]
+
+ACCEPTED: list[str] = []
+
+
+@pytest.fixture(scope="module")
+def redis_server(tmp_path_factory: pytest.TempPathFactory):
+    server = RedisServer(tmp_path_factory.mktemp("redis")).start()
+    yield server
+    server.stop()
+
+
+@pytest.fixture(scope="module")
+def service(tmp_path_factory: pytest.TempPathFactory, redis_server: RedisServer):
+    svc = Service(tmp_path_factory.mktemp("faults"), redis_server.url)
+    try:
+        svc.add_user("carol")
+        svc.add_user("root", admin=True)
+        svc.start_api()
+        svc.start_worker()
+        yield svc
+    finally:
+        svc.stop()
+
+
+def submit(http, spec: dict) -> str:  # noqa: ANN001
+    r = http.post("/jobs", json=spec)
+    assert r.status_code == 202, r.text
+    ACCEPTED.append(r.json()["id"])
+    return r.json()["id"]
+
+
+def live_worker(service: Service):  # noqa: ANN201
+    alive = [w for w in service.workers if w.alive()]
+    return alive[-1] if alive else service.start_worker()
+
+
+def test_kill9_worker_mid_job_resumes_from_checkpoint_and_equals_uninterrupted(service: Service,
+                                                                                tmp_path: Path) -> None:
+    spec = bulk_spec(1000, seed=31, name="killed")
+    with service.client("carol") as http:
+        job_id = submit(http, spec)
+        ckpt = service.data / "jobs" / job_id / "checkpoint.h5"
+        wait_for(ckpt.exists, 600, 0.05, "a first checkpoint")
+        victim = live_worker(service)
+        victim.kill9()
+        assert not victim.alive()
+        service.start_worker()
+        job = service.wait_job(http, job_id, 600)
+        assert job["status"] == "succeeded", (job, service.logs())
+        assert job["attempts"] >= 2, job
+    outcome = json.loads((service.data / "jobs" / job_id / "outcome.json").read_text())
+    assert outcome["resumed"] is True and outcome["summary"]["resumed_from_checkpoint"] is True
+    got = curves_of(service.data / "results" / f"{job_id}.h5")
+    ref = reference_curves(spec, tmp_path)
+    assert set(got) == set(ref)
+    for k in ref:
+        assert got[k].shape == ref[k].shape and (got[k] == ref[k]).all(), k
+
+
+def test_redis_wiped_while_jobs_are_queued_loses_none(service: Service, redis_server: RedisServer) -> None:
+    live_worker(service)
+    with service.client("carol") as http:
+        ids = [submit(http, bulk_spec(300, seed=40 + i, name=f"wiped {i}")) for i in range(4)]
+
+        def some_in_broker() -> bool:  # the window holds a few messages, the registry the rest
+            return any(http.get(f"/jobs/{j}").json()["attempts"] > 0 for j in ids)
+
+        wait_for(some_in_broker, 60, 0.05, "a dispatch")
+        redis_server.wipe_and_restart()
+        assert redis_server.ping()
+        for j in ids:
+            job = service.wait_job(http, j, 600)
+            assert job["status"] == "succeeded", (job, service.logs())
+
+
+def test_api_restart_mid_job_loses_nothing(service: Service) -> None:
+    live_worker(service)
+    with service.client("carol") as http:
+        job_id = submit(http, bulk_spec(1000, seed=51, name="api restart"))
+        service.wait_job(http, job_id, 600, statuses=("running", "succeeded"))
+    assert service.api is not None
+    service.api.kill9()
+    service.start_api()
+    with service.client("carol") as http:
+        job = service.wait_job(http, job_id, 600)
+        assert job["status"] == "succeeded", (job, service.logs())
+        listed = http.get("/jobs", params={"limit": 1000}).json()
+        assert [j["id"] for j in listed["data"]].count(job_id) == 1
+
+
+def test_every_accepted_job_ends_in_exactly_one_terminal_state(service: Service) -> None:
+    assert ACCEPTED, "the fault tests above accepted no job"
+    with service.client("root") as admin:
+        listed = admin.get("/jobs", params={"limit": 1000}).json()
+    rows = {j["id"]: j for j in listed["data"]}
+    assert listed["count"] == len(rows) == len(ACCEPTED) == len(set(ACCEPTED))
+    assert set(rows) == set(ACCEPTED)
+    for job_id, row in rows.items():
+        assert row["status"] in ("succeeded", "failed", "cancelled"), row
+        outcome_path = service.data / "jobs" / job_id / "outcome.json"
+        outcome = json.loads(outcome_path.read_text())
+        assert outcome["status"] == row["status"], (outcome, row)
+        assert (service.data / "results" / f"{job_id}.h5").exists() == (row["status"] == "succeeded")

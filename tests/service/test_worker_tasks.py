@@ -1,0 +1,269 @@
+"""The worker at its service boundary (docs/CONTRACTS-internal.md), with a real Celery worker process
+on the real Redis (one DB of it, flushed before and after) and no API: the test plays the backend,
+writing `D/jobs/<id>/spec.json` and sending `nacrelab.run_job` by name.
+
+- checkpoints: bit-identical round trip of a nested state, atomic replacement;
+- a job runs: result HDF5, outcome.json, progress hash with the contract's JSON fields, heartbeat;
+- idempotent redelivery; input errors failed at once and never retried; infrastructure errors
+  retried with backoff up to the limit; cancel before and during a run; a path-like job id refused;
+- `kill -9` of the pool child mid-job: the message comes back, the job resumes from its checkpoint
+  and its curves equal those of an uninterrupted run, exactly.
+
+The first engine job pays the Numba compile (cached in .pytest-data/numba_cache for later runs).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import time
+import uuid
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import redis
+
+from worker.celery_app import enqueue_job, make_app
+from worker.checkpoint import HDF5Checkpoint
+from worker.testing import (
+    bulk_spec,
+    curves_of,
+    engine_ready,
+    reference_curves,
+    service_env,
+    start_worker,
+    wait_for,
+)
+
+pytestmark = pytest.mark.e2e
+
+REDIS_DB = int(os.environ.get("NACRELAB_TEST_REDIS_DB", "14"))
+URL = f"redis://127.0.0.1:6379/{REDIS_DB}"
+
+
+needs_engine = pytest.mark.skipif(not engine_ready(), reason="engine.run is not complete yet")
+
+
+# ---- checkpoint store, in process -------------------------------------------------------------
+
+
+def test_checkpoint_round_trip_is_exact(tmp_path: Path) -> None:
+    rng = np.random.default_rng(3)
+    state = {
+        "done": {"axial": {"x": rng.random((5, 3)), "n": 7, "flag": True, "name": "axial"}},
+        "current": "transverse",
+        "current_state": {"v": rng.random(4).astype(np.float32), "pairs": np.arange(6, dtype=np.int64).reshape(3, 2),
+                          "t": 1.0 / 3.0, "empty": np.zeros((0, 6)), "nan": float("nan"), "none": None,
+                          "scalar0d": np.array(2.5), "np_int": np.int32(4), "tags": ["a", "b"],
+                          "weird/key%": 1, "": 2, ".": 3},
+        "steps_before": 0,
+    }
+    ck = HDF5Checkpoint(tmp_path / "checkpoint.h5", interval_s=2.0, spec_sha256="abc")
+    assert ck.load() is None
+    ck.save(state)
+    ck.save(state)  # replaces the previous one
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["checkpoint.h5"]  # no temp file left
+    got = HDF5Checkpoint(tmp_path / "checkpoint.h5", spec_sha256="abc").load()
+    cs, gs = state["current_state"], got["current_state"]
+    assert set(gs) == set(cs)
+    for k, v in cs.items():
+        if isinstance(v, np.ndarray):
+            assert gs[k].dtype == v.dtype and gs[k].shape == v.shape and np.array_equal(gs[k], v), k
+        elif isinstance(v, float) and v != v:
+            assert isinstance(gs[k], float) and gs[k] != gs[k]
+        else:
+            assert gs[k] == v and type(gs[k]) is type(v), k
+    assert got["done"]["axial"]["n"] == 7 and got["done"]["axial"]["flag"] is True
+    assert np.array_equal(got["done"]["axial"]["x"], state["done"]["axial"]["x"])
+    assert got["current"] == "transverse" and got["steps_before"] == 0
+    # a checkpoint of another spec, or a damaged file, is never resumed
+    assert HDF5Checkpoint(tmp_path / "checkpoint.h5", spec_sha256="other").load() is None
+    (tmp_path / "bad.h5").write_bytes(b"not hdf5")
+    assert HDF5Checkpoint(tmp_path / "bad.h5").load() is None
+
+
+# ---- a real worker ----------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def rdb() -> redis.Redis:
+    r = redis.Redis.from_url(URL, decode_responses=True)
+    r.ping()
+    r.flushdb()
+    yield r
+    r.flushdb()
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("worker-data")
+
+
+@pytest.fixture(scope="module")
+def env(data: Path) -> dict[str, str]:
+    return service_env(data, URL)
+
+
+@pytest.fixture(scope="module")
+def worker(env: dict[str, str], data: Path, rdb: redis.Redis):
+    proc = start_worker(env, data / "worker.log", threads=1)
+    yield proc
+    proc.stop()
+
+
+@pytest.fixture(scope="module")
+def celery_app():
+    return make_app(broker=URL)
+
+
+def new_job(data: Path, spec: dict | None) -> str:
+    job_id = uuid.uuid4().hex
+    d = data / "jobs" / job_id
+    d.mkdir(parents=True)
+    if spec is not None:
+        (d / "spec.json").write_text(json.dumps(spec))
+    return job_id
+
+
+def outcome(data: Path, job_id: str, timeout_s: float = 120.0) -> dict:
+    path = data / "jobs" / job_id / "outcome.json"
+    wait_for(path.exists, timeout_s, 0.1, f"the outcome of {job_id}")
+    return json.loads(path.read_text())
+
+
+def progress(rdb: redis.Redis, job_id: str) -> dict:
+    return {k: json.loads(v) for k, v in rdb.hgetall(f"nacrelab:progress:{job_id}").items()}
+
+
+def test_bad_spec_fails_at_once_and_is_not_retried(worker, celery_app, data: Path, rdb: redis.Redis) -> None:
+    spec = bulk_spec()
+    spec["tablet"]["poisson_ratio"] = 0.45
+    job_id = new_job(data, spec)
+    enqueue_job(job_id, celery_app=celery_app)
+    out = outcome(data, job_id, 60)
+    assert out["status"] == "failed" and out["summary"] is None and out["attempt"] == 1
+    assert "tablet.poisson_ratio" in out["error"] and "0.45" in out["error"], out["error"]
+    time.sleep(1.0)  # a retry would have been scheduled by now (base backoff 0.5 s)
+    assert (data / "jobs" / job_id / "deliveries").read_text().strip() == "1"
+    assert f"job {job_id}: infrastructure error" not in worker.output()
+    assert progress(rdb, job_id)["status"] == "failed"
+
+
+def test_infrastructure_error_is_retried_with_backoff_then_fails(worker, celery_app, data: Path) -> None:
+    job_id = new_job(data, None)  # the spec file is missing: the data volume is broken, not the input
+    enqueue_job(job_id, celery_app=celery_app)
+    out = outcome(data, job_id, 60)
+    assert out["status"] == "failed"
+    assert out["error"].startswith("infrastructure error after 3 tries") and "spec.json" in out["error"]
+    assert out["attempt"] == 3
+    log = worker.output()
+    assert f"job {job_id}: infrastructure error" in log and "retry 1/2" in log and "retry 2/2" in log
+
+
+def test_cancel_flag_before_start(worker, celery_app, data: Path, rdb: redis.Redis) -> None:
+    job_id = new_job(data, bulk_spec())
+    rdb.set(f"nacrelab:cancel:{job_id}", "1")
+    enqueue_job(job_id, celery_app=celery_app)
+    out = outcome(data, job_id, 60)
+    assert out["status"] == "cancelled" and out["error"] is None
+    assert not (data / "results" / f"{job_id}.h5").exists()
+
+
+def test_terminal_outcome_makes_redelivery_a_no_op(worker, celery_app, data: Path) -> None:
+    job_id = new_job(data, bulk_spec())
+    path = data / "jobs" / job_id / "outcome.json"
+    path.write_text(json.dumps({"status": "succeeded", "summary": {"x": 1}, "error": None, "attempt": 1}))
+    before = path.stat().st_mtime_ns
+    enqueue_job(job_id, celery_app=celery_app)
+    wait_for(lambda: f"job {job_id} already succeeded" in worker.output(), 30, 0.1, "the worker to skip it")
+    assert path.stat().st_mtime_ns == before
+    assert not (data / "jobs" / job_id / "deliveries").exists()
+
+
+def test_path_like_job_id_is_refused(worker, celery_app, data: Path) -> None:
+    enqueue_job("../../escape", celery_app=celery_app)
+    wait_for(lambda: "invalid job id '../../escape'" in worker.output(), 30, 0.1, "the refusal")
+    assert not (data.parent / "escape").exists()
+
+
+def test_messages_are_json_only(worker, celery_app, data: Path) -> None:
+    job_id = new_job(data, bulk_spec())
+    celery_app.send_task("nacrelab.run_job", args=[job_id], queue="jobs", serializer="pickle")
+    wait_for(lambda: "untrusted content" in worker.output(), 30, 0.1,
+             "the refusal of a pickle message")
+    time.sleep(0.5)
+    assert not (data / "jobs" / job_id / "outcome.json").exists()
+
+
+# ---- with the engine --------------------------------------------------------------------------
+
+
+@needs_engine
+def test_job_runs_with_progress_heartbeat_and_result(worker, celery_app, data: Path, rdb: redis.Redis) -> None:
+    job_id = new_job(data, bulk_spec(300, seed=11))
+    enqueue_job(job_id, celery_app=celery_app)
+    seen_heartbeat = wait_for(lambda: rdb.exists(f"nacrelab:heartbeat:{job_id}")
+                              or (data / "jobs" / job_id / "outcome.json").exists(), 600, 0.05, "a heartbeat")
+    out = outcome(data, job_id, 600)
+    assert out["status"] == "succeeded", out
+    assert seen_heartbeat
+    assert out["summary"]["particles"] > 0 and out["error"] is None and out["attempt"] == 1
+    with h5py.File(data / "results" / f"{job_id}.h5", "r") as f:
+        assert f.attrs["status"] == "succeeded"
+        assert f["curves/axial/stress"].shape[1] == 6
+    p = progress(rdb, job_id)
+    assert p["status"] == "succeeded"
+    assert {"status", "updated", "attempt"} <= set(p)
+    assert not rdb.exists(f"nacrelab:heartbeat:{job_id}")
+    assert not (data / "jobs" / job_id / "checkpoint.h5").exists()  # discarded once final
+    # delivered again (e.g. after a lost ack): nothing is recomputed or rewritten
+    mtime = (data / "jobs" / job_id / "outcome.json").stat().st_mtime_ns
+    enqueue_job(job_id, celery_app=celery_app)
+    wait_for(lambda: f"job {job_id} already succeeded" in worker.output(), 30, 0.1, "the skip")
+    assert (data / "jobs" / job_id / "outcome.json").stat().st_mtime_ns == mtime
+
+
+@needs_engine
+def test_cancel_during_a_run(worker, celery_app, data: Path, rdb: redis.Redis) -> None:
+    job_id = new_job(data, bulk_spec(600, seed=12))
+    enqueue_job(job_id, celery_app=celery_app)
+    wait_for(lambda: progress(rdb, job_id).get("step", 0) > 0, 600, 0.05, "the run to start")
+    rdb.set(f"nacrelab:cancel:{job_id}", "1")
+    out = outcome(data, job_id, 60)
+    assert out["status"] == "cancelled"
+    assert not (data / "results" / f"{job_id}.h5").exists()
+
+
+@needs_engine
+def test_kill9_pool_child_resumes_from_checkpoint_exactly(worker, celery_app, data: Path, rdb: redis.Redis,
+                                                          tmp_path: Path) -> None:
+    spec = bulk_spec(600, seed=13)
+    job_id = new_job(data, spec)
+    enqueue_job(job_id, celery_app=celery_app)
+    ckpt = data / "jobs" / job_id / "checkpoint.h5"
+    wait_for(ckpt.exists, 600, 0.05, "a first checkpoint")
+    children = worker.children()
+    assert children, "no pool child"
+    for pid in children:  # the ForkPoolWorker running the job (its heartbeat sidecar sees EOF)
+        os.kill(pid, signal.SIGKILL)
+    out = outcome(data, job_id, 600)
+    assert out["status"] == "succeeded", out
+    assert out["resumed"] is True and out["attempt"] == 2, out
+    assert out["summary"]["resumed_from_checkpoint"] is True
+    got = curves_of(data / "results" / f"{job_id}.h5")
+    ref = reference_curves(spec, tmp_path)
+    assert set(got) == set(ref)
+    for k in ref:
+        assert np.array_equal(got[k], ref[k], equal_nan=True), k
+
+
+@needs_engine
+def test_wall_time_limit_fails_the_job_with_the_reason(worker, celery_app, data: Path) -> None:
+    job_id = new_job(data, bulk_spec(1500, seed=14))
+    enqueue_job(job_id, time_limit_s=1.5, celery_app=celery_app)  # the user's limit, as the backend sends it
+    out = outcome(data, job_id, 120)
+    assert out["status"] == "failed" and "wall time limit exceeded" in out["error"], out
+    assert not (data / "results" / f"{job_id}.h5").exists()

@@ -1,0 +1,344 @@
+"""One job run by a worker, at the service boundary of docs/CONTRACTS-internal.md (no Celery here).
+
+`execute(job_id)` reads `D/jobs/<id>/spec.json`, runs `engine.run` with a progress callback (Redis
+progress hash, cancel flag) and an HDF5 checkpoint, writes `D/results/<id>.h5` atomically and then,
+last, `D/jobs/<id>/outcome.json`. It returns the outcome. It is idempotent: a job whose outcome is
+already written is not run again, and a job whose checkpoint exists resumes from it.
+
+Errors: input errors (`engine.errors.SpecError`, `SetupError`) and physics failures
+(`SimulationError`) end the job as `failed` with the message, at once. Anything else is an
+infrastructure error and is raised, for the Celery task to retry with backoff.
+
+Redis is used best-effort during a run: progress, heartbeat, cancel flag and lock survive a Redis
+restart (they are written again at the next call), and a Redis outage never fails a job.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import json
+import logging
+import math
+import os
+import re
+import socket
+import time
+import uuid
+from pathlib import Path
+from typing import Any
+
+import redis
+
+from nacrelab.config import data_dir, redis_url
+from worker.checkpoint import HDF5Checkpoint
+from worker.heartbeat import Sidecar, heartbeat_key, lock_key, release_lock
+
+log = logging.getLogger("nacrelab.worker")
+
+TERMINAL = ("succeeded", "failed", "cancelled")
+JOB_ID_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,127}$")
+
+
+def _env_float(name: str, default: float) -> float:
+    value = os.environ.get(name)
+    return float(value) if value else default
+
+
+def settings() -> dict[str, float]:
+    """Timings, from the environment (tests shorten them): seconds."""
+    return {
+        "checkpoint_interval_s": _env_float("NACRELAB_CHECKPOINT_INTERVAL_S", 30.0),
+        "heartbeat_interval_s": _env_float("NACRELAB_HEARTBEAT_INTERVAL_S", 5.0),
+        "heartbeat_ttl_s": _env_float("NACRELAB_HEARTBEAT_TTL_S", 30.0),
+        "lock_ttl_s": _env_float("NACRELAB_LOCK_TTL_S", 30.0),
+        "max_deliveries": _env_float("NACRELAB_MAX_DELIVERIES", 8),
+    }
+
+
+def progress_key(job_id: str) -> str:
+    return f"nacrelab:progress:{job_id}"
+
+
+def cancel_key(job_id: str) -> str:
+    return f"nacrelab:cancel:{job_id}"
+
+
+class BadJobId(ValueError):
+    """A job id that is not a plain name: never turned into a path."""
+
+
+def job_paths(job_id: str, data: Path | None = None) -> dict[str, Path]:
+    if not isinstance(job_id, str) or not JOB_ID_RE.match(job_id):
+        raise BadJobId(f"invalid job id {job_id!r}")
+    d = data or data_dir()
+    job = d / "jobs" / job_id
+    return {
+        "dir": job,
+        "spec": job / "spec.json",
+        "outcome": job / "outcome.json",
+        "checkpoint": job / "checkpoint.h5",
+        "deliveries": job / "deliveries",
+        "result": d / "results" / f"{job_id}.h5",
+    }
+
+
+def write_json_atomic(path: Path, obj: Any) -> None:
+    """Write JSON to a temp file in the same directory, fsync, then `os.replace` over `path`."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            json.dump(obj, fh, allow_nan=False, indent=1)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def read_outcome(job_id: str, data: Path | None = None) -> dict[str, Any] | None:
+    """The job's outcome if one is written and terminal, else None."""
+    path = job_paths(job_id, data)["outcome"]
+    try:
+        outcome = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError) as exc:
+        log.warning("job %s: unreadable outcome.json (%s): treated as absent", job_id, exc)
+        return None
+    return outcome if isinstance(outcome, dict) and outcome.get("status") in TERMINAL else None
+
+
+def jsonable(value: Any) -> Any:
+    """Plain JSON: numpy scalars and arrays to Python, NaN and infinities to null."""
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [jsonable(v) for v in value]
+    if hasattr(value, "tolist") and not isinstance(value, str | bytes):
+        return jsonable(value.tolist())
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, bool | int | float | str) or value is None:
+        return value
+    return str(value)
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+
+
+class Redis:
+    """Best-effort Redis: every call returns None (and logs, at most every 30 s) when Redis is down."""
+
+    def __init__(self, url: str) -> None:
+        self.client = redis.Redis.from_url(url, socket_timeout=5.0, socket_connect_timeout=2.0)
+        self._last_warning = 0.0
+
+    def call(self, method: str, *args: Any, **kwargs: Any) -> Any:
+        try:
+            return getattr(self.client, method)(*args, **kwargs)
+        except redis.RedisError as exc:
+            now = time.monotonic()
+            if now - self._last_warning > 30:
+                log.warning("redis unavailable (%s): carrying on without it", exc)
+                self._last_warning = now
+            return None
+
+
+class Progress:
+    """The engine's progress callback: writes the progress hash and checks the cancel flag.
+
+    Raises `engine.errors.Cancelled` when `nacrelab:cancel:<id>` exists, so the engine stops cleanly.
+    Also checks, every few seconds, that the job lock is still ours (`LockLost` otherwise: another
+    worker took the job, this one must stop without writing anything).
+    """
+
+    def __init__(self, r: Redis, job_id: str, token: str, attempt: int, cancelled: type[BaseException]) -> None:
+        self.r, self.job_id, self.token, self.attempt = r, job_id, token, attempt
+        self.cancelled = cancelled
+        self.calls = 0
+        self._lock_checked = time.monotonic()
+
+    def publish(self, fields: dict[str, Any]) -> None:
+        fields = {**fields, "attempt": self.attempt, "updated": time.time()}
+        mapping = {k: json.dumps(jsonable(v)) for k, v in fields.items()}
+        self.r.call("hset", progress_key(self.job_id), mapping=mapping)
+
+    def __call__(self, info: dict[str, Any]) -> None:
+        self.calls += 1
+        keep = ("direction", "step", "strain", "stress", "broken_bonds", "fraction", "eta_s")
+        self.publish({"status": "running", **{k: info.get(k) for k in keep}})
+        if self.r.call("exists", cancel_key(self.job_id)):
+            raise self.cancelled(f"job {self.job_id} cancelled")
+        now = time.monotonic()
+        if now - self._lock_checked > 5.0:
+            self._lock_checked = now
+            owner = self.r.call("get", lock_key(self.job_id))
+            if owner is not None and owner.decode() != self.token:
+                raise LockLost(f"job {self.job_id}: another worker holds the lock")
+
+
+class JobCancelled(Exception):
+    """Raised in the progress callback when the engine defines no `engine.errors.Cancelled`."""
+
+
+def engine_errors() -> Any:
+    """`engine.errors`, completed with `SpecError` (from `engine.spec`) and `Cancelled` if absent."""
+    from types import SimpleNamespace
+
+    from engine import errors
+
+    spec_error = getattr(errors, "SpecError", None)
+    if spec_error is None:
+        from engine.spec import SpecError as spec_error
+    return SimpleNamespace(SpecError=spec_error, SetupError=errors.SetupError,
+                           SimulationError=errors.SimulationError,
+                           Cancelled=getattr(errors, "Cancelled", JobCancelled))
+
+
+class LockLost(RuntimeError):
+    """Another worker took over this job (its lock is no longer ours)."""
+
+
+def _acquire_lock(r: Redis, job_id: str, token: str, ttl_s: float, outcome_path: Path) -> str:
+    """Take the job lock: 'ok', 'done' (someone finished it meanwhile) or 'busy' (a live holder)."""
+    deadline = time.monotonic() + ttl_s + 5.0
+    while True:
+        got = r.call("set", lock_key(job_id), token, nx=True, px=int(ttl_s * 1000))
+        if got is None and r.call("ping") is None:
+            return "ok"  # Redis is down: run anyway (a duplicate run writes the same files)
+        if got:
+            return "ok"
+        if outcome_path.exists():
+            return "done"
+        if time.monotonic() > deadline:
+            return "busy"
+        time.sleep(0.5)
+
+
+def _bump_deliveries(path: Path) -> int:
+    try:
+        n = int(path.read_text().strip() or 0)
+    except (FileNotFoundError, ValueError):
+        n = 0
+    n += 1
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(f"{n}\n")
+    os.replace(tmp, path)
+    return n
+
+
+def finish(job_id: str, status: str, summary: dict[str, Any] | None = None, error: str | None = None,
+           attempt: int = 1, data: Path | None = None, r: Redis | None = None,
+           **extra: Any) -> dict[str, Any]:
+    """Write the terminal outcome (atomically, last) and the final progress status; return it."""
+    paths = job_paths(job_id, data)
+    outcome = {"status": status, "summary": jsonable(summary) if summary is not None else None,
+               "error": error, "attempt": int(attempt), "finished": _now(), **jsonable(extra)}
+    write_json_atomic(paths["outcome"], outcome)
+    r = r or Redis(redis_url())
+    fields = {"status": status, "error": error, "attempt": attempt, "updated": time.time()}
+    r.call("hset", progress_key(job_id), mapping={k: json.dumps(v) for k, v in fields.items()})
+    r.call("delete", heartbeat_key(job_id))
+    log.info("job %s %s (attempt %d)%s", job_id, status, attempt, f": {error}" if error else "")
+    return outcome
+
+
+def spec_sha256(spec: Any) -> str:
+    return hashlib.sha256(json.dumps(spec, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+
+def execute(job_id: str, worker: str | None = None, data: Path | None = None,
+            url: str | None = None) -> dict[str, Any]:
+    """Run one job to its terminal outcome (see the module docstring); returns the outcome dict.
+
+    Returns `{"status": "duplicate"}` (and writes nothing) when another live worker runs the job.
+    Raises on infrastructure errors (the caller retries); the checkpoint survives for the retry.
+    """
+    cfg = settings()
+    paths = job_paths(job_id, data)
+    done = read_outcome(job_id, data)
+    if done is not None:
+        log.info("job %s already %s: nothing to do", job_id, done["status"])
+        return done
+
+    url = url or redis_url()
+    r = Redis(url)
+    token = f"{worker or socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
+    got = _acquire_lock(r, job_id, token, cfg["lock_ttl_s"], paths["outcome"])
+    if got == "done":
+        return read_outcome(job_id, data) or {"status": "duplicate"}
+    if got == "busy":
+        log.warning("job %s is running on another worker: this delivery is a duplicate", job_id)
+        return {"status": "duplicate"}
+
+    try:
+        done = read_outcome(job_id, data)  # finished while we waited for the lock
+        if done is not None:
+            return done
+        attempt = _bump_deliveries(paths["deliveries"])
+        if r.call("exists", cancel_key(job_id)):
+            return finish(job_id, "cancelled", attempt=attempt, data=data, r=r, resumed=False)
+        if attempt > cfg["max_deliveries"]:
+            return finish(job_id, "failed", attempt=attempt, data=data, r=r,
+                          error=f"the job was started {attempt - 1} times without finishing "
+                                "(its worker died each time); giving up")
+        spec = json.loads(paths["spec"].read_text(encoding="utf-8"))  # OSError: infrastructure
+        return _run(job_id, spec, paths, r, token, attempt, cfg, url, data)
+    finally:
+        release_lock_quietly(r, job_id, token)
+
+
+def release_lock_quietly(r: Redis, job_id: str, token: str) -> None:
+    try:
+        release_lock(r.client, job_id, token)
+    except redis.RedisError:
+        pass
+
+
+def _run(job_id: str, spec: Any, paths: dict[str, Path], r: Redis, token: str, attempt: int,
+         cfg: dict[str, float], url: str, data: Path | None) -> dict[str, Any]:
+    import engine  # here, not at import: the prefork parent must never import Numba
+
+    errors = engine_errors()
+    ckpt = HDF5Checkpoint(paths["checkpoint"], interval_s=cfg["checkpoint_interval_s"],
+                          spec_sha256=spec_sha256(spec))
+    progress = Progress(r, job_id, token, attempt, errors.Cancelled)
+    progress.publish({"status": "running", "step": 0, "fraction": 0.0, "broken_bonds": 0,
+                      "strain": 0.0, "eta_s": None, "direction": None})
+    t0 = time.monotonic()
+    with Sidecar(url, job_id, token, cfg["heartbeat_interval_s"], cfg["heartbeat_ttl_s"], cfg["lock_ttl_s"]):
+        try:
+            result = engine.run(spec, progress=progress, checkpoint=ckpt)
+        except errors.Cancelled:
+            out = finish(job_id, "cancelled", attempt=attempt, data=data, r=r, resumed=ckpt.loaded)
+            ckpt.discard()
+            return out
+        except (errors.SpecError, errors.SetupError) as exc:
+            return finish(job_id, "failed", error=f"invalid input: {exc}", attempt=attempt, data=data,
+                          r=r, resumed=ckpt.loaded)
+        except errors.SimulationError as exc:
+            return finish(job_id, "failed", error=f"simulation failed: {exc}", attempt=attempt,
+                          data=data, r=r, resumed=ckpt.loaded)
+        except LockLost as exc:
+            log.warning("%s: stopping this copy", exc)
+            return {"status": "duplicate"}
+        summary = jsonable(result.summary)
+        result_path = paths["result"]
+        result_path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = result_path.with_name(f".{result_path.name}.{os.getpid()}.tmp")
+        try:
+            result.write_hdf5(tmp)
+            os.replace(tmp, result_path)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
+        out = finish(job_id, "succeeded", summary=summary, attempt=attempt, data=data, r=r,
+                     resumed=ckpt.loaded, checkpoints_saved=ckpt.saves,
+                     worker_wall_s=round(time.monotonic() - t0, 3))
+    ckpt.discard()
+    return out

@@ -1,0 +1,76 @@
+"""Celery tasks: thin wrappers that receive a job id (the work is in `worker/job.py`).
+
+`nacrelab.run_job(job_id)`:
+
+- idempotent: a job with a terminal `outcome.json` returns it at once; a redelivered job resumes
+  from its checkpoint; a second delivery while another worker runs the job is dropped;
+- input errors (`SpecError`, `SetupError`) and physics failures end the job `failed` and are never
+  retried; the wall time limit (Celery's soft time limit) ends it `failed` with that reason;
+- anything else is an infrastructure error: retried with exponential backoff and jitter
+  (`NACRELAB_RETRY_BASE_S` doubling per retry, capped at `NACRELAB_RETRY_MAX_S`), at most
+  `NACRELAB_MAX_RETRIES` times, then the job ends `failed` with the last error. Each retry resumes
+  from the last checkpoint.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import random
+from typing import Any
+
+from celery import Task
+from celery.exceptions import SoftTimeLimitExceeded
+
+from worker import job
+from worker.celery_app import TASK_NAME, app
+
+log = logging.getLogger("nacrelab.worker")
+
+MAX_RETRIES = int(os.environ.get("NACRELAB_MAX_RETRIES", 5))
+
+
+def backoff_s(retries: int) -> float:
+    """Delay before retry number `retries + 1` [s]: base * 2**retries, capped, with +-25 % jitter."""
+    base = float(os.environ.get("NACRELAB_RETRY_BASE_S", 10))
+    cap = float(os.environ.get("NACRELAB_RETRY_MAX_S", 600))
+    return min(cap, base * 2.0**retries) * random.uniform(0.75, 1.25)
+
+
+@app.task(bind=True, name=TASK_NAME, max_retries=MAX_RETRIES, acks_late=True, reject_on_worker_lost=True)
+def run_job(self: Task, job_id: str) -> dict[str, Any]:
+    """Run job `job_id` (its spec is `D/jobs/<id>/spec.json`) to a terminal outcome."""
+    try:
+        return _brief(job_id, job.execute(job_id, worker=self.request.hostname))
+    except job.BadJobId as exc:
+        log.error("rejected message: %s", exc)  # never a path, never retried
+        return {"status": "rejected", "error": str(exc)}
+    except SoftTimeLimitExceeded:
+        limit = self.request.timelimit[1] if self.request.timelimit else None
+        return _brief(job_id, job.finish(job_id, "failed", attempt=_attempt(job_id),
+                                         error=f"wall time limit exceeded ({limit or 'default'} s)"))
+    except Exception as exc:
+        reason = f"{type(exc).__name__}: {exc}"
+        retries = self.request.retries
+        if retries >= self.max_retries:
+            log.exception("job %s: infrastructure error, giving up after %d retries", job_id, retries)
+            return _brief(job_id, job.finish(job_id, "failed", attempt=_attempt(job_id),
+                                             error=f"infrastructure error after {retries + 1} tries: {reason}"))
+        delay = backoff_s(retries)
+        log.warning("job %s: infrastructure error (%s); retry %d/%d in %.1f s", job_id, reason, retries + 1,
+                    self.max_retries, delay)
+        job.Progress(job.Redis(job.redis_url()), job_id, "", _attempt(job_id), Exception).publish(
+            {"status": "queued", "error": f"retrying in {delay:.0f} s after: {reason}"})
+        raise self.retry(exc=exc, countdown=delay) from exc
+
+
+def _brief(job_id: str, outcome: dict[str, Any]) -> dict[str, Any]:
+    """What Celery logs as the task's return value (the summary stays in outcome.json)."""
+    return {"job_id": job_id, "status": outcome.get("status"), "attempt": outcome.get("attempt")}
+
+
+def _attempt(job_id: str) -> int:
+    try:
+        return int(job.job_paths(job_id)["deliveries"].read_text().strip())
+    except (OSError, ValueError):
+        return 1
