@@ -14,7 +14,7 @@ from fastapi.openapi.utils import get_openapi
 from fastapi.responses import FileResponse
 from fastapi.staticfiles import StaticFiles
 
-from backend.api.routes import analytic, health, jobs, studies
+from backend.api.routes import analytic, health, jobs, studies, users
 from backend.broker import make_celery, make_redis
 from backend.core.config import API_PREFIX, Settings, get_settings
 from backend.db import Database
@@ -49,6 +49,11 @@ def _openapi(app: FastAPI) -> dict[str, Any]:
         for name, sub in s.pop("$defs", {}).items():
             components.setdefault(name, sub)
         components[model.__name__] = s
+    for ops in schema.get("paths", {}).values():  # a body given by $ref (Spec, StudySpec) is only that
+        for op in ops.values():
+            content = (op.get("requestBody") or {}).get("content", {}).get("application/json", {})
+            if "$ref" in content.get("schema", {}):
+                content["schema"] = {"$ref": content["schema"]["$ref"]}
     app.openapi_schema = schema
     return schema
 
@@ -77,7 +82,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.nacrelab = state
     install_exception_handlers(app, SpecError)
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
-    for module in (jobs, studies, analytic, health):
+    for module in (jobs, studies, analytic, users, health):
         app.include_router(module.router, prefix=API_PREFIX)
     app.add_api_route("/healthz", health.health, methods=["GET"], include_in_schema=False)
 

@@ -14,7 +14,7 @@ import plotly.graph_objects as go
 from backend.results import DIRECTION_COLUMN, read_curves, read_particles
 
 JOB_PLOTS = ("stress_strain", "broken_bonds", "broken_bonds_map")
-STUDY_PLOTS = ("sweep",)
+STUDY_PLOTS = ("sweep", "regime_map")
 MAX_MAP_POINTS = 200_000
 MPA = 1e6
 UIREVISION = "nacrelab"  # fixed, so a user's zoom survives live updates
@@ -180,3 +180,20 @@ def _hashable(v: Any) -> Any:
 
 def _sort_key(v: Any) -> tuple:
     return (0, v, "") if isinstance(v, int | float) and not isinstance(v, bool) else (1, 0, str(v))
+
+
+def regime_map_figure(aggregate: Sequence[Mapping[str, Any]], x: str, y: str | None) -> str:
+    """The failure regime of each swept point: `x` against a second swept parameter `y` (or the
+    regime itself when only one parameter is swept), one colour per regime."""
+    fig = go.Figure()
+    by_regime: dict[Any, list[Mapping[str, Any]]] = {}
+    for pt in aggregate:
+        by_regime.setdefault(pt.get("regime"), []).append(pt)
+    for regime, pts in sorted(by_regime.items(), key=lambda kv: (kv[0] is None, kv[0] or 0)):
+        fig.add_trace(go.Scatter(
+            x=[pt["params"].get(x) for pt in pts],
+            y=[pt["params"].get(y) for pt in pts] if y else [regime for _ in pts],
+            mode="markers", name=f"regime {regime}" if regime is not None else "no result yet",
+            marker={"color": REGIME_COLORS.get(regime, "#7f7f7f"), "size": 14, "symbol": "square"}))
+    fig.update_layout(**_layout("Failure regime", x, y or "regime"))
+    return fig.to_json()

@@ -14,7 +14,7 @@ from backend.broker import heartbeat_key
 from backend.core.config import Settings
 from backend.dispatcher import requeue_lost_messages
 from backend.models import ACTIVE, CANCELLED, FAILED, QUEUED, RUNNING, Job
-from backend.sync import finish, sync_job
+from backend.sync import finish, sync_job, write_backend_outcome
 from backend.timeutil import aware, now
 
 log = logging.getLogger("nacrelab.reaper")
@@ -44,10 +44,12 @@ def reap(session: Session, settings: Settings, r: redis.Redis) -> list[str]:
         acted.append(job.id)
         if job.cancel_requested:
             finish(job, CANCELLED, error="cancelled (its worker stopped before confirming)")
+            write_backend_outcome(settings, job)
         elif job.attempts >= settings.max_attempts:
             finish(job, FAILED, error=(
                 f"worker lost: no heartbeat seen for {silent:.0f} s on attempt {job.attempts}; "
                 f"attempt limit {settings.max_attempts} reached"))
+            write_backend_outcome(settings, job)
         else:
             log.warning("job %s lost its worker on attempt %d: requeued", job.id, job.attempts)
             job.status = QUEUED

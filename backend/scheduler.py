@@ -36,7 +36,8 @@ class Scheduler:
         self._recovered = False
 
     def _hold_lock(self) -> bool:
-        ttl_ms = int(max(10.0, 10 * self.settings.scheduler_interval_s) * 1000)
+        # a killed holder's lock lapses after this; ticks are far shorter
+        ttl_ms = int(max(5.0, 5 * self.settings.scheduler_interval_s) * 1000)
         if self.redis.set(SCHEDULER_LOCK, self.owner, nx=True, px=ttl_ms):
             return True
         return bool(self.redis.eval(_RENEW, 1, SCHEDULER_LOCK, self.owner, ttl_ms))

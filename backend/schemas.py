@@ -108,6 +108,12 @@ class StudySubmitted(StudyPublic):
     deduplicated_jobs: int = Field(0, description="points served by an identical job of yours")
 
 
+class UserPublic(BaseModel):
+    name: str
+    is_admin: bool
+    limits: dict[str, float | int]
+
+
 class Health(BaseModel):
     status: str
     db: str

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import json
 import logging
+import os
+import tempfile
 from datetime import datetime
 from typing import Any
 
@@ -58,6 +60,25 @@ def finish(job: Job, status: str, *, error: str | None = None, summary: dict[str
         job.wall_time_s = (aware(job.finished) - aware(job.started)).total_seconds()
 
 
+def write_backend_outcome(settings: Settings, job: Job) -> None:
+    """For a terminal state the backend decided (cancelled before any worker had it, worker lost for
+    good): the same `outcome.json` a worker writes, so the data directory agrees with the registry
+    and a late delivery of the job finds it finished. Never replaces a worker's outcome."""
+    path = settings.outcome_path(job.id)
+    if path.exists():
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    data = {"status": job.status, "summary": None, "error": job.error, "attempt": job.attempts,
+            "finished": (aware(job.finished) or now()).isoformat(), "written_by": "backend"}
+    fd, tmp = tempfile.mkstemp(prefix=".outcome.", suffix=".tmp", dir=path.parent)
+    with os.fdopen(fd, "w") as f:
+        json.dump(data, f)
+    if not path.exists():
+        os.replace(tmp, path)
+    else:
+        os.unlink(tmp)
+
+
 def apply_outcome(job: Job, outcome: dict[str, Any]) -> None:
     if job.status in TERMINAL:
         return
@@ -66,7 +87,21 @@ def apply_outcome(job: Job, outcome: dict[str, Any]) -> None:
     error = outcome.get("error")
     if status not in TERMINAL:
         status, error = FAILED, f"worker reported an unknown outcome status {status!r}"
-    finish(job, status, error=None if error is None else str(error), summary=summary)
+    attempt = outcome.get("attempt")
+    if isinstance(attempt, int) and not isinstance(attempt, bool) and attempt > job.attempts:
+        job.attempts = attempt  # deliveries the broker made by itself (a pool child killed and requeued)
+    finish(job, status, error=None if error is None else str(error), summary=summary,
+           when=_parse_time(outcome.get("finished")))
+
+
+def _parse_time(value: Any) -> datetime | None:
+    if not isinstance(value, str):
+        return None
+    try:
+        t = datetime.fromisoformat(value)
+    except ValueError:
+        return None
+    return aware(t)
 
 
 def sync_job(session: Session, settings: Settings, r: redis.Redis | None, job: Job,
@@ -78,8 +113,9 @@ def sync_job(session: Session, settings: Settings, r: redis.Redis | None, job: J
     if outcome is not None:
         apply_outcome(job, outcome)
         if r is not None:
-            try:
+            try:  # the progress hash is not needed once the registry holds the outcome
                 r.delete(cancel_key(job.id))
+                r.expire(progress_key(job.id), 3600)
             except redis.RedisError:
                 pass
     elif r is not None:
@@ -94,6 +130,9 @@ def sync_job(session: Session, settings: Settings, r: redis.Redis | None, job: J
             progress = decode_progress(raw)
             if progress != job.progress:
                 job.progress = progress
+            attempt = progress.get("attempt")
+            if isinstance(attempt, int) and not isinstance(attempt, bool) and attempt > job.attempts:
+                job.attempts = attempt
         if alive:
             t = now()
             job.heartbeat_seen = t
@@ -132,6 +171,8 @@ def cancel(session: Session, settings: Settings, r: redis.Redis | None, job: Job
     flag_needed = job.dispatched is not None
     if job.status == QUEUED:
         finish(job, CANCELLED, error="cancelled by the user before it started")
+        if not flag_needed:  # no worker will ever see it: the backend writes its outcome
+            write_backend_outcome(settings, job)
         immediate = True
     else:
         job.cancel_requested = True

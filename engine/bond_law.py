@@ -24,7 +24,7 @@ import numba
 import numpy as np
 
 import engine._numba_env  # noqa: F401
-from engine.config import FASTMATH
+from engine.config import ERROR_MODEL, FASTMATH
 from engine.state import H_BEND, H_DIST, H_SHEAR, H_TWIST, L_TORQUE_I, L_TORQUE_J, P_FRAC, P_KB, P_KN, P_KT, P_KTW, P_L0
 
 PHASE_TABLET, PHASE_INTERFACE, PHASE_MIXED = 0, 1, 2
@@ -83,7 +83,7 @@ def rankine_stress(normal_force: np.ndarray, tangential_force: np.ndarray, r_eff
     return 0.5 * (sn + np.sqrt(sn * sn + 4.0 * st * st))
 
 
-@numba.njit(cache=True, fastmath=FASTMATH, inline="always")
+@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL, inline="always")
 def rotation_coefficients(px: float, py: float, pz: float) -> tuple[float, float]:
     """c1 = sin(phi)/phi, c2 = (1 - cos phi)/phi^2 of the finite rotation Q(phi) (Rodrigues), so that
     (Q - I) v = c1 (phi x v) + c2 phi x (phi x v). Series below 1e-2 rad (truncation < 1e-16);
@@ -98,7 +98,7 @@ def rotation_coefficients(px: float, py: float, pz: float) -> tuple[float, float
     return math.sin(p) / p, (1.0 - math.cos(p)) / p2
 
 
-@numba.njit(cache=True, fastmath=FASTMATH, inline="always")
+@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL, inline="always")
 def _rot_minus_identity(c1, c2, px, py, pz, vx, vy, vz):
     ax = py * vz - pz * vy
     ay = pz * vx - px * vz
@@ -111,7 +111,7 @@ def _rot_minus_identity(c1, c2, px, py, pz, vx, vy, vz):
     return c1 * ax + c2 * bx, c1 * ay + c2 * by, c1 * az + c2 * bz
 
 
-@numba.njit(cache=True, fastmath=FASTMATH, inline="always")
+@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL, inline="always")
 def _carry2(vx, vy, vz, ux, uy, uz, ox, oy, oz, nx, ny, nz, psi):
     """Carry two tangential vectors v, u with the bond: the minimal rotation taking the old normal o
     to the new normal n, then a twist psi about n (the mean spin of the two particles), then a
@@ -158,7 +158,7 @@ def _carry2(vx, vy, vz, ux, uy, uz, ox, oy, oz, nx, ny, nz, psi):
     return rx - d * nx, ry - d * ny, rz - d * nz, qx - e * nx, qy - e * ny, qz - e * nz
 
 
-@numba.njit(cache=True, fastmath=FASTMATH)
+@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL)
 def beam_bond(b, lx, ly, lz, drot, i, j, params, history, load, broken, mu):
     """Update bond b to the branch vector l = (lx, ly, lz) [m] and write its force and torques.
 

@@ -47,9 +47,9 @@ from engine.errors import SetupError
 CALIBRATION_PATH = Path(__file__).resolve().parent / "data" / "calibration.json"
 
 #: α grid of the elastic table: wide enough that ν spans [0, 0.3] (issue 4 acceptance).
-ALPHA_GRID = (0.005, 0.01, 0.02, 0.035, 0.05, 0.075, 0.1, 0.15, 0.21, 0.3, 0.4, 0.5, 0.7, 1.0, 1.4, 2.0, 3.0)
+ALPHA_GRID = (0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.21, 0.3, 0.5, 0.7, 1.0, 1.5, 2.5)
 #: α values of the strength runs (each run to failure costs minutes).
-STRENGTH_ALPHAS = (0.02, 0.21, 0.6, 2.0)
+STRENGTH_ALPHAS = (0.02, 0.21, 1.0)
 #: Packing of the calibration (the `bulk` geometry of DESIGN.md, Sec. 2.4-2.5).
 PACKING = {"kappa": 1.075, "dispersion": 0.05, "D_jammed": 0.5, "D_final": 0.65, "box_aspect": [10.0, 1.0, 1.0]}
 #: Imposed strain at the expected peak in the strength runs (sets σ_Rc relative to σ_N; the
@@ -226,28 +226,63 @@ def _mean_std(rows: list[list[float]]) -> tuple[list[float], list[float]]:
     return a.mean(axis=0).tolist(), std.tolist()
 
 
+def _elastic_task(n: int, seed: int, alphas: tuple[float, ...]) -> dict[str, Any]:
+    pk = _packing(n, seed, PACKING)
+    t0 = time.perf_counter()
+    row = measure_elastic(pk, alphas)
+    st = pk.stats
+    row["stats"] = {k: st.get(k) for k in ("seed", "n", "D", "Z", "Z_b", "Z_b_D")}
+    row["wall_s"] = time.perf_counter() - t0
+    return row
+
+
+def _strength_task(n: int, seed: int, alpha: float, max_wall_s: float) -> dict[str, Any]:
+    from engine.static_solve import BondNetwork
+
+    pk = _packing(n, seed, PACKING)
+    e_tilde = BondNetwork(pk.position, pk.radius, pk.box, pk.pairs, 1.0, alpha, columns=(0,)).C[0, 0]
+    r = measure_strength(pk, alpha, float(e_tilde), max_wall_s=max_wall_s)
+    r.update({"alpha": alpha, "seed": seed, "n": n, "Z_b_D": pk.stats.get("Z_b_D")})
+    return r
+
+
 def regenerate(n: int = 7000, seeds: int = 5, strength_seeds: int | None = None,
                alphas: tuple[float, ...] = ALPHA_GRID, strength_alphas: tuple[float, ...] = STRENGTH_ALPHAS,
                out: str | os.PathLike[str] = CALIBRATION_PATH, skip_strength: bool = False,
-               max_wall_s: float = 1800.0, log: Any = print) -> dict[str, Any]:
+               max_wall_s: float = 1800.0, log: Any = print, strength_n: int | None = None,
+               jobs: int = 1) -> dict[str, Any]:
     """Measure the calibration on seeds 1..`seeds` and write the JSON table atomically to `out`.
 
-    With skip_strength the strength section of the existing file at `out` is kept.
+    strength_n: particles of the strength packings (default n); jobs: worker processes (spawned;
+    one task per elastic seed and per strength run). With skip_strength the strength section of
+    the existing file at `out` is kept.
     """
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
     from engine import ENGINE_VERSION
     from engine.packing import PROTOCOL
 
     t_start = time.perf_counter()
     strength_seeds = seeds if strength_seeds is None else strength_seeds
-    packs, pstats, el_rows = [], [], []
-    for s in range(1, seeds + 1):
-        pk = _packing(n, s, PACKING)
-        packs.append(pk)
-        st = pk.stats
-        pstats.append({k: st.get(k) for k in ("seed", "n", "D", "Z", "Z_b", "Z_b_D")})
-        t0 = time.perf_counter()
-        el_rows.append(measure_elastic(pk, alphas))
-        log(f"elastic seed {s}: Z_b·D = {st.get('Z_b_D'):.3f}, {time.perf_counter() - t0:.0f} s")
+    strength_n = n if strength_n is None else strength_n
+    tasks: list[tuple[Any, tuple]] = [(_elastic_task, (n, s, tuple(alphas))) for s in range(1, seeds + 1)]
+    if not skip_strength:
+        tasks += [(_strength_task, (strength_n, s, a, max_wall_s)) for a in strength_alphas
+                  for s in range(1, strength_seeds + 1)]
+    results: list[Any] = [None] * len(tasks)
+    if jobs > 1:
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as ex:
+            futs = {ex.submit(f, *args): i for i, (f, args) in enumerate(tasks)}
+            for fut, i in futs.items():
+                results[i] = fut.result()
+                log(f"task {i + 1}/{len(tasks)} done ({time.perf_counter() - t_start:.0f} s)")
+    else:
+        for i, (f, args) in enumerate(tasks):
+            results[i] = f(*args)
+            log(f"task {i + 1}/{len(tasks)} done ({time.perf_counter() - t_start:.0f} s)")
+    el_rows = results[:seeds]
+    pstats = [r.pop("stats") for r in el_rows]
     e_mean, e_std = _mean_std([r["E_over_sigma_n"] for r in el_rows])
     nu_mean, nu_std = _mean_std([r["nu"] for r in el_rows])
     fb_mean, fb_std = _mean_std([r["first_break_over_sigma_rc"] for r in el_rows])
@@ -260,35 +295,36 @@ def regenerate(n: int = 7000, seeds: int = 5, strength_seeds: int | None = None,
         with open(out, encoding="utf-8") as fh:
             strength = json.load(fh)["strength"]
     else:
-        runs = []
-        for a in strength_alphas:
-            et = float(np.interp(np.log(a), np.log(alphas), e_mean))
-            for s in range(1, strength_seeds + 1):
-                r = measure_strength(packs[s - 1] if s <= len(packs) else _packing(n, s, PACKING), a, et,
-                                     max_wall_s=max_wall_s)
-                r.update({"alpha": a, "seed": s})
-                runs.append(r)
-                log(f"strength alpha {a:g} seed {s}: {r['strength_over_sigma_rc']:.4f} ({r['wall_s']:.0f} s, "
-                    f"{r['reason']})")
+        runs = results[seeds:]
         s_mean, s_std = [], []
         for a in strength_alphas:
             v = [r["strength_over_sigma_rc"] for r in runs if r["alpha"] == a]
             s_mean.append(float(np.mean(v)))
             s_std.append(float(np.std(v, ddof=1)) if len(v) > 1 else 0.0)
         strength = {"method": "explicit quasi-static tension (engine.loading.LoadingRun), x, lateral free, "
-                              "Sigma_max / sigma_Rc", "alpha": list(strength_alphas),
+                              "Sigma_max / sigma_Rc", "n": strength_n, "alpha": list(strength_alphas),
                     "strength_over_sigma_rc": s_mean, "strength_over_sigma_rc_std": s_std,
                     "seeds": list(range(1, strength_seeds + 1)), "runs": runs,
                     "peak_strain_target": STRENGTH_PEAK_STRAIN}
     zbd = [p["Z_b_D"] for p in pstats]
+    cmd = f"python -m engine.calibration --regenerate --n {n} --seeds {seeds}"
+    if strength_seeds != seeds:
+        cmd += f" --strength-seeds {strength_seeds}"
+    if strength_n != n:
+        cmd += f" --strength-n {strength_n}"
+    if tuple(alphas) != ALPHA_GRID:
+        cmd += " --alphas " + ",".join(f"{a:g}" for a in alphas)
+    if tuple(strength_alphas) != STRENGTH_ALPHAS:
+        cmd += " --strength-alphas " + ",".join(f"{a:g}" for a in strength_alphas)
+    low = n < 7000 or strength_n < 7000
     data = {
         "engine_version": ENGINE_VERSION,
         "generated": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
-        "command": f"python -m engine.calibration --regenerate --n {n} --seeds {seeds}"
-                   + (f" --strength-seeds {strength_seeds}" if strength_seeds != seeds else ""),
-        "resolution": {"n": n, "paper_n": 7000,
-                       "note": "full resolution" if n >= 7000 else
-                       f"development resolution: {n} particles (the paper and the acceptance use 7000)"},
+        "command": cmd,
+        "resolution": {"n": n, "strength_n": strength_n, "paper_n": 7000,
+                       "note": (f"development resolution: elastic table at {n} particles, strength runs at "
+                                f"{strength_n} (the paper and the issue-4 acceptance use 7000)") if low
+                       else "full resolution (7000 particles, as the paper)"},
         "packing": dict(PACKING, protocol=PROTOCOL, generator="engine.packing.make_packing"),
         "seeds": list(range(1, seeds + 1)),
         "packing_stats": pstats,
@@ -438,6 +474,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--strength-alphas", type=str, default=None, help="comma-separated α of the strength runs")
     ap.add_argument("--skip-strength", action="store_true", help="keep the strength section of the current file")
     ap.add_argument("--max-wall-s", type=float, default=1800.0, help="wall-time cap of one strength run [s]")
+    ap.add_argument("--strength-n", type=int, default=None, help="particles of the strength packings (default --n)")
+    ap.add_argument("--jobs", type=int, default=1, help="worker processes")
     ap.add_argument("--out", type=str, default=str(CALIBRATION_PATH))
     ap.add_argument("--svg", type=str, default=None, help="write the comparison plot of the table (SVG)")
     ap.add_argument("--markdown", action="store_true", help="print the table as markdown")
@@ -463,7 +501,7 @@ def main(argv: list[str] | None = None) -> int:
 
     regenerate(a.n, a.seeds, a.strength_seeds, floats(a.alphas, ALPHA_GRID),
                floats(a.strength_alphas, STRENGTH_ALPHAS), a.out, a.skip_strength, a.max_wall_s,
-               log=lambda m: print(m, flush=True))
+               log=lambda m: print(m, flush=True), strength_n=a.strength_n, jobs=a.jobs)
     return 0
 
 

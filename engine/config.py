@@ -11,7 +11,8 @@ import os
 # Idle OpenMP threads sleep instead of spinning between the parallel regions of a step: on a
 # machine shared with other jobs, spinning threads steal the cores that the step needs. Read when
 # the OpenMP runtime starts (the first parallel kernel call), so it must be set before.
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+if "OMP_WAIT_POLICY" not in os.environ and "GOMP_SPINCOUNT" not in os.environ:
+    os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
 
 #: Bonds per reduction chunk. Reductions (stress, energies, max |N|R*) are summed per fixed-size
 #: chunk and then over chunks in index order, so results do not depend on the thread count.
@@ -22,6 +23,10 @@ PARTICLE_CHUNK = 1024
 #: Systems with fewer particles run the serial build of the step kernel (thread launches would
 #: dominate; results are identical by construction).
 SERIAL_BELOW = 4096
+
+#: NumPy error model in the kernels: a float division by zero gives inf/NaN (caught by the
+#: non-finite check of the step) instead of a per-division branch raising ZeroDivisionError.
+ERROR_MODEL = "numpy"
 
 #: fastmath is off everywhere: the serial == parallel and resume tests require strict IEEE
 #: semantics, and no measured gain justified it (the step is memory bound).

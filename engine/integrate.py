@@ -34,7 +34,7 @@ import numpy as np
 import engine._numba_env  # noqa: F401
 from engine.bond_law import beam_bond, rotation_coefficients
 from engine.cell import min_image_inv
-from engine.config import BOND_CHUNK, FASTMATH, PARTICLE_CHUNK
+from engine.config import BOND_CHUNK, ERROR_MODEL, FASTMATH, PARTICLE_CHUNK
 from engine.state import H_DIST, P_BREAK, P_KB, P_KN, P_KT, P_KTW, P_L0, P_RSTAR
 
 DONE, REBUILD, FIRST_BREAK, NONFINITE, RUNAWAY, MAX_STRAIN = 0, 1, 2, 3, 4, 5
@@ -58,13 +58,13 @@ NB_PART = 15
 NP_PART = 5
 
 
-@numba.njit(cache=True, fastmath=FASTMATH, inline="always")
+@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL, inline="always")
 def _sgn(a):
     # branchless: velocity signs are random, a branch would be mispredicted half the time
     return (a > 0.0) * 1.0 - (a < 0.0) * 1.0
 
 
-@numba.njit(cache=True, parallel=True, fastmath=FASTMATH)
+@numba.njit(cache=True, parallel=True, fastmath=FASTMATH, error_model=ERROR_MODEL)
 def run_steps(nsteps, dt,
               x, v, w, m, inertia, radius, fixed, F, T, Fd, Td, Fext, Text, rot, drot,
               pairs, params, history, load, broken, flag, bat,
@@ -512,11 +512,11 @@ def _serial_clone(f, name):
     return g
 
 
-run_steps_serial = numba.njit(cache=True, parallel=False, fastmath=FASTMATH)(
+run_steps_serial = numba.njit(cache=True, parallel=False, fastmath=FASTMATH, error_model=ERROR_MODEL)(
     _serial_clone(run_steps.py_func, "run_steps_serial"))
 
 
-@numba.njit(cache=True, fastmath=FASTMATH)
+@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL)
 def _release(b, params, history, mu):
     """Energy released [J] when bond b breaks: its intact stored energy minus what the broken law
     keeps (compressive normal part, Coulomb-capped tangential spring, bending); the history is

@@ -66,6 +66,7 @@ class LoadingRun:
         t0 = time.perf_counter()
         done = 0
         sim = self.sim
+        sim.ictrl[K.I_LOADING] = 1  # a free `sim.step` in between switched the loading off
         while not self.finished:
             chunk = self.record_every - (self.steps % self.record_every)
             if max_steps is not None:
@@ -196,7 +197,8 @@ class LoadingRun:
 
         def sc(k):
             v = state[k]
-            return v.item() if isinstance(v, np.ndarray) else v
+            v = v.item() if isinstance(v, np.ndarray | np.generic) else v
+            return v.decode() if isinstance(v, bytes) else v  # strings come back as bytes from HDF5
 
         self.direction = str(sc("run.direction"))
         self.lateral = str(sc("run.lateral"))

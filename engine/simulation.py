@@ -8,6 +8,7 @@ kernel asks, and turns kernel failure codes into `SimulationError`.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from engine import config
 from engine import integrate as K
@@ -66,7 +67,11 @@ class Simulation:
         see `engine.bond_law.bond_parameters`). strength may be inf (unbreakable).
     bond_phase : (nb,) 0 tablet, 1 interface, 2 mixed. particle_phase : (n,) 0 tablet, 1 interface.
     friction : Coulomb mu of broken bonds and contacts [-].
-    density : particle density [kg/m^3]; mass_scale multiplies it (quasi-static mass scaling).
+    density : particle density [kg/m^3]; mass_scale multiplies it (quasi-static mass scaling: the
+        controller works in strain per step, so a uniform mass scale only rescales physical time,
+        dt ~ sqrt(m)). inertia_scale multiplies the rotational inertia 2/5 m R^2 only: with
+        alpha = sigma_T/sigma_N ~ 0.2 the rotational modes can be the stiffest, and scaling their
+        inertia raises dt_critical without changing any static equilibrium.
     damping : local non-viscous damping coefficient alpha in [0, 1) (0: undamped dynamics).
     dt : time step [s]; None gives dt_safety * dt_critical. Above dt_critical: SetupError.
     contacts : allow new contacts between never-bonded particles (found after the first break, or
@@ -75,11 +80,13 @@ class Simulation:
     fixed : (n,) bool, clamped particles (no translation, no rotation).
     """
 
-    def __init__(self, position, radius, box, pairs, sigma_n, sigma_t, strength, bond_phase=None,
-                 particle_phase=None, friction: float = config.DEFAULT_FRICTION,
+    def __init__(self, position: ArrayLike, radius: ArrayLike, box: ArrayLike, pairs: ArrayLike,
+                 sigma_n: ArrayLike, sigma_t: ArrayLike, strength: ArrayLike, bond_phase: ArrayLike | None = None,
+                 particle_phase: ArrayLike | None = None, friction: float = config.DEFAULT_FRICTION,
                  density: float = config.DEFAULT_DENSITY, damping: float = config.DEFAULT_DAMPING,
                  dt: float | None = None, dt_safety: float = config.DT_SAFETY, mass_scale: float = 1.0,
-                 contacts: bool = True, contact_skin: float | None = None, fixed=None) -> None:
+                 inertia_scale: float = 1.0,
+                 contacts: bool = True, contact_skin: float | None = None, fixed: ArrayLike | None = None) -> None:
         x = _arr("position", position, (3,))
         n = len(x)
         r = _arr("radius", radius, ())
@@ -120,19 +127,21 @@ class Simulation:
         if bp.shape != (nb,) or pp.shape != (n,):
             raise SetupError("bond_phase / particle_phase: wrong length")
         for name, val, lo, hi in (("friction", friction, 0.0, np.inf), ("density", density, 0.0, np.inf),
-                                  ("damping", damping, 0.0, 1.0), ("mass_scale", mass_scale, 0.0, np.inf)):
-            if not np.isfinite(val) or val < lo or val >= hi or (name in ("density", "mass_scale") and val <= 0):
+                                  ("damping", damping, 0.0, 1.0), ("mass_scale", mass_scale, 0.0, np.inf),
+                                  ("inertia_scale", inertia_scale, 0.0, np.inf)):
+            if not np.isfinite(val) or val < lo or val >= hi or (name in ("density", "mass_scale", "inertia_scale")
+                                                                 and val <= 0):
                 raise SetupError(f"{name}: {val} outside its allowed range [{lo}, {hi})")
         # The cell must be larger than twice any interaction: else minimum images are ambiguous and
         # a particle meets its own image (an overlapping cell).
-        reach = 2.0 * r.max() * 1.5
+        reach = 4.0 * r.max()  # a particle must not touch its own image nor meet a neighbour twice
         if nb:
             l = branch_vectors(x, pr, bx)
             dist = np.linalg.norm(l, axis=1)
             if np.any(dist <= 0):
                 raise SetupError(f"pairs: bond {int(np.argmin(dist))} joins coincident particles")
             reach = max(reach, 2.0 * float(dist.max()))
-        if np.any(bx <= reach):
+        if np.any(bx < reach):
             raise SetupError(f"box: cell {bx} overlaps its periodic images: every length must exceed "
                              f"twice the longest interaction ({reach:.3e} m)")
         fx = np.zeros(n, np.int8) if fixed is None else np.array(fixed, dtype=bool).astype(np.int8).reshape(-1)
@@ -140,7 +149,7 @@ class Simulation:
             raise SetupError("fixed: wrong length")
 
         mass = (4.0 / 3.0) * np.pi * r**3 * density * mass_scale
-        inertia = 0.4 * mass * r**2
+        inertia = 0.4 * mass * r**2 * inertia_scale
         z3 = np.zeros((n, 3))
         drot = np.zeros((n, 5))
         drot[:, 3] = 1.0
@@ -172,6 +181,7 @@ class Simulation:
         self.friction = float(friction)
         self.density = float(density)
         self.mass_scale = float(mass_scale)
+        self.inertia_scale = float(inertia_scale)
         self.contacts_allowed = bool(contacts)
         self.contact_skin = float(config.CONTACT_SKIN * r.mean() if contact_skin is None else contact_skin)
         self.box0 = bx.copy()
@@ -256,7 +266,7 @@ class Simulation:
         """Steps done since creation."""
         return int(self.ictrl[K.I_STEP])
 
-    def set_external(self, force=None, torque=None) -> None:
+    def set_external(self, force: ArrayLike | None = None, torque: ArrayLike | None = None) -> None:
         """Set external forces (n, 3) [N] and torques (n, 3) [N m]; they act from the next kick."""
         p = self.particles
         for arr, new, tot in ((p.ext_force, force, p.force), (p.ext_torque, torque, p.torque)):
@@ -333,7 +343,7 @@ class Simulation:
         """Energy terms [J] and the balance residual (see `engine.energy`)."""
         return energy_terms(self.acc, self.ctrl[K.C_E0])
 
-    def set_velocities(self, velocity=None, omega=None) -> None:
+    def set_velocities(self, velocity: ArrayLike | None = None, omega: ArrayLike | None = None) -> None:
         """Set velocities (n, 3) [m/s] and angular velocities [rad/s]; resets the energy reference."""
         p = self.particles
         if velocity is not None:
@@ -367,7 +377,8 @@ class Simulation:
         return (np.bincount(pr[:, 0], minlength=self.n) + np.bincount(pr[:, 1], minlength=self.n)).astype(np.int64)
 
     # -- checkpoint ------------------------------------------------------------------------------
-    _SCALARS = ("friction", "density", "mass_scale", "contacts_allowed", "contact_skin", "dt", "dt_critical")
+    _SCALARS = ("friction", "density", "mass_scale", "inertia_scale", "contacts_allowed", "contact_skin", "dt",
+                "dt_critical")
     _ARRAYS = ("box0", "box", "eps", "ctrl", "ictrl", "acc", "stress_tensor", "obs", "_fc", "_tc", "_cref", "_cref_eps")
 
     def get_state(self) -> dict:
@@ -391,7 +402,7 @@ class Simulation:
         self.contacts = restore(BondState, state, "contacts")
         for k in self._SCALARS:
             v = state[f"sim.{k}"]
-            setattr(self, k, v.item() if isinstance(v, np.ndarray) else v)
+            setattr(self, k, v.item() if isinstance(v, np.ndarray | np.generic) else v)
         self.contacts_allowed = bool(self.contacts_allowed)
         self._finish_setup()
         for k in self._ARRAYS:

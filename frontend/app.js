@@ -337,7 +337,7 @@ function pageSubmit(params) {
       renderBuilder();
     };
     input.addEventListener("change", onChange);
-    input.addEventListener("input", () => { row.classList.remove("invalid"); error.hidden = true; });
+    input.addEventListener("input", () => { row.classList.remove("invalid"); error.hidden = true; showDerived(); });
     inputs[f.path] = { row, input, error, f };
     return row;
   }
@@ -359,9 +359,29 @@ function pageSubmit(params) {
         fs.append(h("details", { class: "advanced" }, h("summary", { text: `More ${group.toLowerCase()} controls` }),
           h("div", { class: "fields" }, adv.map(fieldRow))));
       }
+      if (group === "Interface" || group === "Geometry") fs.append(h("p", { class: "derived small", dataset: { group } }));
       form.append(fs);
     }
     markSwept();
+    showDerived();
+  }
+
+  /** The dimensionless groups the paper plots against (Figs 8, 11, 15), from the values typed. */
+  function showDerived() {
+    const num = (p) => {
+      const r = inputs[p];
+      if (!r) return NaN;
+      const t = r.input.value.trim();
+      return t === "" ? NaN : Number(t) * (r.f.scale || 1);
+    };
+    const ratio = (a, b) => (Number.isFinite(a / b) ? fmtNum(a / b, 3) : "–");
+    for (const el of form.querySelectorAll(".derived")) {
+      el.textContent = el.dataset.group === "Geometry"
+        ? `ρ0 = kρ = ${ratio(num("geometry.overlap_ratio") * num("geometry.aspect_ratio"), 1)}`
+        : `E_i/E_t = ${ratio(num("interface.young_modulus"), num("tablet.young_modulus"))} · Σ_i/Σ_t = ${
+          ratio(num("interface.strength"), num("tablet.strength"))} · Σ_i/E_i = ${
+          ratio(num("interface.strength"), num("interface.young_modulus"))}`;
+    }
   }
 
   function readForm() {
@@ -955,7 +975,7 @@ function pageStudies() {
     h("div", { class: "page-head" }, h("h1", { class: "grow", text: "Studies" }),
       h("a", { class: "button", href: "#/submit?preset=fig15", text: "New study" })),
     h("div", { class: "panel" }, h("div", { class: "table-wrap" }, h("table", { class: "cards" },
-      h("thead", {}, h("tr", {}, ["Name", "Swept", "Jobs", "Progress", "Owner", "Created"].map((t) => h("th", { text: t })))),
+      h("thead", {}, h("tr", {}, ["Name", "Status", "Swept", "Jobs", "Progress", "Owner", "Created"].map((t) => h("th", { text: t })))),
       tbody)))));
   let last = "";
   return poller(async () => {
@@ -965,13 +985,15 @@ function pageStudies() {
     if (key === last) return true;
     last = key;
     clear(tbody);
-    if (!rows.length) tbody.append(h("tr", {}, h("td", { colspan: "6", class: "muted",
+    if (!rows.length) tbody.append(h("tr", {}, h("td", { colspan: "7", class: "muted",
       text: "No studies yet: pick a study preset or switch the form to Study." })));
     for (const s of rows) {
       const c = studyCounts(s);
       tbody.append(h("tr", { dataset: { id: s.id } },
         h("td", { "data-label": "Name" }, h("a", { href: `#/studies/${encodeURIComponent(s.id)}`, text: s.name || s.id })),
-        h("td", { "data-label": "Swept", text: Object.keys(s.sweep || {}).join(", ") }),
+        h("td", { "data-label": "Status" }, badge(s.status || "queued")),
+        h("td", { "data-label": "Swept", text: Object.entries(s.sweep || {}).map(([p, v]) =>
+          `${v.length} ${FIELD_BY_PATH[p]?.sym || (p === "discretization.seed" ? "seeds" : p)}`).join(" × ") }),
         h("td", { "data-label": "Jobs", class: "num", text: String(c.total) }),
         h("td", { "data-label": "Progress" }, progressBar({ status: c.done === c.total && c.total ? "succeeded" : "running",
           progress: { fraction: c.total ? c.done / c.total : 0 } })),

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
-from typing import Annotated
+from typing import Annotated, Any
 
 import redis
 from fastapi import Depends, HTTPException, Request, status
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
-from sqlalchemy import select
-from sqlalchemy.orm import Session
+from sqlalchemy import Select
+from sqlalchemy.orm import InstrumentedAttribute, Session
 
 from backend.core.config import Settings
 from backend.crud import authenticate
@@ -79,10 +79,6 @@ def visible_study(session: Session, user: User, study_id: str) -> Study:
     return study
 
 
-def owned(stmt, user: User, column):  # noqa: ANN001, ANN201
+def owned(stmt: Select[Any], user: User, column: InstrumentedAttribute[int]) -> Select[Any]:
     """Restrict a select to the user's rows unless the user is an admin."""
     return stmt if user.is_admin else stmt.where(column == user.id)
-
-
-__all__ = ["CurrentUser", "RedisDep", "SessionDep", "SettingsDep", "StateDep", "owned", "select",
-           "visible_job", "visible_study"]

@@ -215,3 +215,19 @@ def test_broken_bond_in_simulation_has_no_tension():
     sim.particles.position[1, 0] -= 3 * a
     sim.step(1)
     assert np.isclose(sim.bonds.force[0, 0], -4 * SN * (R / 2) * 1.5 * a, rtol=1e-6)
+
+
+def test_new_contact_between_unbonded_particles():
+    """A never-bonded pair that overlaps by delta gets the compressive force k_n delta of a bond
+    between their phases (Eq 3 with Eq 2), and no tension when apart."""
+    d = 1e-3 * R
+    x = np.array([C, C + [2 * R, 0, 0], C + [4 * R - d, 0, 0]])
+    sim = Simulation(x, [R, R, R], [40e-6] * 3, [[0, 1]], [SN], [ST], [SR], fixed=[1, 1, 1], damping=0.0)
+    assert sim.ictrl[6] == 1  # contacts on from the start: an unbonded pair touches
+    sim.step(1)
+    kn = 4 * SN * R / 2
+    assert np.isclose(sim.particles.force[2, 0], kn * d, rtol=1e-9)
+    assert np.isclose(sim.particles.force[1, 0], -kn * d, rtol=1e-9)
+    sim.particles.position[2, 0] += 2 * d
+    sim.step(1)
+    assert sim.particles.force[2, 0] == 0.0

@@ -3,9 +3,10 @@
 - `service`: `nacrelab serve` as a subprocess on a free loopback port, with a temporary data
   directory and its own Redis (a free port, so `serve` starts a redis-server just for this run);
   the fixture waits for the printed dashboard URL (never a fixed sleep) and stops the whole tree at
-  the end. The Numba cache is the shared one of the test data directory, so the compile is paid once
-  per machine. Set `NACRELAB_DASHBOARD_URL=http://127.0.0.1:P/?token=...` to test a service that
-  is already running instead.
+  the end. The Numba cache and the packing cache are the shared ones of the test data directory
+  (`.pytest-data/`), so the compile and the packings are paid once per machine; the registry, the
+  results and Redis are this run's own. Set `NACRELAB_DASHBOARD_URL=http://127.0.0.1:P/?token=...`
+  to test a service that is already running instead.
 - `browser`: Debian's Chromium (`apt-get install -y chromium`), never a downloaded browser.
 - `console`: every console error and uncaught page error of a page, for the closing assertion.
 """
@@ -52,11 +53,12 @@ class Service:
     log: list[str] = field(default_factory=list)
 
 
-def _shared_numba_cache() -> str:
+def _shared_cache(name: str) -> Path:
+    """A cache folder of the shared test data directory (compiled kernels, packings)."""
     base = Path(os.environ.get("NACRELAB_DATA_DIR") or ROOT / ".pytest-data")
-    cache = base / "numba_cache"
+    cache = base / name
     cache.mkdir(parents=True, exist_ok=True)
-    return str(cache)
+    return cache
 
 
 @pytest.fixture(scope="session")
@@ -67,9 +69,11 @@ def service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Service]:
         yield Service(given, f"{u.scheme}://{u.netloc}", parse_qs(u.query)["token"][0], None)
         return
     data = tmp_path_factory.mktemp("nacrelab-data")
+    (data / "packings").symlink_to(_shared_cache("packings"), target_is_directory=True)  # a cache, not state
     port, redis_port = free_port(), free_port()
     env = dict(os.environ, NACRELAB_DATA_DIR=str(data), REDIS_URL=f"redis://127.0.0.1:{redis_port}/0",
-               NUMBA_CACHE_DIR=os.environ.get("NUMBA_CACHE_DIR") or _shared_numba_cache(), PYTHONUNBUFFERED="1")
+               NUMBA_CACHE_DIR=os.environ.get("NUMBA_CACHE_DIR") or str(_shared_cache("numba_cache")),
+               PYTHONUNBUFFERED="1")
     env.pop("DATABASE_URL", None)
     proc = subprocess.Popen([sys.executable, "-m", "nacrelab.cli", "serve", "--port", str(port), "--data", str(data)],
                             cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
@@ -107,6 +111,7 @@ def service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Service]:
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait(timeout=10)
+        (data / "serve.log").write_text("\n".join(log) + "\n")  # kept with pytest's temporary folders
 
 
 @pytest.fixture(scope="session")

@@ -57,13 +57,20 @@ def assert_clean(console) -> None:  # the `console` fixture of conftest.py
     assert console.unexpected() == [], console.unexpected()
 
 
-def wait_fraction_between(page: Page, selector: str) -> float:
-    """Wait until the progress bar shows a fraction strictly between 0 and 1 (the bar moved)."""
+def wait_progress_above(page: Page, floor: float, done_counts: bool = False) -> float:
+    """On a job page: wait until the bar shows more than `floor` percent and less than 100 (the job
+    is running and the bar moved; with `done_counts`, 100 of a finished job counts too); fail at once,
+    with the job's error, if the job fails."""
     handle = page.wait_for_function(
-        f"""() => {{ const b = document.querySelector('{selector} [role=progressbar]');
-            const v = b ? Number(b.getAttribute('aria-valuenow')) : 0; return v > 0 && v < 100 ? v : null; }}""",
+        f"""() => {{ const s = document.querySelector('#page-job')?.dataset.status;
+            if (s === 'failed' || s === 'cancelled') return s;
+            if (s === 'succeeded' && {'true' if done_counts else 'false'}) return 100;
+            const b = document.querySelector('#job-progress [role=progressbar]');
+            const v = b ? Number(b.getAttribute('aria-valuenow')) : 0; return v > {floor} && v < 100 ? v : null; }}""",
         timeout=JOB_TIMEOUT_MS)
-    return float(handle.json_value())
+    value = handle.json_value()
+    assert not isinstance(value, str), f"the job {value}: {page.locator('#job-live').text_content()}"
+    return float(value)
 
 
 def test_login_token_kept_and_sign_out(page: Page, service, console) -> None:
@@ -128,9 +135,8 @@ def test_alumina_job_live_then_result(page: Page, service, console) -> None:
     expect(page.locator("#page-job")).to_have_attribute("data-id", job_id)
 
     # live: the bar moves and the stress-strain curve grows while the job runs
-    first = wait_fraction_between(page, "#job-progress")
-    page.wait_for_function(f"""() => {{ const b = document.querySelector('#job-progress [role=progressbar]');
-        return b && Number(b.getAttribute('aria-valuenow')) > {first}; }}""", timeout=JOB_TIMEOUT_MS)
+    first = wait_progress_above(page, 0)
+    wait_progress_above(page, first, done_counts=True)
     page.wait_for_function("() => (document.querySelector('#plot-stress').data?.[0]?.x?.length || 0) >= 2",
                            timeout=JOB_TIMEOUT_MS)  # the curve itself has grown (Plotly keeps .data on the div)
     shot(page, "job-running")

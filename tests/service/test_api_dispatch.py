@@ -117,6 +117,7 @@ def test_reaper_requeues_a_lost_worker_then_fails_at_the_attempt_limit(api: Api)
     assert got["status"] == "failed" and got["attempts"] == 3
     assert got["error"] == "worker lost: no heartbeat seen for 11 s on attempt 3; attempt limit 3 reached"
     assert tick(api) == []  # a failed job is never sent again
+    assert json.loads(api.settings.outcome_path(job_id).read_text())["status"] == "failed"
 
 
 def test_live_heartbeat_is_not_reaped_and_cancelled_lost_job_ends_cancelled(api: Api) -> None:
@@ -183,3 +184,14 @@ def test_requeued_job_whose_worker_finished_after_all_is_not_sent_again(api: Api
     assert tick(api) == [] and broker_messages(r) == []
     got = api.req("GET", f"/jobs/{job_id}").json()
     assert got["status"] == "succeeded" and got["attempts"] == 1
+
+
+def test_backend_decided_terminal_states_leave_an_outcome_file(api: Api) -> None:
+    never_sent = api.submit(bulk(seed=21))["id"]
+    api.req("DELETE", f"/jobs/{never_sent}")
+    outcome = json.loads(api.settings.outcome_path(never_sent).read_text())
+    assert outcome["status"] == "cancelled" and outcome["attempt"] == 0 and outcome["written_by"] == "backend"
+    sent = api.submit(bulk(seed=22))["id"]
+    tick(api)
+    api.req("DELETE", f"/jobs/{sent}")  # in the broker: its worker writes the outcome when it gets it
+    assert not api.settings.outcome_path(sent).exists()

@@ -246,3 +246,10 @@ def test_healthz_and_static(api_sqlite: Api) -> None:
 
 def test_summary_for_is_consistent() -> None:
     assert summary_for(2)["E_x"] == 2.02e11
+
+
+def test_attempts_count_redeliveries_the_worker_reports(api: Api) -> None:
+    job_id = api.submit(bulk(seed=12))["id"]
+    dispatch(api)
+    write_outcome(api.settings, job_id, attempt=3)  # the broker redelivered it twice by itself
+    assert api.req("GET", f"/jobs/{job_id}").json()["attempts"] == 3

@@ -51,7 +51,10 @@ def user_add(env: dict[str, str], name: str, admin: bool = False) -> str:
 
 def take_message(r, timeout: float = 15.0) -> str:  # noqa: ANN001
     """What a worker does first: pop the next task message; returns its job id."""
-    item = r.brpop("jobs", timeout=timeout)
+    deadline = time.monotonic() + timeout
+    item = None
+    while item is None and time.monotonic() < deadline:
+        item = r.brpop("jobs", timeout=1)  # short blocks: redis-py's socket timeout is 5 s
     assert item is not None, "no task message arrived"
     msg = json.loads(item[1])
     assert msg["headers"]["task"] == "nacrelab.run_job" and msg["content-type"] == "application/json"

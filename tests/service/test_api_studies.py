@@ -106,3 +106,19 @@ def test_study_sweep_limits_and_errors(api_sqlite: Api) -> None:
     r = api.req("POST", "/studies", json=bulk())
     assert r.status_code == 422 and r.json()["detail"][0]["msg"] == "a study needs a sweep"
     assert api.req("GET", "/jobs").json()["count"] == 0  # nothing accepted from a refused study
+
+
+def test_regime_map_and_me(api_sqlite: Api) -> None:
+    api = api_sqlite
+    body = {**bulk(), "sweep": {"friction": [0.1, 0.2], "solver.damping": [0.05, 0.1], "discretization.seed": [1]}}
+    st = api.req("POST", "/studies", json=body).json()
+    for p in st["jobs"]:
+        write_outcome(api.settings, p["job_id"], summary=summary_for(1, regime=1 if p["params"]["friction"] < 0.15
+                                                                     else 3))
+    fig = api.req("GET", f"/studies/{st['id']}/plots/regime_map").json()
+    assert [t["name"] for t in fig["data"]] == ["regime 1", "regime 3"]
+    assert fig["data"][0]["x"] == [0.1, 0.1] and fig["data"][0]["y"] == [0.05, 0.1]
+    assert fig["layout"]["yaxis"]["title"]["text"] == "solver.damping"
+    me = api.req("GET", "/me").json()
+    assert me["name"] == "alice" and me["is_admin"] is False and me["limits"]["max_particles"] == 200_000
+    assert api.req("GET", "/me", user=None).json() == {"detail": "Not authenticated"}

@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
+from pathlib import Path as PathLib
 from typing import Annotated, Any, Literal
 
 import redis
 from fastapi import APIRouter, Body, HTTPException, Path, Query, Response, status
 from fastapi.responses import FileResponse, PlainTextResponse
 from sqlalchemy import func, select
+from sqlalchemy.orm import Session
 
 from backend.api.deps import CurrentUser, RedisDep, SessionDep, SettingsDep, owned, visible_job
 from backend.broker import decode_progress, progress_key
-from backend.core.config import API_PREFIX
+from backend.core.config import API_PREFIX, Settings
 from backend.models import ACTIVE, STATUSES, SUCCEEDED, Job, StudyPoint, User
 from backend.plots import JOB_PLOTS, job_figure
 from backend.results import curves_csv, read_summary_attr
@@ -109,7 +111,8 @@ def cancel_job(session: SessionDep, settings: SettingsDep, r: RedisDep, user: Cu
     return job_public(job, API_PREFIX)
 
 
-def _result_path(session: SessionDep, settings: SettingsDep, r: RedisDep, user: User, job_id: str):  # noqa: ANN202
+def _result_path(session: Session, settings: Settings, r: redis.Redis, user: User, job_id: str
+                 ) -> tuple[Job, PathLib]:
     job = visible_job(session, user, job_id)
     sync_job(session, settings, r, job)
     path = settings.result_path(job.id)  # built from the registry's id, never from the request

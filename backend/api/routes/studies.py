@@ -13,7 +13,7 @@ from backend.api.deps import CurrentUser, RedisDep, SessionDep, SettingsDep, own
 from backend.api.routes.jobs import ERRORS, INPUT_ERRORS
 from backend.errors import input_error
 from backend.models import ACTIVE, Study
-from backend.plots import sweep_figure
+from backend.plots import regime_map_figure, sweep_figure
 from backend.schemas import (
     Message,
     StudiesPublic,
@@ -98,26 +98,27 @@ def cancel_study(session: SessionDep, settings: SettingsDep, r: RedisDep, user: 
 @router.get("/{study_id}/plots/{name}", responses={**ERRORS, 422: INPUT_ERRORS[422]},
             summary="A plotly figure (JSON) of a summary value against a swept parameter")
 def study_plot(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
-               study_id: StudyId, name: Literal["sweep"],
+               study_id: StudyId, name: Literal["sweep", "regime_map"],
                y: Annotated[str, Query(max_length=100, description="summary key, e.g. E_x, sigma_max, "
                                                                    "broken_bonds.interface")] = "sigma_max",
                x: Annotated[str | None, Query(max_length=100, description="swept parameter (default: "
                                                                           "the first one but the seed)")] = None,
                ) -> Response:
     """`sweep`: mean ± std over seeds of `y` against the swept parameter `x`, points coloured by
-    failure regime, with the analytic model values for `y` beside them."""
+    failure regime, with the analytic model values for `y` beside them. `regime_map`: the failure
+    regime of each point over `x` and the next swept parameter (`y` is not used)."""
     study = visible_study(session, user, study_id)
     _sync_points(session, settings, r, study)
     params = parameters(study)
-    if not params:
-        params_x = [SEED]
-    else:
-        params_x = params
+    params_x = params or [SEED]
     if x is None:
         x = params_x[0]
     if x not in params_x:
         raise input_error("x", x, f"one of {params_x}", f"x = {x!r} is not a swept parameter of this study",
                           "enum", "query")
+    if name == "regime_map":
+        second = next((p for p in params if p != x), None)
+        return Response(regime_map_figure(aggregate(study), x, second), media_type="application/json")
     known = sorted({k for p in study.points for k in flatten_numeric(p.job.summary)})
     if not _KEY.match(y) or (known and y not in known):
         raise input_error("y", y, f"one of {known}" if known else "a numeric summary key",

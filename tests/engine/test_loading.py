@@ -1,0 +1,79 @@
+"""LoadingRun: tension to failure, the finishing rule, per-bond strain at break, per-particle broken
+counts, the progress hook, lateral control and the energy balance.
+
+Tolerances: lateral stress (free) below 1e-3 of the axial stress (the proportional servo lags the
+imposed strain by ~ gain^-1 steps of increment); energy residual before failure below 1e-4 of the
+work (the trapezoid work of each affine step is exact to O(d eps^2); velocity Verlet to O(dt^2)).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from dem_helpers import make_sim
+
+from engine.loading import LoadingRun
+
+
+@pytest.fixture(scope="module")
+def failed_run():
+    sim = make_sim((10, 7, 7), strength=1e10)
+    calls = []
+    run = LoadingRun(sim, "x", "free", record_every=100, progress=calls.append, progress_every_s=0.0)
+    run.advance(max_steps=200000)
+    return run, calls
+
+
+def test_runs_to_failure(failed_run):
+    run, calls = failed_run
+    assert run.finished and run.reason == "failure complete"
+    cv = run.curve
+    k = int(np.argmax(cv["stress"][:, 0]))
+    assert cv["stress"][-1, 0] < 0.05 * cv["stress"][k, 0]
+    assert np.isclose(run.peak_stress, cv["stress"][:, 0].max(), rtol=0.05)
+    assert cv["stress"].shape == (len(cv["strain"]), 6)
+    assert np.all(np.diff(cv["strain"]) >= 0)
+
+
+def test_broken_bookkeeping(failed_run):
+    run, _ = failed_run
+    sim = run.sim
+    bas = run.broken_at_strain
+    br = sim.bonds.broken != 0
+    assert br.sum() > 0
+    assert np.all(np.isnan(bas[~br]))
+    assert np.all((bas[br] > 0) & (bas[br] <= sim.eps[0]))
+    assert run.particle_broken_bonds().sum() == 2 * br.sum()
+    cv = run.curve
+    assert cv["broken_tablet"][-1] == br.sum()  # homogeneous sample: every bond is phase 0
+
+
+def test_progress_hook(failed_run):
+    _, calls = failed_run
+    assert len(calls) > 2
+    assert {"strain", "stress", "broken", "fraction", "step"} <= set(calls[0])
+    assert calls[-1]["fraction"] == 1.0 and calls[-1]["finished"]
+    f = [c["fraction"] for c in calls]
+    assert all(0 <= x <= 1 for x in f)
+
+
+def test_lateral_free_and_energy_balance(failed_run):
+    run, _ = failed_run
+    cv = run.curve
+    pre = cv["broken_tablet"] == 0
+    pre[:3] = False  # the servo starts from rest
+    s = cv["stress"][pre]
+    assert np.all(np.abs(s[:, 1:3]).max(axis=1) < 1e-3 * s[:, 0])
+    assert np.all(cv["lateral_strain"][pre] < 0)  # Poisson contraction
+    res = np.abs(cv["energy_residual"][pre]) / cv["work_cell"][pre]
+    assert res.max() < 1e-4
+
+
+def test_lateral_fixed_direction_y():
+    sim = make_sim((5, 6, 5), strength=np.inf)
+    run = LoadingRun(sim, "y", "fixed", max_strain=2e-4, strain_step_max=1e-5)
+    assert run.advance(max_steps=100000)
+    assert run.reason == "max_strain"
+    assert sim.eps[1] == 2e-4 and sim.eps[0] == 0 and sim.eps[2] == 0
+    s = sim.stress_voigt()
+    assert s[1] > 0 and s[0] > 0  # tension and its lateral (Poisson) reaction in a fixed cell
