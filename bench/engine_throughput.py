@@ -15,6 +15,7 @@ Packings: `engine.packing.make_packing` (cached on disk) up to
 
     .venv/bin/python bench/engine_throughput.py                # 5k, 20k, 100k, 1M; 1 and 2 threads
     .venv/bin/python bench/engine_throughput.py --sizes 20000 --threads 2
+    .venv/bin/python bench/engine_throughput.py --sizes 20000 --cell-order   # spatially ordered
 """
 
 from __future__ import annotations
@@ -52,7 +53,21 @@ def lattice(n: int, seed: int = 1):
     return x, r, box, pairs
 
 
-def one(n: int, case: str, threads: int, steps: int | None, real_max: int) -> dict:
+def cell_order(x, box, pairs, cell: float):
+    """The same packing with particles renumbered in cell order (bonds re-sorted): what the step
+    would see if the packing generator returned spatially ordered particles."""
+    import numpy as np
+
+    c = np.floor(x / cell).astype(np.int64)
+    nc = c.max(axis=0) + 1
+    perm = np.argsort((c[:, 0] * nc[1] + c[:, 1]) * nc[2] + c[:, 2], kind="stable")
+    inv = np.empty_like(perm)
+    inv[perm] = np.arange(len(perm))
+    pr = np.sort(inv[pairs], axis=1)
+    return perm, pr[np.lexsort((pr[:, 1], pr[:, 0]))]
+
+
+def one(n: int, case: str, threads: int, steps: int | None, real_max: int, ordered: bool = False) -> dict:
     """Run one case in this process; returns the table row."""
     os.environ.setdefault("NACRELAB_DATA_DIR", str(ROOT / ".pytest-data"))
     import numba
@@ -71,6 +86,10 @@ def one(n: int, case: str, threads: int, steps: int | None, real_max: int) -> di
         kind = "packing"
     else:
         x, r, box, pairs = lattice(n)
+    if ordered:
+        perm, pairs = cell_order(x, box, pairs, 2.2 * float(r.mean()))
+        x, r = x[perm], r[perm]
+        kind += "*"
     t_pack = time.perf_counter() - t0
     from engine.loading import LoadingRun
     from engine.simulation import Simulation
@@ -111,11 +130,13 @@ def main() -> None:
     ap.add_argument("--cases", nargs="+", default=["intact", "broken10"])
     ap.add_argument("--steps", type=int, default=None, help="steps per case (default: ~4e7 bond-steps)")
     ap.add_argument("--real-max", type=int, default=20000, help="largest n built with make_packing")
+    ap.add_argument("--cell-order", action="store_true",
+                    help="renumber particles in cell order first (marked * in the packing column)")
     ap.add_argument("--one", nargs=3, metavar=("N", "CASE", "THREADS"), help=argparse.SUPPRESS)
     ap.add_argument("--json", action="store_true", help="print rows as JSON lines too")
     a = ap.parse_args()
     if a.one:
-        row = one(int(a.one[0]), a.one[1], int(a.one[2]), a.steps, a.real_max)
+        row = one(int(a.one[0]), a.one[1], int(a.one[2]), a.steps, a.real_max, a.cell_order)
         print("ROW " + json.dumps(row))
         return
     head = (f"{'case':<9} {'packing':<8} {'particles':>9} {'bonds':>9} {'thr':>3} {'steps':>5} {'wall s':>7} "
@@ -129,6 +150,8 @@ def main() -> None:
                 cmd = [sys.executable, __file__, "--one", str(n), case, str(t), "--real-max", str(a.real_max)]
                 if a.steps:
                     cmd += ["--steps", str(a.steps)]
+                if a.cell_order:
+                    cmd += ["--cell-order"]
                 env = dict(os.environ, NUMBA_NUM_THREADS=str(max(a.threads)))
                 out = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)
                 rows = [ln[4:] for ln in out.stdout.splitlines() if ln.startswith("ROW ")]

@@ -7,7 +7,9 @@ The compiled step loop (`engine.integrate.run_steps`) applies the rules each ste
   is reduced by RATE_DECREASE, down to STRAIN_STEP_MIN: a fracture burst decays before loading on;
 - E~ < tol/10: the increment grows by RATE_INCREASE, up to STRAIN_STEP_MAX;
 - lateral = "fixed": the lateral strains stay 0 (plane strain for the RVE);
-- lateral = "free": each lateral strain follows a servo d eps_a = -g Sigma_aa / C_aa, with C_aa the
+- lateral = "free": each lateral strain follows d eps_a = (eps_a/eps_axial) d eps_axial
+  - g Sigma_aa / C_aa: a feed-forward on the lateral/axial strain ratio reached so far (the Poisson
+  contraction, so that a steady loading leaves no lag) plus a proportional servo with C_aa the
   affine (Voigt) estimate of the lateral modulus, an upper bound of the true one (so the servo
   under-corrects and is stable), until Sigma_aa = 0.
 

@@ -93,6 +93,12 @@ def run_steps(nsteps, dt,
     h = 0.5 * dt
     q = 0.25 * dt
     rmax = radius.max() if n > 0 else 0.0
+    # half-kick factors dt/(2m), dt/(2I): once per call, not two divisions per particle per kick
+    kick_v = np.empty(n)
+    kick_w = np.empty(n)
+    for p in range(n):
+        kick_v[p] = h / m[p]
+        kick_w[p] = h / inertia[p]
     for s in range(nsteps):
         # 1. control: strain increments of this step (Eq 8 criterion from the previous step)
         deps[:] = 0.0
@@ -116,7 +122,12 @@ def run_steps(nsteps, dt,
                 lm = ctrl[C_LAT_MAX]
                 for a in range(3):
                     if a != axis:
-                        d = -ctrl[C_LAT_GAIN] * stress[4 * a] / ctrl[C_LAT_MOD]
+                        # feed-forward: follow the lateral/axial strain ratio reached so far (the
+                        # Poisson contraction), so that the servo only corrects the residual stress
+                        ff = 0.0
+                        if eps[axis] > 0.0:
+                            ff = eps[a] / eps[axis] * deps[axis]
+                        d = ff - ctrl[C_LAT_GAIN] * stress[4 * a] / ctrl[C_LAT_MOD]
                         if d > lm:
                             d = lm
                         if d < -lm:
@@ -155,8 +166,8 @@ def run_steps(nsteps, dt,
                     xn1 = x[p, 1] * sy_
                     xn2 = x[p, 2] * sz_
                 else:
-                    im = h / m[p]
-                    ii = h / inertia[p]
+                    im = kick_v[p]
+                    ii = kick_w[p]
                     for a in range(3):
                         va = v[p, a]
                         vb = va + im * F[p, a]
@@ -439,8 +450,8 @@ def run_steps(nsteps, dt,
                 T[p, 0] = t0 + e0
                 T[p, 1] = t1 + e1
                 T[p, 2] = t2 + e2
-                im = h / m[p]
-                ii = h / inertia[p]
+                im = kick_v[p]
+                ii = kick_w[p]
                 for a in range(3):
                     va = v[p, a]
                     vb = va + im * F[p, a]

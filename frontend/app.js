@@ -201,7 +201,7 @@ function route() {
   try {
     if (section === "submit") cleanup = pageSubmit(params);
     else if (section === "jobs" && parts[1]) cleanup = pageJob(decodeURIComponent(parts[1]));
-    else if (section === "studies" && parts[1]) cleanup = pageStudy(decodeURIComponent(parts[1]));
+    else if (section === "studies" && parts[1]) cleanup = pageStudy(decodeURIComponent(parts[1]), params);
     else if (section === "studies") cleanup = pageStudies();
     else cleanup = pageJobs(params);
   } catch (err) {
@@ -1067,7 +1067,7 @@ function regimeMapFigure(study, [px, py]) {
     yaxis: { title: { text: paramLabel(py) }, type: logy ? "log" : "linear" }, margin: { t: 50, r: 20 } } };
 }
 
-function pageStudy(id) {
+function pageStudy(id, params = new URLSearchParams()) {
   const enc = encodeURIComponent(id);
   const root = h("div", { id: "page-study", dataset: { id } });
   app.append(root);
@@ -1124,17 +1124,28 @@ function pageStudy(id) {
     }
     await Promise.all(tasks);
   };
-  ySel.addEventListener("change", drawAll);
-  xSel.addEventListener("change", drawAll);
+  // the choice lives in the address (#/studies/<id>?y=E_x&x=...): a reload or a shared link keeps it
+  const remember = () => {
+    history.replaceState(null, "", `#/studies/${enc}?${new URLSearchParams({ y: ySel.value, x: xSel.value })}`);
+    drawAll();
+  };
+  ySel.addEventListener("change", remember);
+  xSel.addEventListener("change", remember);
 
   async function refresh() {
     study = await api(`studies/${enc}`);
     root.dataset.status = study.status;
     const swept = study.parameters || Object.keys(study.sweep || {}).filter((k) => k !== "discretization.seed");
-    if (!xSel.options.length) {
+    const first = !xSel.options.length;
+    if (first) {
       for (const p of swept.length ? swept : ["discretization.seed"]) xSel.append(h("option", { value: p, text: paramLabel(p) }));
+      if (params.get("x") && swept.includes(params.get("x"))) xSel.value = params.get("x");
     }
     const known = fillY();
+    if (params.get("y") && known.has(params.get("y")) && !ySel.dataset.fromUrl) {
+      ySel.value = params.get("y");
+      ySel.dataset.fromUrl = "1";
+    }
     const c = studyCounts(study);
     const seeds = (study.sweep?.["discretization.seed"] || [1]).length;
     const active = c.done < c.total;

@@ -6,6 +6,27 @@ import { api } from "./api.js";
 
 const CONFIG = { responsive: true, displaylogo: false, toImageButtonOptions: { format: "png", scale: 2 } };
 
+// On a phone the legend goes under the plot, so the axes keep the width (re-applied when the
+// window crosses the breakpoint: a rotated phone, a resized window).
+const PHONE = window.matchMedia("(max-width: 760px)");
+
+function phoneLayout(layout) {
+  return { legend: { ...(layout.legend || {}), orientation: "h", x: 0, y: -0.25, yanchor: "top" },
+    margin: { l: 55, r: 10, t: 40, b: 40 } };
+}
+
+PHONE.addEventListener("change", () => {
+  for (const div of document.querySelectorAll(".plot-ready")) {
+    try {
+      const base = div._nacrelabLayout || {};
+      window.Plotly.relayout(div, PHONE.matches ? phoneLayout(base)
+        : { legend: base.legend || { orientation: "v", x: 1.02, y: 1, yanchor: "auto" }, margin: base.margin || {} });
+    } catch (err) {
+      console.warn("relayout failed:", err.message || err);
+    }
+  }
+});
+
 function showError(div, message) {
   try { if (window.Plotly && div.data) window.Plotly.purge(div); } catch { /* nothing drawn */ }
   div.classList.add("plot-failed");
@@ -33,11 +54,8 @@ export function draw(div, fig, uirevision) {
     delete layout.width;
     delete layout.height;
     if (uirevision) layout.uirevision = uirevision;
-    if (window.innerWidth < 760) {
-      // a phone: the legend goes under the plot so the axes keep the width
-      layout.legend = { ...(layout.legend || {}), orientation: "h", x: 0, y: -0.3, yanchor: "top" };
-      layout.margin = { l: 50, r: 10, t: 40, b: 40, ...(layout.margin || {}) };
-    }
+    if (PHONE.matches) Object.assign(layout, phoneLayout(layout));
+    div._nacrelabLayout = { legend: fig.layout?.legend, margin: fig.layout?.margin };
     window.Plotly.react(div, fig.data, layout, { ...CONFIG, ...(fig.config || {}) });
     const points = fig.data.reduce((n, t) => n + (t.x?.length || t.y?.length || t.z?.length || 0), 0);
     div.dataset.state = "ready";

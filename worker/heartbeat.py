@@ -8,9 +8,10 @@ would not be).
 
 Every `interval` seconds it sets `nacrelab:heartbeat:<job>` (EX `ttl`) and refreshes the job lock
 `nacrelab:lock:<job>` if it still holds our token (re-taking it when a wiped Redis lost it). Its
-stdin is a pipe from the job process: EOF means the job process ended or died (even by `kill -9`),
-and the sidecar then releases the lock at once (so a redelivered job needs not wait for the lock to
-expire) and exits. The heartbeat key is left to expire: the reaper reads its absence as death.
+stdin is a pipe from the job process. A clean stop writes `done` first: the sidecar exits and the job
+process keeps the lock until its outcome is written. A bare EOF means the job process died (even by
+`kill -9`): the sidecar then releases the lock at once (so the redelivered job needs not wait for it
+to expire) and exits; the heartbeat key is left to expire, the reaper reads its absence as death.
 Redis errors are logged and retried at the next beat; the sidecar never gives up while its job lives.
 """
 
@@ -63,6 +64,7 @@ def release_lock(r: redis.Redis, job_id: str, token: str) -> None:
 def serve(redis_url: str, job_id: str, token: str, interval_s: float, ttl_s: float, lock_ttl_s: float) -> int:
     r = redis.Redis.from_url(redis_url, socket_timeout=max(1.0, interval_s), socket_connect_timeout=2.0)
     fd = sys.stdin.fileno()
+    received = b""
     while True:
         try:
             if beat(r, job_id, token, ttl_s, lock_ttl_s) == 0:
@@ -70,8 +72,13 @@ def serve(redis_url: str, job_id: str, token: str, interval_s: float, ttl_s: flo
         except redis.RedisError as exc:
             log.warning("job %s: heartbeat failed (%s); retrying", job_id, exc)
         ready, _, _ = select.select([fd], [], [], interval_s)
-        if ready and not os.read(fd, 4096):
-            break  # EOF: the job process is gone
+        if ready:
+            chunk = os.read(fd, 4096)
+            received += chunk
+            if b"done" in received:
+                return 0  # clean stop: the job process releases the lock itself
+            if not chunk:
+                break  # bare EOF: the job process died
     try:
         release_lock(r, job_id, token)
     except redis.RedisError:
@@ -104,6 +111,11 @@ class Sidecar:
             return
         try:
             if self.proc.stdin:
+                try:
+                    self.proc.stdin.write(b"done\n")
+                    self.proc.stdin.flush()
+                except OSError:
+                    pass  # the sidecar is gone already
                 self.proc.stdin.close()
             self.proc.wait(timeout=10)
         except subprocess.TimeoutExpired:

@@ -23,6 +23,7 @@ import math
 import os
 import re
 import socket
+import sys
 import time
 import uuid
 from pathlib import Path
@@ -311,34 +312,34 @@ def _run(job_id: str, spec: Any, paths: dict[str, Path], r: Redis, token: str, a
     progress.publish({"status": "running", "step": 0, "fraction": 0.0, "broken_bonds": 0,
                       "strain": 0.0, "eta_s": None, "direction": None})
     t0 = time.monotonic()
+    # The sidecar beats while the engine runs; it stops before the outcome is written, so the
+    # heartbeat key is gone once the job is final. The lock stays ours until `execute` returns.
     with Sidecar(url, job_id, token, cfg["heartbeat_interval_s"], cfg["heartbeat_ttl_s"], cfg["lock_ttl_s"]):
         try:
             result = engine.run(spec, progress=progress, checkpoint=ckpt)
         except errors.Cancelled:
-            out = finish(job_id, "cancelled", attempt=attempt, data=data, r=r, resumed=ckpt.loaded)
             ckpt.discard()
-            return out
+            status, error, summary = "cancelled", None, None
         except (errors.SpecError, errors.SetupError) as exc:
-            return finish(job_id, "failed", error=f"invalid input: {exc}", attempt=attempt, data=data,
-                          r=r, resumed=ckpt.loaded)
+            status, error, summary = "failed", f"invalid input: {exc}", None
         except errors.SimulationError as exc:
-            return finish(job_id, "failed", error=f"simulation failed: {exc}", attempt=attempt,
-                          data=data, r=r, resumed=ckpt.loaded)
+            status, error, summary = "failed", f"simulation failed: {exc}", None
         except LockLost as exc:
             log.warning("%s: stopping this copy", exc)
             return {"status": "duplicate"}
-        summary = jsonable(result.summary)
-        result_path = paths["result"]
-        result_path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = result_path.with_name(f".{result_path.name}.{os.getpid()}.tmp")
-        try:
-            result.write_hdf5(tmp)
-            os.replace(tmp, result_path)
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
-        out = finish(job_id, "succeeded", summary=summary, attempt=attempt, data=data, r=r,
-                     resumed=ckpt.loaded, checkpoints_saved=ckpt.saves,
-                     worker_wall_s=round(time.monotonic() - t0, 3))
-    ckpt.discard()
-    return out
+        else:
+            status, error, summary = "succeeded", None, jsonable(result.summary)
+            result_path = paths["result"]
+            result_path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = result_path.with_name(f".{result_path.name}.{os.getpid()}.tmp")
+            try:
+                result.write_hdf5(tmp)
+                os.replace(tmp, result_path)
+            except BaseException:
+                tmp.unlink(missing_ok=True)
+                raise
+            ckpt.discard()  # the result is on disk: a crash from here on reruns nothing but this write
+    numba = sys.modules.get("numba")
+    return finish(job_id, status, summary=summary, error=error, attempt=attempt, data=data, r=r,
+                  resumed=ckpt.loaded, checkpoints_saved=ckpt.saves, worker_wall_s=round(time.monotonic() - t0, 3),
+                  numba_threads=numba.get_num_threads() if numba is not None else None)

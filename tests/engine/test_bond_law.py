@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
+from engine import integrate as K
 from engine.bond_law import beam_bond, bond_parameters, rankine_stress, rotation_coefficients, series
 from engine.simulation import Simulation
 
@@ -144,7 +145,7 @@ def test_no_break_under_pure_moment(r1, r2, axis):
     """Equal and opposite torques 100x larger than any force-equivalent of the strength: Eq 7 sees
     no normal or shear stress, the bond holds. Equilibrium checked: M = k theta."""
     sim, _ = pair(r1, r2, fixed=False, dt=None)
-    sim.ctrl[6] = 0.7  # damped to reach equilibrium
+    sim.ctrl[K.C_DAMP] = 0.7  # damped to reach equilibrium
     rs = rstar(r1, r2)
     k = 8 * ST * rs**3 if axis == 0 else 4 * SN * rs**3
     M = 1e-3 * k  # theta = 1e-3 rad: well inside small rotations
@@ -223,7 +224,7 @@ def test_new_contact_between_unbonded_particles():
     d = 1e-3 * R
     x = np.array([C, C + [2 * R, 0, 0], C + [4 * R - d, 0, 0]])
     sim = Simulation(x, [R, R, R], [40e-6] * 3, [[0, 1]], [SN], [ST], [SR], fixed=[1, 1, 1], damping=0.0)
-    assert sim.ictrl[6] == 1  # contacts on from the start: an unbonded pair touches
+    assert sim.ictrl[K.I_CONTACTS] == 1  # contacts on from the start: an unbonded pair touches
     sim.step(1)
     kn = 4 * SN * R / 2
     assert np.isclose(sim.particles.force[2, 0], kn * d, rtol=1e-9)

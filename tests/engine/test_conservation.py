@@ -31,7 +31,7 @@ def run(dt_fraction, t_steps_at_base, base=0.1):
         sim.step(every)
         en = sim.energy()
         e.append(en["stored"] + en["kinetic"])
-    e0 = sim.ctrl[13]
+    e0 = sim.energy()["initial"]
     e = np.array(e)
     dp = np.abs((p.mass[:, None] * p.velocity).sum(0) - p0).max() / scale
     return (e - e0) / e0, dp

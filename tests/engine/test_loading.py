@@ -1,8 +1,9 @@
 """LoadingRun: tension to failure, the finishing rule, per-bond strain at break, per-particle broken
 counts, the progress hook, lateral control and the energy balance.
 
-Tolerances: lateral stress (free) below 1e-3 of the axial stress (the proportional servo lags the
-imposed strain by ~ gain^-1 steps of increment); energy residual before failure below 1e-4 of the
+Tolerances: lateral stress (free) below 1e-3 of the axial stress (feed-forward on the strain ratio
+plus a proportional servo: the residual is the servo's lag, measured ~1e-5 on a random packing);
+energy residual before failure below 1e-4 of the
 work (the trapezoid work of each affine step is exact to O(d eps^2); velocity Verlet to O(dt^2)).
 """
 
@@ -33,6 +34,11 @@ def test_runs_to_failure(failed_run):
     assert np.isclose(run.peak_stress, cv["stress"][:, 0].max(), rtol=0.05)
     assert cv["stress"].shape == (len(cv["strain"]), 6)
     assert np.all(np.diff(cv["strain"]) >= 0)
+    # the fracture bursts raised E~ above the tolerance: the loading was held meanwhile (Eq 8)
+    from engine import integrate as K
+
+    assert run.sim.ictrl[K.I_HELD] > 0
+    assert cv["ke_normalized"].max() > 1e-7
 
 
 def test_broken_bookkeeping(failed_run):
@@ -77,3 +83,17 @@ def test_lateral_fixed_direction_y():
     assert sim.eps[1] == 2e-4 and sim.eps[0] == 0 and sim.eps[2] == 0
     s = sim.stress_voigt()
     assert s[1] > 0 and s[0] > 0  # tension and its lateral (Poisson) reaction in a fixed cell
+
+
+def test_contacts_only_after_breakage():
+    """The contact search is skipped while no bond has broken (and no unbonded pair touches);
+    the first break switches it on."""
+    from engine import integrate as K
+
+    sim = make_sim((6, 5, 5), strength=1e10)
+    run = LoadingRun(sim, "x", "fixed", max_strain=1e-3, strain_step_max=1e-5)
+    run.advance(max_steps=50)
+    assert sim.broken_count == 0 and sim.ictrl[K.I_CONTACTS] == 0 and len(sim.contacts.pairs) == 0
+    run = LoadingRun(sim, "x", "fixed", record_every=50)
+    run.advance(max_steps=100000)
+    assert sim.broken_count > 0 and sim.ictrl[K.I_CONTACTS] == 1

@@ -205,11 +205,12 @@ def test_study_builder_two_by_two(page: Page, service, console) -> None:
     expect(page.locator("#study-count")).to_contain_text("4 of 4")
     plot = page.locator("#plot-study")
     expect(plot).to_have_attribute("data-state", "ready")
-    expect(page.locator("#study-y")).to_have_value("E_x")
+    page.select_option("#study-y", "E_x")  # any summary value; E_x has analytic models to draw beside it
+    page.wait_for_function("() => document.querySelector('#plot-study').layout.title.text.includes('E_x')")
     expect(page.locator("#plot-study .scatterlayer .trace")).not_to_have_count(0)
     names = page.evaluate("() => document.querySelector('#plot-study').data.map(t => t.name)")
     assert any("analytic" in n for n in names), names  # the model curve beside the simulated points
-    page.select_option("#study-y", "E_y")  # any summary value
+    page.select_option("#study-y", "E_y")
     page.wait_for_function("() => document.querySelector('#plot-study').layout.title.text.includes('E_y')")
     page.click("#nav a[data-nav=studies]")
     expect(page.locator("#studies-body tr")).not_to_have_count(0)

@@ -14,6 +14,8 @@ Timings are shortened for the test (heartbeat TTL 4 s, checkpoints every 1 s: wo
 from __future__ import annotations
 
 import json
+import os
+import signal
 from pathlib import Path
 
 import pytest
@@ -110,6 +112,44 @@ def test_api_restart_mid_job_loses_nothing(service: Service) -> None:
         assert job["status"] == "succeeded", (job, service.logs())
         listed = http.get("/jobs", params={"limit": 1000}).json()
         assert [j["id"] for j in listed["data"]].count(job_id) == 1
+
+
+@pytest.mark.validation
+def test_repeated_kills_across_both_directions_equal_uninterrupted(service: Service, tmp_path: Path) -> None:
+    """Longer variant: a two-direction job killed three times (pool child, whole worker, pool child),
+    each time after a new checkpoint; the resumed result still equals the uninterrupted one exactly."""
+    spec = bulk_spec(3000, seed=81, name="killed thrice")
+    spec["loading"]["directions"] = ["axial", "transverse"]
+    with service.client("carol") as http:
+        job_id = submit(http, spec)
+        ckpt = service.data / "jobs" / job_id / "checkpoint.h5"
+        last = 0
+        for kill in ("child", "worker", "child"):
+            wait_for(lambda last=last: ckpt.exists() and ckpt.stat().st_mtime_ns > last, 900, 0.05, "a new checkpoint")
+            last = ckpt.stat().st_mtime_ns
+            w = live_worker(service)
+            if kill == "child":
+                for pid in w.children():
+                    os.kill(pid, signal.SIGKILL)
+            else:
+                w.kill9()
+                service.start_worker()
+        job = service.wait_job(http, job_id, 1800)
+        assert job["status"] == "succeeded", (job, service.logs())
+    got = curves_of(service.data / "results" / f"{job_id}.h5")
+    ref = reference_curves(spec, tmp_path)
+    assert set(got) == set(ref) and all((got[k] == ref[k]).all() for k in ref)
+
+
+@pytest.mark.validation
+def test_redis_wiped_while_a_job_runs(service: Service, redis_server: RedisServer) -> None:
+    live_worker(service)
+    with service.client("carol") as http:
+        job_id = submit(http, bulk_spec(3000, seed=82, name="wiped mid-run"))
+        service.wait_job(http, job_id, 600, statuses=("running",))
+        redis_server.wipe_and_restart()
+        job = service.wait_job(http, job_id, 1800)
+        assert job["status"] == "succeeded", (job, service.logs())
 
 
 def test_every_accepted_job_ends_in_exactly_one_terminal_state(service: Service) -> None:

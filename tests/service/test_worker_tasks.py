@@ -227,6 +227,31 @@ def test_job_runs_with_progress_heartbeat_and_result(worker, celery_app, data: P
 
 
 @needs_engine
+def test_numba_lives_in_the_pool_child_only_with_the_thread_count(worker, celery_app, data: Path) -> None:
+    """The prefork parent never loads Numba (so it can fork a fresh child at any time); the child
+    that runs jobs has it, with NUMBA_NUM_THREADS from `--threads`."""
+    job_id = new_job(data, bulk_spec(300, seed=15))
+    enqueue_job(job_id, celery_app=celery_app)
+    out = outcome(data, job_id, 600)
+    assert out["status"] == "succeeded" and out["numba_threads"] == 1, out
+
+    def maps(pid: int) -> str:
+        return Path(f"/proc/{pid}/maps").read_text()
+
+    assert "numba" not in maps(worker.pid)
+    assert any("numba" in maps(pid) for pid in worker.children())
+
+
+def test_default_threads_divide_the_cores_between_workers(monkeypatch: pytest.MonkeyPatch) -> None:
+    from nacrelab.cmd_worker import available_cores, default_threads
+
+    monkeypatch.setenv("NACRELAB_WORKERS_PER_HOST", "1")
+    assert default_threads() == available_cores()
+    assert default_threads(2) == max(1, available_cores() // 2)
+    assert default_threads(10 * available_cores()) == 1
+
+
+@needs_engine
 def test_cancel_during_a_run(worker, celery_app, data: Path, rdb: redis.Redis) -> None:
     job_id = new_job(data, bulk_spec(600, seed=12))
     enqueue_job(job_id, celery_app=celery_app)
