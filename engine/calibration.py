@@ -32,6 +32,7 @@ import datetime as _dt
 import functools
 import json
 import math
+import numbers
 import os
 import sys
 import tempfile
@@ -153,9 +154,9 @@ def bond_parameters(E: float, nu: float, strength: float,
     """
     t = table if table is not None else load_table()
     for name, v in (("young_modulus", E), ("strength", strength)):
-        if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+        if not (isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
             raise SetupError(f"{name} = {v!r}: must be a finite positive number [Pa]")
-    if not (isinstance(nu, int | float) and math.isfinite(nu)):
+    if not (isinstance(nu, numbers.Real) and not isinstance(nu, bool) and math.isfinite(nu)):
         raise SetupError(f"poisson_ratio = {nu!r}: must be a finite number")
     alpha = t.alpha_for_nu(float(nu))
     e_tilde = t.e_over_sigma_n_at(alpha)
@@ -218,6 +219,34 @@ def measure_strength(pk: Any, alpha: float, e_over_sigma_n: float, sigma_n: floa
     return {"strength_over_sigma_rc": run.peak_stress / src, "strain_at_peak": float(cv["strain"][k]),
             "broken_at_peak": int(broken[k]), "bonds": nb, "finished": bool(run.finished), "reason": run.reason,
             "steps": int(run.steps), "wall_s": time.perf_counter() - t0}
+
+
+def measure_zbd_scan(n: int = 3000, seed: int = 1, kappas: tuple[float, ...] = (1.0, 1.025, 1.05, 1.075, 1.1, 1.15),
+                     alpha: float = 0.21) -> dict[str, list[float]]:
+    """Ẽ and ν at α against Z_b·D, by re-bonding one packing with other interaction ranges κ.
+
+    Bonding is the last step of the protocol (Eq 10), so the positions of the κ = 1.075 packing
+    serve every κ; this gives Fig. 4a's axis without new packings. Not used by the inverse.
+    """
+    from scipy.spatial import cKDTree
+
+    from engine.static_solve import BondNetwork, minimum_image, youngs_modulus_and_poisson
+
+    pk = _packing(n, seed, PACKING)
+    r = pk.radius
+    tree = cKDTree(pk.position, boxsize=pk.box)
+    cand = tree.query_pairs(max(kappas) * 2.0 * r.max(), output_type="ndarray")
+    dist = np.linalg.norm(minimum_image(pk.position, pk.box, cand), axis=1)
+    d_rel = 4.0 / 3.0 * np.pi * np.sum(r**3) / np.prod(pk.box)
+    out: dict[str, list[float]] = {"kappa": [], "Z_b": [], "Z_b_D": [], "E_over_sigma_n": [], "nu": []}
+    for kap in kappas:
+        pairs = cand[dist <= kap * (r[cand[:, 0]] + r[cand[:, 1]])]
+        net = BondNetwork(pk.position, r, pk.box, pairs, 1.0, alpha, columns=(0, 1, 2))
+        E, nu = youngs_modulus_and_poisson(net.C, "x")
+        zb = 2.0 * len(pairs) / len(r)
+        for k, v in (("kappa", kap), ("Z_b", zb), ("Z_b_D", zb * d_rel), ("E_over_sigma_n", E), ("nu", nu)):
+            out[k].append(float(v))
+    return {"n": n, "seed": seed, "alpha": alpha, **out}
 
 
 def _mean_std(rows: list[list[float]]) -> tuple[list[float], list[float]]:
@@ -345,6 +374,7 @@ def regenerate(n: int = 7000, seeds: int = 5, strength_seeds: int | None = None,
     with os.fdopen(fd, "w", encoding="utf-8") as fh:
         json.dump(data, fh, indent=1)
         fh.write("\n")
+    os.chmod(tmp, 0o644)  # package data: readable by every user (mkstemp creates 0600)
     os.replace(tmp, out)
     _load.cache_clear()
     return data
@@ -355,7 +385,8 @@ def regenerate(n: int = 7000, seeds: int = 5, strength_seeds: int | None = None,
 # ---------------------------------------------------------------------------------------------
 
 def _panel(x0: float, y0: float, w: float, h: float, xr: tuple[float, float], yr: tuple[float, float],
-           title: str, xlabel: str, ylabel: str, series: list[dict[str, Any]], logx: bool = False) -> str:
+           title: str, xlabel: str, ylabel: str, series: list[dict[str, Any]], logx: bool = False,
+           legend_left: bool = False) -> str:
     def X(v: float) -> float:
         f = (math.log(v) - math.log(xr[0])) / (math.log(xr[1]) - math.log(xr[0])) if logx else \
             (v - xr[0]) / (xr[1] - xr[0])
@@ -369,7 +400,7 @@ def _panel(x0: float, y0: float, w: float, h: float, xr: tuple[float, float], yr
            f'<text x="{x0 + w / 2}" y="{y0 + h + 34}" text-anchor="middle" font-size="12">{xlabel}</text>',
            f'<text x="{x0 - 42}" y="{y0 + h / 2}" text-anchor="middle" font-size="12" '
            f'transform="rotate(-90 {x0 - 42} {y0 + h / 2})">{ylabel}</text>']
-    xt = [0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1, 2] if logx else list(np.linspace(xr[0], xr[1], 6))
+    xt = [0.002, 0.01, 0.1, 1] if logx else list(np.linspace(xr[0], xr[1], 6))
     for v in xt:
         if xr[0] <= v <= xr[1]:
             out.append(f'<line x1="{X(v):.1f}" y1="{y0 + h}" x2="{X(v):.1f}" y2="{y0 + h + 4}" stroke="#444"/>'
@@ -397,7 +428,8 @@ def _panel(x0: float, y0: float, w: float, h: float, xr: tuple[float, float], yr
                                f'fill="{col}">&#9733;</text>')
                 else:
                     out.append(f'<circle cx="{X(a):.1f}" cy="{Y(b):.1f}" r="3.5" fill="{col}"/>')
-        out.append(f'<text x="{x0 + w - 6}" y="{ly}" text-anchor="end" font-size="10" fill="{col}">'
+        lx, anchor = (x0 + 6, "start") if legend_left else (x0 + w - 6, "end")
+        out.append(f'<text x="{lx}" y="{ly}" text-anchor="{anchor}" font-size="10" fill="{col}">'
                    f'{sr["label"]}</text>')
         ly += 13
     return "\n".join(out)
@@ -417,14 +449,18 @@ def calibration_svg(data: dict[str, Any]) -> str:
     runs = [r for r in st["runs"] if abs(r["alpha"] - 0.21) < 1e-9]
     z_of_seed = {p["seed"]: p["Z_b_D"] for p in seeds}
     a_line = list(np.exp(np.linspace(np.log(alpha.min()), np.log(alpha.max()), 60)))
-    pa = _panel(70, 40, 300, 240, (3.0, 5.5), (0.0, 0.8), "(a) E/σ_N at α = 0.21", "Z_b·D", "E/σ_N", [
+    pa = _panel(70, 40, 300, 240, (3.0, 5.5), (0.0, 0.9), "(a) E/σ_N at α = 0.21", "Z_b·D", "E/σ_N", [
         {"kind": "line", "x": zx, "y": [an.e_over_sigma_n(z, 0.21) for z in zx], "color": "#1f77b4",
          "label": "Eq 14"},
         {"x": zbd, "y": e_seed, "color": "#d62728", "label": "measured (k_n = 4σ_N R*)"},
         {"x": zbd, "y": [v / 2 for v in e_seed], "color": "#ff9896", "label": "measured / 2 (k_n = 2σ_N R*)"},
         {"x": [an.PAPER_ZB_D], "y": [1 / PAPER_SIGMA_N_OVER_E], "symbol": "star", "color": "#2ca02c",
-         "label": "paper σ_N = 3.33 E"}])
-    pb = _panel(460, 40, 300, 240, (alpha.min(), alpha.max()), (-0.1, 0.35), "(b) ν against α = σ_T/σ_N",
+         "label": "paper σ_N = 3.33 E"}] + ([
+        {"x": data["zbd_scan"]["Z_b_D"], "y": data["zbd_scan"]["E_over_sigma_n"], "color": "#ff7f0e",
+         "label": "re-bonded at κ = 1 to 1.15"},
+        {"x": data["zbd_scan"]["Z_b_D"], "y": [v / 2 for v in data["zbd_scan"]["E_over_sigma_n"]],
+         "color": "#ffbb78", "label": "re-bonded, / 2"}] if "zbd_scan" in data else []), legend_left=True)
+    pb = _panel(460, 40, 300, 240, (alpha.min(), alpha.max()), (-0.2, 0.35), "(b) ν against α = σ_T/σ_N",
                 "α (log scale)", "ν", [
         {"kind": "line", "x": a_line, "y": [an.nu_from_alpha(a) for a in a_line], "color": "#1f77b4",
          "label": "Eq 13"},
@@ -435,7 +471,7 @@ def calibration_svg(data: dict[str, Any]) -> str:
                 "Σ_max/σ_Rc", [
         {"kind": "line", "x": zx, "y": [an.strength_over_sigma_rc(z) for z in zx], "color": "#1f77b4",
          "label": "Eq 15"},
-        {"x": [z_of_seed[r["seed"]] for r in runs], "y": [r["strength_over_sigma_rc"] for r in runs],
+        {"x": [r.get("Z_b_D") or z_of_seed[r["seed"]] for r in runs], "y": [r["strength_over_sigma_rc"] for r in runs],
          "color": "#d62728", "label": "measured Σ_max"},
         {"x": zbd, "y": [r["first_break_over_sigma_rc"][k021] for r in el["per_seed"]], "color": "#9467bd",
          "label": "first bond break (linear)"},
@@ -477,9 +513,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--strength-n", type=int, default=None, help="particles of the strength packings (default --n)")
     ap.add_argument("--jobs", type=int, default=1, help="worker processes")
     ap.add_argument("--out", type=str, default=str(CALIBRATION_PATH))
+    ap.add_argument("--zbd-scan", action="store_true",
+                    help="add E/σ_N against Z_b·D (one packing re-bonded at several κ) to the table at --out")
     ap.add_argument("--svg", type=str, default=None, help="write the comparison plot of the table (SVG)")
     ap.add_argument("--markdown", action="store_true", help="print the table as markdown")
     a = ap.parse_args(argv)
+    if a.zbd_scan:
+        with open(a.out, encoding="utf-8") as fh:
+            data = json.load(fh)
+        data["zbd_scan"] = measure_zbd_scan(n=int(data["resolution"]["n"]))
+        data["zbd_scan"]["command"] = "python -m engine.calibration --zbd-scan"
+        Path(a.out).write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
+        return 0
     if a.svg or a.markdown:
         with open(a.out, encoding="utf-8") as fh:
             data = json.load(fh)

@@ -116,7 +116,8 @@ def phase_bond_parameters(spec: Mapping[str, Any]) -> dict[str, dict[str, float]
     if spec["geometry"]["type"] == "brick_and_mortar":
         m = spec["interface"]
         out["interface"] = bond_parameters(m["young_modulus"], m["poisson_ratio"], m["strength"])
-    return {k: {kk: float(vv) for kk, vv in v.items()} for k, v in out.items()}
+    return {k: {kk: (float(vv) if isinstance(vv, int | float) else vv) for kk, vv in v.items()}
+            for k, v in out.items()}
 
 
 def per_bond_parameters(bond_phase: np.ndarray, params: Mapping[str, Mapping[str, float]]

@@ -47,9 +47,11 @@ that translational and rotational stiffnesses are of the same order for the fact
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any, NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.csgraph as csgraph
 import scipy.sparse.linalg as spla
 
 VOIGT = ("xx", "yy", "zz", "yz", "xz", "xy")
@@ -166,7 +168,9 @@ class BondNetwork:
 
     Fields: `C` (6, 6) [Pa] effective Voigt stiffness (order xx, yy, zz, yz, xz, xy; engineering
     shears; entries between two unsolved `columns` are NaN); `volume` [m³]; `n_active` particles
-    with at least one bond; `residual` the worst relative residual of the fluctuation solves.
+    of the largest bonded cluster (the only one kept); `n_dropped_bonds` bonds of the other
+    clusters; `residual` the worst relative residual of the fluctuation solves. `pairs` (and the
+    per-bond outputs of `bond_response`) refer to the kept bonds; `_bond_index` maps them back.
     """
 
     position: np.ndarray
@@ -180,6 +184,7 @@ class BondNetwork:
     tol: float = 1e-10
     columns: tuple[int, ...] = (0, 1, 2, 3, 4, 5)
     C: np.ndarray = field(init=False)
+    n_dropped_bonds: int = field(init=False)
     volume: float = field(init=False)
     n_active: int = field(init=False)
     residual: float = field(init=False)
@@ -199,6 +204,18 @@ class BondNetwork:
         s_t = np.broadcast_to(np.asarray(self.sigma_t, float), (nb,)).copy()
         if np.any(s_n <= 0) or np.any(s_t < 0):
             raise ValueError("sigma_n must be > 0 and sigma_t >= 0 [Pa]")
+        # Keep the largest connected cluster of the bond graph: a finite cluster that does not
+        # span the cell relaxes to zero stress under any macroscopic strain, and its rigid
+        # translations and rotations would make the system singular.
+        ncomp, label = csgraph.connected_components(
+            sp.coo_matrix((np.ones(nb), (pairs[:, 0], pairs[:, 1])), shape=(n, n)), directed=False)
+        deg0 = np.bincount(pairs.ravel(), minlength=n)
+        main = np.argmax(np.bincount(label, weights=(deg0 > 0).astype(float)))
+        keep = label[pairs[:, 0]] == main
+        self.n_dropped_bonds = int(nb - keep.sum())
+        pairs, s_n, s_t = pairs[keep], s_n[keep], s_t[keep]
+        nb = pairs.shape[0]
+        self._bond_index = np.flatnonzero(keep)
         self.sigma_n, self.sigma_t, self.pairs = s_n, s_t, pairs
         # Scale: lengths by the mean radius, stresses by max σ_N (C is then dimensionless).
         self._r0 = float(rad.mean())
@@ -372,18 +389,35 @@ def youngs_modulus_and_poisson(C: np.ndarray, direction: str = "x") -> tuple[flo
     return float(s[a] / e[a]), float(-0.5 * (e[o[0]] + e[o[1]]) / e[a])
 
 
-def rve_moduli(C: np.ndarray) -> tuple[float, float]:
-    """E_x, E_y [Pa] of Eqs 22-23 (plane strain) from C.
+class RveModuli(NamedTuple):
+    """E_x, E_y [Pa] of Eqs 22-23; unpacks as a pair and reads as a mapping (`m["E_x"]`)."""
 
-    Axial test ε_xx with ε_yy = ε_zz = 0: Σ^ax = C[:, 0]; transverse ε_yy with ε_xx = ε_zz = 0:
-    Σ^tr = C[:, 1]. Eq 22: E_x = C11 − (C12/C22) C21; Eq 23: E_y = C22 − (C21/C11) C12. For an
-    isotropic solid both equal E/(1 − ν²).
+    E_x: float
+    E_y: float
+
+    def __getitem__(self, key):  # type: ignore[override]
+        return getattr(self, key) if isinstance(key, str) else tuple.__getitem__(self, key)
+
+
+def rve_moduli(C_or_position: np.ndarray, *network: Any, **options: Any) -> RveModuli:
+    """E_x, E_y [Pa] of Eqs 22-23 (plane strain), from C or from the network itself.
+
+    `rve_moduli(C)` with C (6, 6) [Pa], or `rve_moduli(position, radius, box, pairs, sigma_n,
+    sigma_t, **options)` (the arguments of `elastic_response`; only the two unit strains the tests
+    need are solved). Axial test ε_xx with ε_yy = ε_zz = 0: Σ^ax = C[:, 0]; transverse ε_yy with
+    ε_xx = ε_zz = 0: Σ^tr = C[:, 1]. Eq 22: E_x = C11 − (C12/C22) C21; Eq 23: E_y = C22 − (C21/C11)
+    C12. For an isotropic solid both equal E/(1 − ν²).
     """
+    if network:
+        options.setdefault("columns", (0, 1))
+        C = elastic_response(C_or_position, *network, **options)
+    else:
+        C = np.asarray(C_or_position, float)
     ax = C[:, 0]
     tr = C[:, 1]
     e_x = ax[0] - (tr[0] / tr[1]) * ax[1]  # Eq 22
     e_y = tr[1] - (ax[1] / ax[0]) * tr[0]  # Eq 23
-    return float(e_x), float(e_y)
+    return RveModuli(float(e_x), float(e_y))
 
 
 def isotropic_projection(C: np.ndarray) -> dict[str, float]:

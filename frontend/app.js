@@ -230,7 +230,7 @@ async function start() {
   }
   document.getElementById("nav").hidden = false;
   document.getElementById("who").hidden = false;
-  document.getElementById("user-name").textContent = (me.name || "") + (me.is_admin ? " (admin)" : "");
+  document.getElementById("user-name").textContent = (me.name || "") + (me.is_admin && me.name !== "admin" ? " (admin)" : "");
   route();
 }
 
@@ -730,7 +730,12 @@ function summaryPanel(s) {
       `${bb.interface ?? 0} interface · ${bb.tablet ?? 0} tablet · ${bb.mixed ?? 0} mixed` }));
   }
   const box = h("div", {}, h("h2", { text: "Summary" }), dl);
-  if (s.regime) {
+  const nBroken = bb && typeof bb === "object" ? (bb.interface ?? 0) + (bb.tablet ?? 0) + (bb.mixed ?? 0) : null;
+  if (s.regime && nBroken === 0) {
+    box.append(h("p", { class: "regime", id: "regime" }, h("strong", { text: "No failure yet" }),
+      "No bond broke: the loading stopped in the elastic part (the strain cap of the spec), so the failure "
+      + "regime cannot be told. Load further, or until failure, to see it."));
+  } else if (s.regime) {
     box.append(h("div", { class: `regime r${s.regime}`, id: "regime" }, h("strong", { text: `Regime ${s.regime}` }),
       REGIME_TEXT[s.regime] || ""));
   } else if (s.regime === null && s.E !== undefined) {
@@ -847,7 +852,9 @@ function pageJob(id) {
   function renderProgress() {
     fill(progressBox, progressBar(job));
     const p = job.progress || {};
-    if (job.status === "running" && p.strain !== undefined) {
+    if (job.status === "running" && !p.direction && !p.step) {
+      live.textContent = "Running: building the sample (packing, bonds, calibration) before the loading starts.";
+    } else if (job.status === "running" && p.strain !== undefined) {
       const stressPa = Array.isArray(p.stress) ? p.stress[0] : p.stress;
       live.textContent = `${p.direction || ""} loading · strain ${fmtNum(p.strain * 100, 3)} % · stress ${
         fmtNum((stressPa ?? NaN) / 1e6, 4)} MPa · ${p.broken_bonds ?? 0} broken bonds · step ${p.step ?? "–"}`;
@@ -894,12 +901,12 @@ function pageJob(id) {
     if (!s || !s.stress.length) return fig;
     const n = job.spec?.solver?.init_broken_bonds ?? 50;
     const k = s.broken.findIndex((b) => b !== null && b >= n);
-    if (k >= 0) fig.data.push({ type: "scatter", mode: "markers+text", name: "Σ_init", x: [s.strain[k]], y: [s.stress[k]],
-      text: ["Σ_init"], textposition: "top left", marker: { symbol: "circle-open", size: 12 } });
+    if (k >= 0) fig.data.push({ type: "scatter", mode: "markers", name: "Σ_init", x: [s.strain[k]], y: [s.stress[k]],
+      marker: { symbol: "circle-open", size: 12 } });
     let m = 0;
     s.stress.forEach((v, i) => { if (v !== null && v > (s.stress[m] ?? -Infinity)) m = i; });
-    fig.data.push({ type: "scatter", mode: "markers+text", name: "Σ_max so far", x: [s.strain[m]], y: [s.stress[m]],
-      text: ["Σ_max so far"], textposition: "top right", marker: { symbol: "star", size: 12 } });
+    fig.data.push({ type: "scatter", mode: "markers", name: "Σ_max so far", x: [s.strain[m]], y: [s.stress[m]],
+      marker: { symbol: "star", size: 12 } });
     return fig;
   }
 

@@ -67,12 +67,17 @@ class Child:
         return self.proc is not None and self.proc.poll() is None
 
     def send(self, sig: int) -> None:
-        if self.alive():
-            assert self.proc is not None
-            try:
-                os.killpg(self.proc.pid, sig)  # the child and its own children (pool, sidecar)
-            except ProcessLookupError:
-                pass
+        """SIGTERM/SIGINT to the child itself (Celery's main process handles its pool); SIGKILL to its
+        whole process group (pool children, heartbeat sidecars)."""
+        if self.proc is None:
+            return
+        try:
+            if sig == signal.SIGKILL:
+                os.killpg(self.proc.pid, sig)
+            elif self.alive():
+                self.proc.send_signal(sig)
+        except ProcessLookupError:
+            pass
 
     def wait(self, timeout_s: float) -> bool:
         if self.proc is None:
@@ -83,12 +88,14 @@ class Child:
         except subprocess.TimeoutExpired:
             return False
 
-    def stop(self, sig: int = signal.SIGTERM, timeout_s: float = 15.0) -> None:
-        self.send(sig)
+    def stop(self, sig: int | None = signal.SIGTERM, timeout_s: float = 15.0) -> None:
+        """Signal (unless `sig` is None: already signalled), wait, then kill what is left."""
+        if sig is not None:
+            self.send(sig)  # once: a second SIGTERM would make Celery cut its soft shutdown short
         if not self.wait(timeout_s):
             print(f"nacrelab serve: {self.name} did not stop in {timeout_s:.0f} s; killing it", flush=True)
-            self.send(signal.SIGKILL)
-            self.wait(5.0)
+        self.send(signal.SIGKILL)  # and whatever it left behind in its group
+        self.wait(5.0)
 
 
 def start_redis(url: str, data: Path, env: dict[str, str]) -> Child:
@@ -227,7 +234,7 @@ def main(args: argparse.Namespace) -> int:
         for c in children:
             c.send(signal.SIGTERM)
         for c in children:
-            c.stop(timeout_s=30.0)
+            c.stop(sig=None, timeout_s=30.0)
         if redis_child is not None:
             redis_child.stop(timeout_s=15.0)
         signal.signal(signal.SIGINT, signal.default_int_handler)

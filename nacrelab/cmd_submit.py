@@ -92,22 +92,27 @@ def progress_line(status: str, progress: dict[str, Any] | None, width: int = 30)
     return "  ".join(parts)
 
 
-def _draw(line: str, tty: bool, last: list[str]) -> None:
+_QUIET_S = 10.0  # without a terminal, a new line at most this often (or when the status changes)
+
+
+def _draw(line: str, tty: bool, last: list, status: str = "") -> None:
+    """Redraw the bar in place on a terminal; otherwise print a line now and then (logs, CI)."""
     if tty:
         sys.stderr.write("\r" + line.ljust(len(last[0]) if last else 0))
         sys.stderr.flush()
-    elif not last or line != last[0]:
+        last[:] = [line, status, time.monotonic()]
+    elif not last or status != last[1] or (line != last[0] and time.monotonic() - last[2] >= _QUIET_S):
         print(line, file=sys.stderr, flush=True)
-    last[:] = [line]
+        last[:] = [line, status, time.monotonic()]
 
 
 def wait_job(client: Client, job_id: str, poll_s: float = 1.0) -> dict[str, Any]:
     tty = sys.stderr.isatty()
-    last: list[str] = []
+    last: list = []
     while True:
         job = client.request("GET", f"/jobs/{job_id}")
         status = job.get("status", "?")
-        _draw(progress_line(status, job.get("progress")), tty, last)
+        _draw(progress_line(status, job.get("progress")), tty, last, status)
         if status in TERMINAL:
             if tty:
                 sys.stderr.write("\n")
@@ -128,7 +133,7 @@ def _study_counts(study: dict[str, Any]) -> dict[str, int]:
 
 def wait_study(client: Client, study_id: str, poll_s: float = 1.0) -> dict[str, Any]:
     tty = sys.stderr.isatty()
-    last: list[str] = []
+    last: list = []
     while True:
         study = client.request("GET", f"/studies/{study_id}")
         counts = _study_counts(study)
@@ -136,8 +141,8 @@ def wait_study(client: Client, study_id: str, poll_s: float = 1.0) -> dict[str, 
         done = sum(counts.get(s, 0) for s in TERMINAL)
         status = study.get("status") or ("succeeded" if done == total else "running")
         bar = "#" * int(round(30 * done / total))
-        text = ", ".join(f"{k} {v}" for k, v in sorted(counts.items()))
-        _draw(f"[{bar:.<30}] {done}/{total} jobs  {status:<9}  {text}", tty, last)
+        text = ", ".join(f"{k} {v}" for k, v in sorted(counts.items()) if v)
+        _draw(f"[{bar:.<30}] {done}/{total} jobs  {status:<9}  {text}", tty, last, f"{status} {done}")
         if done >= total:
             if tty:
                 sys.stderr.write("\n")
@@ -187,7 +192,8 @@ def main(args: argparse.Namespace) -> int:
     if getattr(args, "json", False):
         print(json.dumps(final, indent=1))
     elif study:
-        print(f"study {ident}: {final.get('status')}  {_study_counts(final)}")
+        counts = ", ".join(f"{k} {v}" for k, v in sorted(_study_counts(final).items()) if v)
+        print(f"study {ident}: {final.get('status')} ({counts})")
     else:
         print_summary(final)
     if study:

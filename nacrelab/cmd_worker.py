@@ -17,7 +17,14 @@ after OpenMP started its thread pool gives a child whose first parallel region h
   with `--threads cores/N` (the default divides by `NACRELAB_WORKERS_PER_HOST`, default 1).
 
 `NUMBA_NUM_THREADS` (and the BLAS/OpenMP thread counts, which must not oversubscribe either) are set
-in the environment here, before anything imports Numba, and the forked child inherits them.
+in the environment here, before anything imports Numba, and the forked child inherits them: from
+`--threads`, else a `NUMBA_NUM_THREADS` already set (docker-compose sets it per container), else the
+available cores divided by `NACRELAB_WORKERS_PER_HOST`.
+
+Stopping: SIGTERM is remapped to Celery's cold shutdown with a soft-shutdown wait (`REMAP_SIGTERM=
+SIGQUIT`, `worker_soft_shutdown_timeout`, default 10 s): a running job gets that long to finish,
+then it is stopped and its message goes back to the queue; the next worker resumes it from its
+checkpoint. (A plain warm shutdown would wait for the job to end, which may be hours.)
 """
 
 from __future__ import annotations
@@ -47,7 +54,8 @@ def configure_environment(args: argparse.Namespace) -> int:
         os.environ["REDIS_URL"] = args.redis_url
     if getattr(args, "database_url", None):
         os.environ["DATABASE_URL"] = args.database_url
-    threads = args.threads or default_threads()
+    preset = os.environ.get("NUMBA_NUM_THREADS", "")
+    threads = args.threads or (int(preset) if preset.isdigit() and int(preset) > 0 else default_threads())
     os.environ["NUMBA_NUM_THREADS"] = str(threads)
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = str(threads)
@@ -56,6 +64,10 @@ def configure_environment(args: argparse.Namespace) -> int:
 
 def main(args: argparse.Namespace) -> int:
     threads = configure_environment(args)
+    # SIGTERM (docker compose stop, serve's Ctrl-C) = Celery's soft shutdown: wait
+    # `worker_soft_shutdown_timeout` for the running job, then stop it and requeue its message, so the
+    # next worker resumes it from its checkpoint (plain SIGTERM would wait for the job to finish).
+    os.environ.setdefault("REMAP_SIGTERM", "SIGQUIT")
     if "numba" in __import__("sys").modules:  # a programming error: the pool must fork before Numba
         raise RuntimeError("numba was imported before the worker forked its pool")
     from nacrelab.config import data_dir, redis_url

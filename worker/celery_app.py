@@ -39,7 +39,8 @@ QUEUE = "jobs"
 
 #: The longest wall time any job may run [s]: the same variable as the backend's `max_wall_time_s`
 #: (a user's own limit may be lower; the backend sends it per message as Celery's time limits).
-MAX_JOB_WALL_S = float(os.environ.get("NACRELAB_MAX_WALL_TIME_S") or 24 * 3600)
+MAX_JOB_WALL_S = float(os.environ.get("NACRELAB_MAX_WALL_TIME_S") or os.environ.get("NACRELAB_MAX_JOB_WALL_S")
+                       or 24 * 3600)
 #: Grace between the soft limit (the task writes a "failed: wall time" outcome) and the hard kill [s]
 #: (the backend's `hard_time_limit_grace_s`).
 HARD_LIMIT_GRACE_S = float(os.environ.get("NACRELAB_HARD_TIME_LIMIT_GRACE_S") or 60.0)

@@ -84,8 +84,10 @@ def job_paths(job_id: str, data: Path | None = None) -> dict[str, Path]:
     }
 
 
-def write_json_atomic(path: Path, obj: Any) -> None:
-    """Write JSON to a temp file in the same directory, fsync, then `os.replace` over `path`."""
+def write_json_atomic(path: Path, obj: Any, overwrite: bool = True) -> bool:
+    """Write JSON to a temp file in the same directory, fsync, then move it to `path` atomically:
+    `os.replace`, or with `overwrite=False` a hard link that fails if `path` exists (the first
+    writer wins; returns False when `path` was already there)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
@@ -93,10 +95,16 @@ def write_json_atomic(path: Path, obj: Any) -> None:
             json.dump(obj, fh, allow_nan=False, indent=1)
             fh.flush()
             os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
+        if overwrite:
+            os.replace(tmp, path)
+            return True
+        try:
+            os.link(tmp, path)
+            return True
+        except FileExistsError:
+            return False
+    finally:
         tmp.unlink(missing_ok=True)
-        raise
 
 
 def read_outcome(job_id: str, data: Path | None = None) -> dict[str, Any] | None:
@@ -240,7 +248,15 @@ def finish(job_id: str, status: str, summary: dict[str, Any] | None = None, erro
     paths = job_paths(job_id, data)
     outcome = {"status": status, "summary": jsonable(summary) if summary is not None else None,
                "error": error, "attempt": int(attempt), "finished": _now(), **jsonable(extra)}
-    write_json_atomic(paths["outcome"], outcome)
+    if not write_json_atomic(paths["outcome"], outcome, overwrite=False):
+        # Someone decided first (the backend failed the job as lost, or another copy finished): a
+        # job has exactly one terminal state, so theirs stands, and a result file exists only for
+        # a succeeded outcome.
+        theirs = read_outcome(job_id, data) or {}
+        log.warning("job %s: outcome already written (%s); this %s is dropped", job_id, theirs.get("status"), status)
+        if theirs.get("status") != "succeeded" and status == "succeeded":
+            paths["result"].unlink(missing_ok=True)
+        return theirs or outcome
     r = r or Redis(redis_url())
     fields = {"status": status, "error": error, "attempt": attempt, "updated": time.time()}
     r.call("hset", progress_key(job_id), mapping={k: json.dumps(v) for k, v in fields.items()})
@@ -281,6 +297,9 @@ def execute(job_id: str, worker: str | None = None, data: Path | None = None,
         done = read_outcome(job_id, data)  # finished while we waited for the lock
         if done is not None:
             return done
+        # First beat at once (the sidecar starts a moment later): a redelivered job's heartbeat must
+        # not lapse while its new process gets going, or the reaper would requeue it needlessly.
+        r.call("set", heartbeat_key(job_id), f"{time.time():.3f} {token}", px=int(cfg["heartbeat_ttl_s"] * 1000))
         attempt = _bump_deliveries(paths["deliveries"])
         if r.call("exists", cancel_key(job_id)):
             return finish(job_id, "cancelled", attempt=attempt, data=data, r=r, resumed=False)
@@ -318,7 +337,6 @@ def _run(job_id: str, spec: Any, paths: dict[str, Path], r: Redis, token: str, a
         try:
             result = engine.run(spec, progress=progress, checkpoint=ckpt)
         except errors.Cancelled:
-            ckpt.discard()
             status, error, summary = "cancelled", None, None
         except (errors.SpecError, errors.SetupError) as exc:
             status, error, summary = "failed", f"invalid input: {exc}", None
@@ -328,7 +346,6 @@ def _run(job_id: str, spec: Any, paths: dict[str, Path], r: Redis, token: str, a
             log.warning("%s: stopping this copy", exc)
             return {"status": "duplicate"}
         else:
-            status, error, summary = "succeeded", None, jsonable(result.summary)
             result_path = paths["result"]
             result_path.parent.mkdir(parents=True, exist_ok=True)
             tmp = result_path.with_name(f".{result_path.name}.{os.getpid()}.tmp")
@@ -338,8 +355,11 @@ def _run(job_id: str, spec: Any, paths: dict[str, Path], r: Redis, token: str, a
             except BaseException:
                 tmp.unlink(missing_ok=True)
                 raise
-            ckpt.discard()  # the result is on disk: a crash from here on reruns nothing but this write
+            status, error, summary = "succeeded", None, jsonable(result.summary)  # with timings.io
     numba = sys.modules.get("numba")
-    return finish(job_id, status, summary=summary, error=error, attempt=attempt, data=data, r=r,
-                  resumed=ckpt.loaded, checkpoints_saved=ckpt.saves, worker_wall_s=round(time.monotonic() - t0, 3),
-                  numba_threads=numba.get_num_threads() if numba is not None else None)
+    outcome = finish(job_id, status, summary=summary, error=error, attempt=attempt, data=data, r=r,
+                     resumed=ckpt.loaded, checkpoints_saved=ckpt.saves,
+                     worker_wall_s=round(time.monotonic() - t0, 3),
+                     numba_threads=numba.get_num_threads() if numba is not None else None)
+    ckpt.discard()  # the outcome is final: the checkpoint is garbage (a crash before this leaves a stale file)
+    return outcome

@@ -59,8 +59,12 @@ def run_job(self: Task, job_id: str) -> dict[str, Any]:
         delay = backoff_s(retries)
         log.warning("job %s: infrastructure error (%s); retry %d/%d in %.1f s", job_id, reason, retries + 1,
                     self.max_retries, delay)
-        job.Progress(job.Redis(job.redis_url()), job_id, "", _attempt(job_id), Exception).publish(
+        r = job.Redis(job.redis_url())
+        job.Progress(r, job_id, "", _attempt(job_id), Exception).publish(
             {"status": "queued", "error": f"retrying in {delay:.0f} s after: {reason}"})
+        # This worker holds the retry (an ETA message): keep the job alive for the reaper until then.
+        ttl = job.settings()["heartbeat_ttl_s"]
+        r.call("set", job.heartbeat_key(job_id), f"retry in {delay:.1f} s", px=int((delay + ttl) * 1000))
         raise self.retry(exc=exc, countdown=delay) from exc
 
 

@@ -29,14 +29,14 @@ PY = sys.executable
 FAST_TIMINGS = {
     "NACRELAB_CHECKPOINT_INTERVAL_S": "1",
     "NACRELAB_HEARTBEAT_INTERVAL_S": "1",
-    "NACRELAB_HEARTBEAT_TTL_S": "4",
-    "NACRELAB_LOCK_TTL_S": "4",
+    "NACRELAB_HEARTBEAT_TTL_S": "6",
+    "NACRELAB_LOCK_TTL_S": "6",
     "NACRELAB_RETRY_BASE_S": "0.5",
     "NACRELAB_RETRY_MAX_S": "2",
     "NACRELAB_MAX_RETRIES": "2",
     "NACRELAB_SOFT_SHUTDOWN_S": "2",
     "NACRELAB_SCHEDULER_INTERVAL_S": "0.3",
-    "NACRELAB_HEARTBEAT_GRACE_S": "1",
+    "NACRELAB_HEARTBEAT_GRACE_S": "2",
 }
 
 
@@ -134,7 +134,7 @@ class Proc:
         if self.proc is None:
             return
         if self.proc.poll() is None:
-            _killpg(self.proc, signal.SIGTERM)
+            self.proc.send_signal(signal.SIGTERM)  # the main process; Celery stops its own pool
             try:
                 self.proc.wait(timeout=timeout_s)
             except subprocess.TimeoutExpired:

@@ -32,15 +32,18 @@ def bulk_spec(n: int = 600, seed: int = 1) -> dict:
     }
 
 
-def rve_spec(n: int = 2500) -> dict:
+def rve_spec(n: int = 1500) -> dict:
+    """A coarse RVE that fails at a small strain (Σ/E = 3e-3) with a loose Eq 8 tolerance (1e-5):
+    small enough for the fast suite; the paper's resolution is in the validation suite."""
     return {
-        "name": "small alumina",
+        "name": "small RVE",
         "geometry": {"type": "brick_and_mortar", "aspect_ratio": 6, "overlap_ratio": 0.5,
                      "tablet_fraction": 0.75, "thickness_layers": 3},
-        "tablet": {"young_modulus": 4.0e11, "poisson_ratio": 0.2, "strength": 5.3e9},
-        "interface": {"young_modulus": 4.0e10, "poisson_ratio": 0.2, "strength": 5.3e8},
+        "tablet": {"young_modulus": 1.0e11, "poisson_ratio": 0.2, "strength": 3.0e8},
+        "interface": {"young_modulus": 1.0e10, "poisson_ratio": 0.2, "strength": 5.0e7},
         "loading": {"directions": ["axial", "transverse"], "max_strain": None},
         "discretization": {"particles": n, "seed": 1},
+        "solver": {"kinetic_energy_tolerance": 1e-5},
     }
 
 

@@ -136,6 +136,19 @@ def test_simple_cubic_lattice_closed_form(alpha: float, solver: str) -> None:
     assert ex == pytest.approx(SIGMA_N, rel=1e-8) and ey == pytest.approx(SIGMA_N, rel=1e-8)
 
 
+def test_a_detached_cluster_is_dropped() -> None:
+    # A dimer bonded only to itself carries no macroscopic stress and has rigid modes: the solve
+    # keeps the spanning cluster only, and C is that of the lattice alone.
+    pos, rad, box, pairs = _simple_cubic()
+    n = len(pos)
+    pos = np.vstack([pos, [[2 * R, 2 * R, 2 * R], [4.1 * R, 2 * R, 2 * R]]])
+    rad = np.append(rad, [R, R])
+    pairs = np.vstack([pairs, [[n, n + 1]]])
+    net = BondNetwork(pos, rad, box, pairs, SIGMA_N, 0.3 * SIGMA_N)
+    assert net.n_dropped_bonds == 1 and net.n_active == n
+    assert np.allclose(net.C, np.diag([SIGMA_N] * 3 + [0.15 * SIGMA_N] * 3), rtol=0, atol=1e-8 * SIGMA_N)
+
+
 def test_isotropic_formulas() -> None:
     # Eqs 22-23 on an exactly isotropic C give the plane-strain modulus E/(1 − ν²).
     E, nu = 3.0e11, 0.2
@@ -252,3 +265,13 @@ def test_agrees_with_explicit_quasi_static_engine() -> None:
         assert cv["stress"][-1][0] == pytest.approx(static[0], rel=0.01)
         if lateral == "fixed":
             assert cv["stress"][-1][1] == pytest.approx(static[1], rel=0.01)
+
+
+def test_rve_moduli_from_the_network_equals_from_c(packing) -> None:
+    # engine.runner calls rve_moduli with the network arguments and reads ["E_x"], ["E_y"].
+    args = (packing.position, packing.radius, packing.box, packing.pairs, SIGMA_N, 0.21 * SIGMA_N)
+    m = rve_moduli(*args)
+    ex, ey = rve_moduli(elastic_response(*args, columns=(0, 1, 2)))
+    # Same linear solves (CG tolerance 1e-10): identical to ~1e-9.
+    assert m["E_x"] == pytest.approx(ex, rel=1e-8) and m["E_y"] == pytest.approx(ey, rel=1e-8)
+    assert m.E_x == m[0]

@@ -5,9 +5,12 @@ on page content, never on fixed sleeps, and each ends by asserting that the cons
 (the only ones allowed are the HTTP statuses a test provokes on purpose: a 422 for a bad value, a 401
 for a wrong token). Screenshots of every page at laptop and phone widths go to docs/screenshots/.
 
-The job is the nacre-like alumina preset (Sec. 5) at small n: φ = 0.9 needs about 9,400 particles
-for one particle diameter of interface with 3 layers through z, so the test uses 3 layers, the least
-n the API accepts, axial loading only and a strain cap, to finish in well under a minute on 2 cores.
+The job is the nacre-like alumina preset (Sec. 5) at small n. The API refuses φ = 0.9 below about
+9,400 particles (the interface must be at least one particle diameter thick; the bad-value test
+checks that message), and a loading run at that size takes many minutes on 2 cores, so the job keeps
+the preset's materials, ρ and k but takes φ = 0.75 with 2,000 particles, 3 layers through z, axial
+loading and a strain cap of 0.08 % (the elastic part of the curve): about a minute on 2 busy cores.
+The study sweeps the interface modulus × 2 seeds, both directions loaded to 0.01 % strain.
 """
 
 from __future__ import annotations
@@ -20,14 +23,15 @@ import httpx
 import pytest
 from playwright.sync_api import Page, expect
 
-pytestmark = pytest.mark.e2e
+pytestmark = [pytest.mark.e2e, pytest.mark.timeout(300)]  # a hung page fails its test, fixtures still stop
 
 ROOT = Path(__file__).resolve().parents[2]
 SHOTS = ROOT / "docs" / "screenshots"
 JOB_TIMEOUT_MS = 150_000  # the first job of a machine may also pay the Numba compile
 LAPTOP = {"width": 1366, "height": 900}
 PHONE = {"width": 390, "height": 844}
-SMALL = {"geometry.thickness_layers": "3", "discretization.particles": "9400", "loading.max_strain": "0.6"}
+SMALL = {"geometry.tablet_fraction": "0.75", "geometry.thickness_layers": "3", "discretization.particles": "2000",
+         "loading.max_strain": "0.08"}  # see the module docstring
 
 
 def shot(page: Page, name: str) -> None:
@@ -130,7 +134,7 @@ def test_alumina_job_live_then_result(page: Page, service, console) -> None:
     assert resp.value.status in (200, 202), body
     sent = json.loads(resp.value.request.post_data or "{}")
     assert sent["tablet"]["young_modulus"] == 4.0e11 and sent["interface"]["strength"] == 5.3e8  # SI
-    assert sent["geometry"]["aspect_ratio"] == 14 and sent["loading"]["max_strain"] == 0.006
+    assert sent["geometry"]["aspect_ratio"] == 14 and sent["loading"]["max_strain"] == 0.0008
     job_id = body["id"]
     expect(page.locator("#page-job")).to_have_attribute("data-id", job_id)
 
@@ -146,7 +150,9 @@ def test_alumina_job_live_then_result(page: Page, service, console) -> None:
     row = page.locator(f"#jobs-body tr[data-id='{job_id}']")
     expect(row).to_be_visible()
     expect(row.locator("[role=progressbar]")).to_have_count(1)
-    expect(row).to_have_attribute("data-status", "succeeded", timeout=JOB_TIMEOUT_MS)
+    expect(row).to_have_attribute("data-status", re.compile("succeeded|failed|cancelled"), timeout=JOB_TIMEOUT_MS)
+    assert row.get_attribute("data-status") == "succeeded", httpx.get(
+        f"{service.base}/api/v1/jobs/{job_id}", headers={"Authorization": f"Bearer {service.token}"}, timeout=30).text
     shot(page, "jobs")
 
     row.locator("a").click()
@@ -176,12 +182,12 @@ def test_alumina_job_live_then_result(page: Page, service, console) -> None:
 
 
 def test_study_builder_two_by_two(page: Page, service, console) -> None:
-    """A 2 × 2 study built in the form (interface modulus × seeds, elastic moduli by the static solve)."""
+    """A 2 × 2 study built in the form: interface modulus × seeds, both directions loaded to 0.01 %
+    (the elastic part, enough for E_x and E_y of Eqs 22-23)."""
     login(page, service)
     page.click("#nav a[data-nav=submit]")
     page.click("#preset-alumina")
-    fill(page, {"name": "2x2 study (browser test)", **SMALL, "loading.max_strain": ""})
-    page.select_option("#f-solver-mode", "moduli")
+    fill(page, {"name": "2x2 study (browser test)", **SMALL, "loading.max_strain": "0.01"})
     page.click("#mode-study")
     page.click("#add-sweep")
     row = page.locator(".sweep-row").nth(0)
@@ -198,20 +204,25 @@ def test_study_builder_two_by_two(page: Page, service, console) -> None:
     assert resp.value.status in (200, 202), resp.value.text()
     sent = json.loads(resp.value.request.post_data or "{}")
     assert sent["sweep"] == {"interface.young_modulus": [2.0e10, 4.0e10], "discretization.seed": [1, 2]}
-    assert sent["solver"]["mode"] == "moduli"
+    assert sent["loading"] == {"directions": ["axial", "transverse"], "max_strain": 0.0001}
     expect(page.locator("#page-study")).to_be_visible()
     expect(page.locator("#study-jobs tr")).to_have_count(4)
-    expect(page.locator("#page-study")).to_have_attribute("data-status", "succeeded", timeout=4 * JOB_TIMEOUT_MS)
+    done = page.wait_for_function("""() => { const s = document.querySelector('#page-study')?.dataset.status;
+        return ['succeeded', 'failed', 'cancelled'].includes(s) ? s : null; }""", timeout=4 * JOB_TIMEOUT_MS)
+    if done.json_value() != "succeeded":
+        failed = httpx.get(f"{service.base}/api/v1/jobs?status=failed&limit=1", timeout=30,
+                           headers={"Authorization": f"Bearer {service.token}"}).json()["data"]
+        pytest.fail(f"the study ended {done.json_value()}: {failed[0]['error'] if failed else ''}")
     expect(page.locator("#study-count")).to_contain_text("4 of 4")
     plot = page.locator("#plot-study")
     expect(plot).to_have_attribute("data-state", "ready")
-    page.select_option("#study-y", "E_x")  # any summary value; E_x has analytic models to draw beside it
-    page.wait_for_function("() => document.querySelector('#plot-study').layout.title.text.includes('E_x')")
-    expect(page.locator("#plot-study .scatterlayer .trace")).not_to_have_count(0)
-    names = page.evaluate("() => document.querySelector('#plot-study').data.map(t => t.name)")
-    assert any("analytic" in n for n in names), names  # the model curve beside the simulated points
-    page.select_option("#study-y", "E_y")
-    page.wait_for_function("() => document.querySelector('#plot-study').layout.title.text.includes('E_y')")
+    for y in ("E_y", "E_x"):  # any summary value; both have analytic models to draw beside them
+        page.select_option("#study-y", y)
+        page.wait_for_function(f"() => document.querySelector('#plot-study').layout.title.text.startsWith('{y}')")
+        expect(page.locator("#plot-study .scatterlayer .trace")).not_to_have_count(0)
+        traces = page.evaluate("() => document.querySelector('#plot-study').data.map(t => [t.name, t.y.length])")
+        assert any("analytic" in name for name, _ in traces), traces  # the model curve beside the points
+        assert sum(n for name, n in traces if "analytic" not in name) == 2, traces  # 2 points, seeds averaged
     page.click("#nav a[data-nav=studies]")
     expect(page.locator("#studies-body tr")).not_to_have_count(0)
     shot(page, "studies")
@@ -222,8 +233,9 @@ def test_study_builder_two_by_two(page: Page, service, console) -> None:
 
 
 def test_jobs_table_filter_paging_cancel(page: Page, service, console) -> None:
-    spec = {"name": "to cancel", "geometry": {"type": "brick_and_mortar", "thickness_layers": 3},
-            "discretization": {"particles": 9400, "seed": 7}, "loading": {"directions": ["axial"]}}
+    spec = {"name": "to cancel", "loading": {"directions": ["axial"]},
+            "geometry": {"type": "brick_and_mortar", "tablet_fraction": 0.75, "thickness_layers": 3},
+            "discretization": {"particles": 2000, "seed": 7}}
     headers = {"Authorization": f"Bearer {service.token}"}
     ids = []
     for seed in (7, 8):

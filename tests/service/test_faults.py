@@ -8,7 +8,7 @@ machine's Redis on 6379 is never touched), the API (uvicorn), Celery workers.
 - the API killed (-9) and restarted mid-job: nothing is lost;
 - every accepted job ends in exactly one terminal state, the same in the registry and on disk.
 
-Timings are shortened for the test (heartbeat TTL 4 s, checkpoints every 1 s: worker/testing.py).
+Timings are shortened for the test (heartbeat TTL 6 s, checkpoints every 1 s: worker/testing.py).
 """
 
 from __future__ import annotations
@@ -37,7 +37,8 @@ def redis_server(tmp_path_factory: pytest.TempPathFactory):
 
 @pytest.fixture(scope="module")
 def service(tmp_path_factory: pytest.TempPathFactory, redis_server: RedisServer):
-    svc = Service(tmp_path_factory.mktemp("faults"), redis_server.url)
+    # a few more deliveries than the default 3: the validation variant kills the same job three times
+    svc = Service(tmp_path_factory.mktemp("faults"), redis_server.url, NACRELAB_MAX_ATTEMPTS="6")
     try:
         svc.add_user("carol")
         svc.add_user("root", admin=True)
@@ -62,7 +63,7 @@ def live_worker(service: Service):  # noqa: ANN201
 
 def test_kill9_worker_mid_job_resumes_from_checkpoint_and_equals_uninterrupted(service: Service,
                                                                                 tmp_path: Path) -> None:
-    spec = bulk_spec(1000, seed=31, name="killed")
+    spec = bulk_spec(600, seed=31, name="killed")
     with service.client("carol") as http:
         job_id = submit(http, spec)
         ckpt = service.data / "jobs" / job_id / "checkpoint.h5"
@@ -81,6 +82,25 @@ def test_kill9_worker_mid_job_resumes_from_checkpoint_and_equals_uninterrupted(s
     assert set(got) == set(ref)
     for k in ref:
         assert got[k].shape == ref[k].shape and (got[k] == ref[k]).all(), k
+
+
+def test_sigterm_mid_job_requeues_it_and_the_next_worker_resumes(service: Service) -> None:
+    """`docker compose stop` / serve's Ctrl-C: a soft shutdown gives the job a few seconds, then puts
+    its message back; the next worker resumes from the checkpoint (no reaper needed)."""
+    with service.client("carol") as http:
+        job_id = submit(http, bulk_spec(800, seed=35, name="sigterm"))
+        ckpt = service.data / "jobs" / job_id / "checkpoint.h5"
+        wait_for(ckpt.exists, 600, 0.05, "a first checkpoint")
+        w = live_worker(service)
+        assert w.proc is not None
+        w.proc.send_signal(signal.SIGTERM)
+        assert w.proc.wait(timeout=30) == 0
+        assert "Restoring 1 unacknowledged message" in w.output()
+        service.start_worker()
+        job = service.wait_job(http, job_id, 600)
+        assert job["status"] == "succeeded", (job, service.logs())
+    outcome = json.loads((service.data / "jobs" / job_id / "outcome.json").read_text())
+    assert outcome["resumed"] is True
 
 
 def test_redis_wiped_while_jobs_are_queued_loses_none(service: Service, redis_server: RedisServer) -> None:
@@ -102,7 +122,7 @@ def test_redis_wiped_while_jobs_are_queued_loses_none(service: Service, redis_se
 def test_api_restart_mid_job_loses_nothing(service: Service) -> None:
     live_worker(service)
     with service.client("carol") as http:
-        job_id = submit(http, bulk_spec(1000, seed=51, name="api restart"))
+        job_id = submit(http, bulk_spec(600, seed=51, name="api restart"))
         service.wait_job(http, job_id, 600, statuses=("running", "succeeded"))
     assert service.api is not None
     service.api.kill9()

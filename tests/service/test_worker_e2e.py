@@ -43,7 +43,7 @@ def service(tmp_path_factory: pytest.TempPathFactory):
 
 def test_single_job_progress_result_downloads(service: Service) -> None:
     with service.client("alice") as http:
-        r = http.post("/jobs", json=bulk_spec(600, seed=21, name="e2e single"))
+        r = http.post("/jobs", json=bulk_spec(400, seed=21, name="e2e single"))
         assert r.status_code == 202, r.text
         job_id = r.json()["id"]
         seen: set[str] = set()
@@ -79,7 +79,7 @@ def test_single_job_progress_result_downloads(service: Service) -> None:
 
 def test_cancel_a_running_job(service: Service) -> None:
     with service.client("alice") as http:
-        job_id = http.post("/jobs", json=bulk_spec(1500, seed=22, name="e2e cancel")).json()["id"]
+        job_id = http.post("/jobs", json=bulk_spec(1000, seed=22, name="e2e cancel")).json()["id"]
 
         def running() -> bool:
             j = http.get(f"/jobs/{job_id}").json()

@@ -85,6 +85,24 @@ def test_checkpoint_round_trip_is_exact(tmp_path: Path) -> None:
     assert HDF5Checkpoint(tmp_path / "bad.h5").load() is None
 
 
+def test_the_first_terminal_outcome_stands(tmp_path: Path) -> None:
+    """The backend may fail a job as lost while a late copy still finishes it: the first outcome
+    written stays, and a result file is left only beside a succeeded outcome."""
+    from worker import job
+
+    job_id = "a" * 32
+    paths = job.job_paths(job_id, tmp_path)
+    paths["dir"].mkdir(parents=True)
+    backend = {"status": "failed", "summary": None, "error": "worker lost", "attempt": 3, "written_by": "backend"}
+    paths["outcome"].write_text(json.dumps(backend))
+    paths["result"].parent.mkdir(parents=True)
+    paths["result"].write_bytes(b"late result")
+    got = job.finish(job_id, "succeeded", summary={"x": 1}, attempt=4, data=tmp_path, r=job.Redis(URL))
+    assert got["status"] == "failed" and json.loads(paths["outcome"].read_text()) == backend
+    assert not paths["result"].exists()
+    assert sorted(p.name for p in paths["dir"].iterdir()) == ["outcome.json"]  # no temp file left
+
+
 # ---- a real worker ----------------------------------------------------------------------------
 
 
@@ -218,7 +236,7 @@ def test_job_runs_with_progress_heartbeat_and_result(worker, celery_app, data: P
     assert p["status"] == "succeeded"
     assert {"status", "updated", "attempt"} <= set(p)
     assert not rdb.exists(f"nacrelab:heartbeat:{job_id}")
-    assert not (data / "jobs" / job_id / "checkpoint.h5").exists()  # discarded once final
+    wait_for(lambda: not (data / "jobs" / job_id / "checkpoint.h5").exists(), 10, 0.05, "the checkpoint's removal")
     # delivered again (e.g. after a lost ack): nothing is recomputed or rewritten
     mtime = (data / "jobs" / job_id / "outcome.json").stat().st_mtime_ns
     enqueue_job(job_id, celery_app=celery_app)
@@ -287,7 +305,7 @@ def test_kill9_pool_child_resumes_from_checkpoint_exactly(worker, celery_app, da
 
 @needs_engine
 def test_wall_time_limit_fails_the_job_with_the_reason(worker, celery_app, data: Path) -> None:
-    job_id = new_job(data, bulk_spec(1500, seed=14))
+    job_id = new_job(data, bulk_spec(800, seed=14))
     enqueue_job(job_id, time_limit_s=1.5, celery_app=celery_app)  # the user's limit, as the backend sends it
     out = outcome(data, job_id, 120)
     assert out["status"] == "failed" and "wall time limit exceeded" in out["error"], out
