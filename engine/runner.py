@@ -232,9 +232,18 @@ def run(spec: Any, progress: Callable[[dict], None] | None = None, checkpoint: A
     runs: dict[str, Any] = {}
     static = None
     if elastic_only:
-        from engine.static_solve import rve_moduli
+        from engine.static_solve import BondNetwork, rve_moduli, youngs_modulus_and_poisson
 
-        static = rve_moduli(scene.position, scene.radius, scene.box, scene.pairs, sn, st)
+        # the axial and transverse unit strains (columns xx, yy) are all Eqs 22-23 need (bulk: zz too,
+        # for E and ν with free lateral faces); the sparse direct solve is ~3x faster than
+        # block-Jacobi CG on the long, soft-interface RVE cells
+        is_bulk = sd["geometry"]["type"] == "bulk"
+        net = BondNetwork(scene.position, scene.radius, scene.box, scene.pairs, sn, st,
+                          columns=(0, 1, 2) if is_bulk else (0, 1), solver="direct")
+        ex_s, ey_s = rve_moduli(net.C)
+        static = {"E_x": ex_s, "E_y": ey_s, "residual": net.residual}
+        if is_bulk:
+            static["E"], static["nu"] = youngs_modulus_and_poisson(net.C)
     else:
         t_start = t_save = time.perf_counter()
         done = [str(d) for d in str(_scalar(saved.get("runner.done", ""))).split(",") if d] if saved else []
@@ -305,6 +314,8 @@ def _summarize(sd: Mapping[str, Any], scene: Scene, params: Mapping[str, Any], c
         s["E_x_static"], s["E_y_static"] = float(static["E_x"]), float(static["E_y"])
         if s["E_x"] is None:
             s["E_x"], s["E_y"] = s["E_x_static"], s["E_y_static"]
+        if "E" in static:
+            s["E"], s["nu"] = float(static["E"]), float(static["nu"])
     if is_bulk and "axial" in curves:
         c = curves["axial"]
         s["E"] = float(slopes["axial"][0])
@@ -333,7 +344,7 @@ def _summarize(sd: Mapping[str, Any], scene: Scene, params: Mapping[str, Any], c
         for key in ("sigma_init", "sigma_max", "strain_at_max", "dissipated_energy", "residual_stress"):
             s[key] = d[key]
         s["broken_bonds"] = d["broken_bonds"]
-        if not is_bulk:
+        if not is_bulk and sum(d["broken_bonds"].values()) > 0:  # no regime before any failure
             lr = runs[main]
             at = np.asarray(lr.broken_at_strain, float)
             n_first = min(n_init, int(np.sum(~np.isnan(at))))

@@ -117,6 +117,24 @@ def test_small_rve_end_to_end():
     c = res.curves["axial"]
     broken = c["broken_interface"] + c["broken_tablet"]
     elastic = broken == 0
-    # the elastic part is monotone: stress grows with strain until the first break
-    assert np.all(np.diff(c["stress"][elastic, 0]) > 0)
+    # The elastic part is monotone and linear until the first break. With the loose Eq 8 tolerance
+    # (1e-5) of this test, residual inertia makes the stress fluctuate by well under 1% of its
+    # elastic maximum, so a dip below -1% or a poor linear fit (R^2 < 0.98) is a real defect.
+    e, sx = c["strain"][elastic], c["stress"][elastic, 0]
+    assert np.all(np.diff(sx) > -0.01 * sx.max())
+    slope = (e @ sx) / (e @ e)
+    r2 = 1 - np.sum((sx - slope * e) ** 2) / np.sum((sx - sx.mean()) ** 2)
+    assert slope > 0 and r2 > 0.98
     assert set(s["broken_bonds"]) == {"interface", "tablet", "mixed"}
+
+
+def test_moduli_mode_uses_the_static_solve():
+    """solver.mode = "moduli": no time stepping, the calibrated E and ν come back from the static solve."""
+    spec = bulk_spec(600, seed=3)
+    spec["solver"] = {"mode": "moduli"}
+    s = engine.run(spec).summary
+    assert s["steps"] == 0 and s["timings"]["compile"] == 0.0
+    # 600 particles: seed-to-seed scatter of E is a few percent (calibration table at 3,000), so 10%;
+    # ν scatters by ~0.01 at this n, so 0.03.
+    assert s["E"] == pytest.approx(1.0e11, rel=0.10)
+    assert s["nu"] == pytest.approx(0.2, abs=0.03)

@@ -38,6 +38,7 @@ def shot(page: Page, name: str) -> None:
     """Screenshots at laptop then phone width (the layout reflows, plots resize), back to laptop."""
     SHOTS.mkdir(parents=True, exist_ok=True)
     page.evaluate("window.scrollTo(0, 0)")
+    page.mouse.move(0, 0)  # no hover effects (plot toolbars) in the pictures
     page.screenshot(path=str(SHOTS / f"{name}-laptop.png"), full_page=True)
     page.set_viewport_size(PHONE)
     page.wait_for_function("() => document.documentElement.scrollWidth <= window.innerWidth + 1")
@@ -153,7 +154,6 @@ def test_alumina_job_live_then_result(page: Page, service, console) -> None:
     expect(row).to_have_attribute("data-status", re.compile("succeeded|failed|cancelled"), timeout=JOB_TIMEOUT_MS)
     assert row.get_attribute("data-status") == "succeeded", httpx.get(
         f"{service.base}/api/v1/jobs/{job_id}", headers={"Authorization": f"Bearer {service.token}"}, timeout=30).text
-    shot(page, "jobs")
 
     row.locator("a").click()
     expect(page.locator("#page-job")).to_have_attribute("data-status", "succeeded")
@@ -261,6 +261,9 @@ def test_jobs_table_filter_paging_cancel(page: Page, service, console) -> None:
     expect(page.locator("#pager-text")).to_have_text(re.compile(r"^2–2 of \d+$"))
     page.click("#prev-page")
     expect(page.locator("#pager-text")).to_have_text(re.compile(r"^1–1 of"))
+    page.goto(f"{service.base}/#/jobs")
+    expect(page.locator("#jobs-body tr[data-status=cancelled]")).not_to_have_count(0)
+    shot(page, "jobs")
     assert_clean(console)
 
 

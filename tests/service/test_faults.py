@@ -138,7 +138,7 @@ def test_api_restart_mid_job_loses_nothing(service: Service) -> None:
 def test_repeated_kills_across_both_directions_equal_uninterrupted(service: Service, tmp_path: Path) -> None:
     """Longer variant: a two-direction job killed three times (pool child, whole worker, pool child),
     each time after a new checkpoint; the resumed result still equals the uninterrupted one exactly."""
-    spec = bulk_spec(3000, seed=81, name="killed thrice")
+    spec = bulk_spec(1500, seed=81, name="killed thrice")
     spec["loading"]["directions"] = ["axial", "transverse"]
     with service.client("carol") as http:
         job_id = submit(http, spec)
@@ -165,7 +165,7 @@ def test_repeated_kills_across_both_directions_equal_uninterrupted(service: Serv
 def test_redis_wiped_while_a_job_runs(service: Service, redis_server: RedisServer) -> None:
     live_worker(service)
     with service.client("carol") as http:
-        job_id = submit(http, bulk_spec(3000, seed=82, name="wiped mid-run"))
+        job_id = submit(http, bulk_spec(1500, seed=82, name="wiped mid-run"))
         service.wait_job(http, job_id, 600, statuses=("running",))
         redis_server.wipe_and_restart()
         job = service.wait_job(http, job_id, 1800)

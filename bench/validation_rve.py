@@ -1,0 +1,597 @@
+"""Validation of the brick-and-mortar RVE against the analytic models and the paper (issue 5).
+
+Runs the comparisons through `engine.run` (the same route as `nacrelab simulate`) and writes
+docs/validation.md with its tables and SVG plots (docs/validation_*.svg, hand-written SVG through
+`engine.calibration._panel`). Every run is cached (JSON, keyed by its full spec) so that the parts
+can be run one at a time and the document re-rendered without recomputing:
+
+    .venv/bin/python bench/validation_rve.py --parts routes,soft,elastic      # cheap (static solve)
+    .venv/bin/python bench/validation_rve.py --parts fracture,alumina,fig15   # explicit, to failure
+    .venv/bin/python bench/validation_rve.py --parts convergence
+    .venv/bin/python bench/validation_rve.py --render                         # docs only
+
+Parts:
+- `elastic`: E_x vs consistent Eq 24 and E_y vs corrected Eq 27 (ρ = 20, E_i/E_t = 0.1,
+  φ ∈ {0.5, 0.75, 0.9}, ρ0 ∈ {1, 2, 5, 10}), `solver.mode = "moduli"` (static solve);
+- `soft`: E_i/E_t = 1e-3, ρ = 10, k = 0.5, φ = 0.87 (E_x/E_t ∈ [0.045, 0.065]);
+- `bulk`: the calibration check (plane-strain modulus of a bulk sample vs E_t/(1 − ν²));
+- `routes`: static solve vs explicit quasi-static run (`mode = "full"`, small max_strain), 1 %;
+- `convergence`: static E_x at two resolutions (issue: 10,000 and 40,000 particles, 3 %);
+- `fracture`: ρ = 10, φ = 0.87, Σ_i/Σ_t = 1/6, E_i/E_t ∈ {1e-3, 0.1, 1}, several ρ0:
+  Σ_init vs consistent Eq 30 (25 %) and Σ_max vs the ≈ 0.4 Σ_t plateau;
+- `alumina`: Sec. 5 (ρ = 14, k = 0.25, φ = 0.9, E_t = 400 GPa, E_i = 40 GPa, Σ_t = 5.3 GPa), regime at
+  Σ_i = 200 MPa, 1.3 GPa, 4 GPa; `fig15`: the Σ_i study of Fig. 15 (8 values, 50 MPa to 4 GPa).
+
+Strength scaling of the explicit runs (`--strength-over-modulus`, default 2e-4): the bond law is
+linear up to the Rankine criterion (Eq 7), which is homogeneous of degree one in the forces, and
+friction is Coulomb (μN), so at small strain multiplying every strength by one factor s multiplies
+every stress of the curve by s and every strain by s. Σ_init/Σ_t, Σ_max/Σ_t and the regime do not
+change; the number of time steps to failure falls (the strain to failure is smaller). The runs
+set Σ_t = (strength_over_modulus) E_t and keep every strength ratio of the case; results are
+reported normalised by Σ_t (and dissipated energy by Σ_t²/E_t), as in the paper.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import hashlib
+import json
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+DOC = ROOT / "docs" / "validation.md"
+CACHE = Path(tempfile.gettempdir()) / "nacrelab_validation_cache.json"
+E_T = 1.0e11  # [Pa] tablet modulus of the generic cases (only ratios matter)
+NU = 0.2
+
+# Acceptance criteria of issue 5
+TOL_EX, TOL_EY, TOL_ROUTES, TOL_CONV, TOL_INIT = 0.15, 0.10, 0.01, 0.03, 0.25
+SOFT_BAND = (0.045, 0.065)
+PLATEAU = 0.4  # Σ_max/Σ_t the paper reports for the high-overlap plateau
+
+ELASTIC_PHI = (0.5, 0.75, 0.9)
+ELASTIC_RHO0 = (1.0, 2.0, 5.0, 10.0)
+FRACTURE_EI = (1e-3, 0.1, 1.0)
+FRACTURE_RHO0 = (1.0, 2.5, 5.0)
+ALUMINA = {"aspect_ratio": 14.0, "overlap_ratio": 0.25, "tablet_fraction": 0.9, "E_t": 4.0e11, "E_i": 4.0e10,
+           "S_t": 5.3e9}
+ALUMINA_SI = (2.0e8, 1.3e9, 4.0e9)
+FIG15_SI = (5.0e7, 1.0e8, 2.0e8, 4.0e8, 7.0e8, 1.3e9, 2.3e9, 4.0e9)
+
+
+def spec(rho: float, k: float, phi: float, n: int, seed: int = 1, e_t: float = E_T, e_i: float = 0.1 * E_T,
+         s_t: float = 1e9, s_i: float = 1e8, mode: str = "moduli", layers: int = 4,
+         directions: tuple[str, ...] = ("axial", "transverse"), max_strain: float | None = None,
+         ke_tol: float = 1e-7, name: str = "validation") -> dict[str, Any]:
+    """A brick-and-mortar spec (SI units) of the validation cases."""
+    return {"name": name,
+            "geometry": {"type": "brick_and_mortar", "aspect_ratio": rho, "overlap_ratio": k,
+                         "tablet_fraction": phi, "thickness_layers": layers},
+            "tablet": {"young_modulus": e_t, "poisson_ratio": NU, "strength": s_t},
+            "interface": {"young_modulus": e_i, "poisson_ratio": NU, "strength": s_i},
+            "loading": {"directions": list(directions), "max_strain": max_strain},
+            "discretization": {"particles": int(n), "seed": int(seed)},
+            "solver": {"mode": mode, "kinetic_energy_tolerance": ke_tol}}
+
+
+# ---------------------------------------------------------------------------------------------
+# runs (cached)
+
+
+class Cache:
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+        self.data: dict[str, Any] = json.loads(self.path.read_text()) if self.path.exists() else {}
+
+    @staticmethod
+    def key(s: dict[str, Any]) -> str:
+        return hashlib.sha256(json.dumps(s, sort_keys=True).encode()).hexdigest()[:20]
+
+    def get(self, s: dict[str, Any]) -> dict[str, Any] | None:
+        return self.data.get(self.key(s))
+
+    def put(self, s: dict[str, Any], row: dict[str, Any]) -> None:
+        self.data[self.key(s)] = row
+        tmp = self.path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(self.data, indent=1))
+        tmp.replace(self.path)
+
+
+SUMMARY_KEYS = ("E_x", "E_y", "E_x_static", "E_y_static", "sigma_init", "sigma_max", "strain_at_max",
+                "dissipated_energy", "residual_stress", "regime", "broken_bonds", "particles", "bonds",
+                "interface_thickness_diameters", "steps", "wall_time_s", "timings", "bond_coordination")
+ANALYTIC_KEYS = ("E_x_barthelat_normalized", "E_x_barthelat_printed_normalized", "E_x_begley_normalized",
+                 "E_y_bertoldi_normalized", "E_y_bertoldi_printed_normalized", "E_y_laminate_normalized",
+                 "sigma_init_shear_lag_normalized", "sigma_init_shear_lag_printed_normalized",
+                 "sigma_init_uniform_normalized", "rho0", "rho0_critical", "beta")
+
+
+def run_one(s: dict[str, Any], cache: Cache | None = None, log: Callable[[str], None] = print) -> dict[str, Any]:
+    """engine.run(s) reduced to the numbers the validation needs (cached by spec)."""
+    if cache is not None and (hit := cache.get(s)) is not None:
+        return hit
+    import engine
+
+    t0 = time.perf_counter()
+    res = engine.run(copy.deepcopy(s))
+    sm = res.summary
+    row = {k: sm.get(k) for k in SUMMARY_KEYS}
+    row["analytic"] = {k: sm["analytic"].get(k) for k in ANALYTIC_KEYS}
+    row["tablet_calibration"] = {k: sm["calibration"]["tablet"].get(k) for k in ("alpha", "E_over_sigma_n",
+                                                                                 "table_n")}
+    row["spec"] = s
+    row["wall_s"] = time.perf_counter() - t0
+    if cache is not None:
+        cache.put(s, row)
+    g = s["geometry"]
+    log(f"  ran rho={g['aspect_ratio']:g} k={g['overlap_ratio']:g} phi={g['tablet_fraction']:g} "
+        f"n={s['discretization']['particles']} seed={s['discretization']['seed']} "
+        f"mode={s['solver']['mode']}: {row['wall_s']:.1f} s")
+    return row
+
+
+def fracture_spec(rho: float, k: float, phi: float, n: int, seed: int, e_ratio: float, s_ratio: float,
+                  strength_over_modulus: float, layers: int, ke_tol: float, e_t: float = E_T) -> dict[str, Any]:
+    s_t = strength_over_modulus * e_t
+    return spec(rho, k, phi, n, seed, e_t=e_t, e_i=e_ratio * e_t, s_t=s_t, s_i=s_ratio * s_t, mode="full",
+                layers=layers, directions=("axial",), ke_tol=ke_tol)
+
+
+# ---------------------------------------------------------------------------------------------
+# parts
+
+
+def part_elastic(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
+    for phi in ELASTIC_PHI:
+        n = a.n_elastic_phi09 if phi >= 0.9 else a.n_elastic
+        seeds = a.seeds_phi09 if phi >= 0.9 else a.seeds
+        for rho0 in ELASTIC_RHO0:
+            for seed in range(1, seeds + 1):
+                run_one(spec(20.0, rho0 / 20.0, phi, n, seed), cache, log)
+
+
+def part_soft(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
+    for seed in range(1, a.seeds + 1):
+        run_one(spec(10.0, 0.5, 0.87, a.n_soft, seed, e_i=1e-3 * E_T, s_i=1e8), cache, log)
+
+
+def bulk_check(a: argparse.Namespace, cache: Cache | None, log: Callable[[str], None]) -> dict[str, Any]:
+    s = {"name": "bulk check", "geometry": {"type": "bulk", "box_aspect": [10.0, 1.0, 1.0]},
+         "tablet": {"young_modulus": E_T, "poisson_ratio": NU, "strength": 1e9},
+         "loading": {"directions": ["axial", "transverse"]},
+         "discretization": {"particles": a.n_bulk, "seed": 101}, "solver": {"mode": "moduli"}}
+    return run_one(s, cache, log)
+
+
+def part_routes(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
+    for mode in ("moduli", "full"):
+        run_one(spec(20.0, 0.25, 0.5, a.n_routes, 1, mode=mode, max_strain=a.routes_strain), cache, log)
+
+
+def part_convergence(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
+    for n in a.n_convergence:
+        run_one(spec(20.0, 0.25, a.phi_convergence, n, 1), cache, log)
+
+
+def part_fracture(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
+    for e_ratio in FRACTURE_EI:
+        for rho0 in FRACTURE_RHO0:
+            run_one(fracture_spec(10.0, rho0 / 10.0, 0.87, a.n_fracture, 1, e_ratio, 1.0 / 6.0,
+                                  a.strength_over_modulus, a.layers_fracture, a.ke_tol), cache, log)
+
+
+def alumina_spec(a: argparse.Namespace, s_i: float, seed: int = 1) -> dict[str, Any]:
+    al = ALUMINA
+    som = a.strength_over_modulus  # alumina Σ_t/E_t = 0.013 in the paper; the ratios are kept
+    return fracture_spec(al["aspect_ratio"], al["overlap_ratio"], al["tablet_fraction"], a.n_alumina, seed,
+                         al["E_i"] / al["E_t"], s_i / al["S_t"], som, a.layers_alumina, a.ke_tol, e_t=al["E_t"])
+
+
+def part_alumina(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
+    for s_i in ALUMINA_SI:
+        run_one(alumina_spec(a, s_i), cache, log)
+
+
+def part_fig15(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
+    for s_i in FIG15_SI:
+        run_one(alumina_spec(a, s_i), cache, log)
+
+
+PARTS = {"routes": part_routes, "soft": part_soft, "elastic": part_elastic, "fracture": part_fracture,
+         "alumina": part_alumina, "convergence": part_convergence, "fig15": part_fig15,
+         "bulk": lambda a, c, log: bulk_check(a, c, log)}
+
+
+# ---------------------------------------------------------------------------------------------
+# the document
+
+
+def _rel(a: float | None, b: float | None) -> float | None:
+    if a is None or b is None or not b:
+        return None
+    return a / b - 1.0
+
+
+def _pct(v: float | None) -> str:
+    return "n/a" if v is None else f"{100 * v:+.1f} %"
+
+
+def _ok(v: bool | None) -> str:
+    return "n/a" if v is None else ("yes" if v else "**no**")
+
+
+def _rows_for(cache: Cache, pred: Callable[[dict[str, Any]], bool]) -> list[dict[str, Any]]:
+    return [r for r in cache.data.values() if pred(r["spec"])]
+
+
+def _geo(s: dict[str, Any]) -> tuple[float, float, float]:
+    g = s["geometry"]
+    return g.get("aspect_ratio", 0.0), g.get("overlap_ratio", 0.0), g.get("tablet_fraction", 0.0)
+
+
+def _ei(s: dict[str, Any]) -> float:
+    return s["interface"]["young_modulus"] / s["tablet"]["young_modulus"] if "interface" in s else 1.0
+
+
+def _si(s: dict[str, Any]) -> float:
+    return s["interface"]["strength"] / s["tablet"]["strength"] if "interface" in s else 1.0
+
+
+def _sd(v: np.ndarray) -> str:
+    return f" ± {v.std(ddof=1):.4f}" if len(v) > 1 else ""
+
+
+def elastic_table(cache: Cache) -> tuple[str, list[dict[str, Any]]]:
+    groups: dict[tuple, list[dict[str, Any]]] = {}
+    for r in _rows_for(cache, lambda s: s["geometry"]["type"] == "brick_and_mortar" and s["solver"]["mode"] ==
+                       "moduli" and s["geometry"]["aspect_ratio"] == 20.0 and abs(_ei(s) - 0.1) < 1e-12
+                       and s["loading"]["max_strain"] is None):
+        rho, k, phi = _geo(r["spec"])
+        if phi not in ELASTIC_PHI or not any(abs(k * rho - x) < 1e-9 for x in ELASTIC_RHO0):
+            continue
+        groups.setdefault((phi, k * rho, r["spec"]["discretization"]["particles"]), []).append(r)
+    lines = ["| φ | ρ0 | n | seeds | t_i [d] | E_x/E_t DEM | Eq 24 cons. | Eq 24 printed | err | ≤ 15 % | "
+             "E_y/E_t DEM | Eq 27 corr. | Eq 27 printed | err | ≤ 10 % |", "|" + "---|" * 15]
+    out = []
+    for (phi, rho0, n), rs in sorted(groups.items()):
+        et = rs[0]["spec"]["tablet"]["young_modulus"]
+        ex = np.array([r["E_x"] for r in rs]) / et
+        ey = np.array([r["E_y"] for r in rs]) / et
+        an = rs[0]["analytic"]
+        ex_a, ey_a = an["E_x_barthelat_normalized"], an["E_y_bertoldi_normalized"]
+        ex_e, ey_e = _rel(ex.mean(), ex_a), _rel(ey.mean(), ey_a)
+        lines.append(f"| {phi:g} | {rho0:g} | {n} | {len(rs)} | {rs[0]['interface_thickness_diameters']:.2f} | "
+                     f"{ex.mean():.4f}{_sd(ex)} | {ex_a:.4f} | {an['E_x_barthelat_printed_normalized']:.4f} | "
+                     f"{_pct(ex_e)} | {_ok(abs(ex_e) <= TOL_EX)} | {ey.mean():.4f}{_sd(ey)} | {ey_a:.4f} | "
+                     f"{an['E_y_bertoldi_printed_normalized']:.4f} | {_pct(ey_e)} | {_ok(abs(ey_e) <= TOL_EY)} |")
+        out.append({"phi": phi, "rho0": rho0, "n": n, "seeds": len(rs), "Ex": float(ex.mean()),
+                    "Ex_sd": float(ex.std(ddof=1)) if len(ex) > 1 else 0.0, "Ey": float(ey.mean()),
+                    "Ey_sd": float(ey.std(ddof=1)) if len(ey) > 1 else 0.0, "Ex_a": ex_a, "Ey_a": ey_a,
+                    "Ex_err": ex_e, "Ey_err": ey_e})
+    return "\n".join(lines) + "\n", out
+
+
+def elastic_svg(rows: list[dict[str, Any]]) -> str:
+    from engine import analytic as an
+    from engine.calibration import _panel
+
+    cols = {0.5: "#1f77b4", 0.75: "#2ca02c", 0.9: "#d62728"}
+    sx: list[dict[str, Any]] = []
+    sy: list[dict[str, Any]] = []
+    r0 = list(np.linspace(0.3, 10.0, 60))
+    for phi, col in cols.items():
+        beta = an.beta_shear_lag(20.0, phi, 1.0, 0.1, NU)
+        sx.append({"kind": "line", "x": r0, "y": [an.barthelat_ratio(beta, x / 20.0, phi) for x in r0],
+                   "color": col, "label": f"Eq 24 consistent, φ = {phi:g}"})
+        pts = [r for r in rows if r["phi"] == phi]
+        if pts:
+            sx.append({"x": [r["rho0"] for r in pts], "y": [r["Ex"] for r in pts],
+                       "err": [r["Ex_sd"] for r in pts], "color": col, "label": f"DEM, φ = {phi:g}"})
+    ph = list(np.linspace(0.3, 0.97, 60))
+    sy.append({"kind": "line", "x": ph, "y": [an.bertoldi_ratio(p, 1.0, 0.1, NU) for p in ph], "color": "#1f77b4",
+               "label": "Eq 27 corrected (= laminate)"})
+    sy.append({"kind": "line", "x": ph, "y": [an.bertoldi_ratio_printed(p, 1.0, 0.1, NU) for p in ph],
+               "color": "#888", "dash": True, "label": "Eq 27 as printed"})
+    sy.append({"x": [r["phi"] for r in rows], "y": [r["Ey"] for r in rows], "err": [r["Ey_sd"] for r in rows],
+               "color": "#d62728", "label": "DEM (all ρ0)"})
+    ymax = max([1.0] + [r["Ex"] * 1.1 for r in rows])
+    pa = _panel(70, 40, 420, 300, (0.0, 10.0), (0.0, ymax), "(a) E_x/E_t, ρ = 20, E_i/E_t = 0.1", "ρ0 = kρ",
+                "E_x/E_t", sx)
+    pb = _panel(590, 40, 420, 300, (0.3, 0.97), (0.0, 0.6), "(b) E_y/E_t, ρ = 20, E_i/E_t = 0.1", "φ",
+                "E_y/E_t", sy)
+    return ('<svg xmlns="http://www.w3.org/2000/svg" width="1060" height="390" font-family="sans-serif">\n'
+            '<rect width="1060" height="390" fill="white"/>\n' + pa + "\n" + pb + "\n</svg>\n")
+
+
+def soft_table(cache: Cache) -> str:
+    rs = _rows_for(cache, lambda s: s["geometry"]["type"] == "brick_and_mortar" and abs(_ei(s) - 1e-3) < 1e-15
+                   and s["solver"]["mode"] == "moduli")
+    if not rs:
+        return "_not run_\n"
+    ex = np.array([r["E_x"] / r["spec"]["tablet"]["young_modulus"] for r in rs])
+    an = rs[0]["analytic"]
+    inside = SOFT_BAND[0] <= ex.mean() <= SOFT_BAND[1]
+    return ("| n | seeds | t_i [d] | E_x/E_t DEM (per seed) | mean | Eq 24 cons. | in [0.045, 0.065] |\n"
+            "|---|---|---|---|---|---|---|\n"
+            f"| {rs[0]['particles']} | {len(rs)} | {rs[0]['interface_thickness_diameters']:.2f} | "
+            f"{', '.join(f'{v:.4f}' for v in ex)} | {ex.mean():.4f} | {an['E_x_barthelat_normalized']:.4f} | "
+            f"{_ok(inside)} |\n")
+
+
+def routes_table(cache: Cache) -> str:
+    rs = _rows_for(cache, lambda s: s["geometry"]["type"] == "brick_and_mortar" and
+                   s["loading"]["max_strain"] is not None and s["solver"]["mode"] in ("moduli", "full"))
+    st = [r for r in rs if r["spec"]["solver"]["mode"] == "moduli"]
+    ex = [r for r in rs if r["spec"]["solver"]["mode"] == "full"]
+    if not st or not ex:
+        return "_not run_\n"
+    a, b = st[0], ex[0]
+    et = a["spec"]["tablet"]["young_modulus"]
+    ox, oy = _rel(b["E_x"], a["E_x"]), _rel(b["E_y"], a["E_y"])
+    return ("| route | n | E_x/E_t | E_y/E_t | steps | wall [s] |\n|---|---|---|---|---|---|\n"
+            f"| static solve (`mode = \"moduli\"`) | {a['particles']} | {a['E_x'] / et:.5f} | {a['E_y'] / et:.5f} | "
+            f"0 | {a['wall_s']:.1f} |\n"
+            f"| explicit quasi-static (`mode = \"full\"`, max_strain {b['spec']['loading']['max_strain']:g}) | "
+            f"{b['particles']} | {b['E_x'] / et:.5f} | {b['E_y'] / et:.5f} | {b['steps']} | {b['wall_s']:.1f} |\n"
+            f"| explicit / static − 1 | | {_pct(ox)} | {_pct(oy)} | within 1 %: "
+            f"{_ok(abs(ox) <= TOL_ROUTES and abs(oy) <= TOL_ROUTES)} | |\n")
+
+
+def convergence_table(cache: Cache, phi: float) -> str:
+    rs = _rows_for(cache, lambda s: s["geometry"]["type"] == "brick_and_mortar" and s["solver"]["mode"] == "moduli"
+                   and _geo(s) == (20.0, 0.25, phi) and abs(_ei(s) - 0.1) < 1e-12 and s["loading"]["max_strain"]
+                   is None and s["discretization"]["seed"] == 1)
+    rs.sort(key=lambda r: r["particles"])
+    if len(rs) < 2:
+        return "_not run_\n"
+    et = rs[0]["spec"]["tablet"]["young_modulus"]
+    ref = rs[-1]
+    lines = ["| n | t_i [d] | E_x/E_t | E_y/E_t | E_x vs largest n | within 3 % | wall [s] |",
+             "|---|---|---|---|---|---|---|"]
+    for r in rs:
+        d = _rel(r["E_x"], ref["E_x"])
+        lines.append(f"| {r['particles']} | {r['interface_thickness_diameters']:.2f} | {r['E_x'] / et:.4f} | "
+                     f"{r['E_y'] / et:.4f} | {_pct(d)} | {_ok(abs(d) <= TOL_CONV) if r is not ref else ''} | "
+                     f"{r['wall_s']:.0f} |")
+    return "\n".join(lines) + "\n"
+
+
+def fracture_rows(cache: Cache) -> list[dict[str, Any]]:
+    out = []
+    for r in _rows_for(cache, lambda s: s["solver"]["mode"] == "full" and s["loading"]["max_strain"] is None
+                       and s["geometry"]["type"] == "brick_and_mortar"):
+        s = r["spec"]
+        rho, k, phi = _geo(s)
+        st, et = s["tablet"]["strength"], s["tablet"]["young_modulus"]
+        out.append({"rho": rho, "k": k, "phi": phi, "rho0": rho * k, "Ei": _ei(s), "Si": _si(s),
+                    "n": r["particles"], "ti": r["interface_thickness_diameters"],
+                    "init": None if r["sigma_init"] is None else r["sigma_init"] / st,
+                    "max": r["sigma_max"] / st, "init_a": r["analytic"]["sigma_init_shear_lag_normalized"],
+                    "init_u": r["analytic"]["sigma_init_uniform_normalized"], "regime": r["regime"],
+                    "W": r["dissipated_energy"] / (st * st / et), "broken": r["broken_bonds"],
+                    "steps": r["steps"], "wall": r["wall_s"], "Si_abs_paper": _si(s) * ALUMINA["S_t"],
+                    "som": st / et, "ke": s["solver"]["kinetic_energy_tolerance"]})
+    return out
+
+
+def fracture_table(rows: list[dict[str, Any]]) -> str:
+    rs = sorted([r for r in rows if r["rho"] == 10.0 and abs(r["Si"] - 1 / 6) < 1e-9], key=lambda r: (r["Ei"],
+                                                                                                       r["rho0"]))
+    if not rs:
+        return "_not run_\n"
+    lines = ["| E_i/E_t | ρ0 | n | t_i [d] | Σ_init/Σ_t DEM | Eq 30 cons. | err | ≤ 25 % | Eq 29 cons. | "
+             "Σ_max/Σ_t DEM | vs 0.4 | regime | broken (int/tab/mixed) | steps | wall [s] |", "|" + "---|" * 15]
+    for r in rs:
+        e = _rel(r["init"], r["init_a"])
+        b = r["broken"]
+        init = "n/a" if r["init"] is None else f"{r['init']:.3f}"
+        lines.append(f"| {r['Ei']:g} | {r['rho0']:g} | {r['n']} | {r['ti']:.2f} | {init} | {r['init_a']:.3f} | "
+                     f"{_pct(e)} | {_ok(None if e is None else abs(e) <= TOL_INIT)} | {r['init_u']:.3f} | "
+                     f"{r['max']:.3f} | {_pct(_rel(r['max'], PLATEAU))} | {r['regime']} | "
+                     f"{b['interface']}/{b['tablet']}/{b['mixed']} | {r['steps']} | {r['wall']:.0f} |")
+    return "\n".join(lines) + "\n"
+
+
+def alumina_table(rows: list[dict[str, Any]], values: tuple[float, ...], expect: dict[float, int]) -> str:
+    rs = sorted([r for r in rows if r["rho"] == 14.0 and r["phi"] == 0.9], key=lambda r: r["Si"])
+    rs = [r for r in rs if any(abs(r["Si_abs_paper"] - v) / v < 1e-6 for v in values)]
+    if not rs:
+        return "_not run_\n"
+    lines = ["| Σ_i (paper units) | Σ_i/Σ_t | n | t_i [d] | Σ_init/Σ_t | Σ_max/Σ_t | W/(Σ_t²/E_t) | regime | "
+             "paper | broken (int/tab/mixed) | wall [s] |", "|" + "---|" * 11]
+    for r in rs:
+        want = next((v for k, v in expect.items() if abs(r["Si_abs_paper"] - k) / k < 1e-6), None)
+        b = r["broken"]
+        init = "n/a" if r["init"] is None else f"{r['init']:.3f}"
+        lines.append(f"| {r['Si_abs_paper'] / 1e6:.0f} MPa | {r['Si']:.4f} | {r['n']} | {r['ti']:.2f} | {init} | "
+                     f"{r['max']:.3f} | {r['W']:.3g} | {r['regime']} | "
+                     f"{'' if want is None else want} | {b['interface']}/{b['tablet']}/{b['mixed']} | "
+                     f"{r['wall']:.0f} |")
+    return "\n".join(lines) + "\n"
+
+
+def fracture_svg(rows: list[dict[str, Any]]) -> str:
+    from engine.calibration import _panel
+
+    cols = {1e-3: "#1f77b4", 0.1: "#2ca02c", 1.0: "#d62728"}
+    rs = [r for r in rows if r["rho"] == 10.0 and abs(r["Si"] - 1 / 6) < 1e-9]
+    from engine import analytic as an
+
+    series: list[dict[str, Any]] = []
+    r0 = list(np.linspace(0.2, 5.5, 60))
+    for ei, col in cols.items():
+        beta = an.beta_shear_lag(10.0, 0.87, 1.0, ei, NU)
+        series.append({"kind": "line", "x": r0, "y": [an.init_shear_lag_ratio(beta, 10.0, x / 10.0, 0.87, 1 / 6)
+                                                    for x in r0], "color": col,
+                       "label": f"Eq 30 consistent, E_i/E_t = {ei:g}"})
+        pts = sorted([r for r in rs if abs(r["Ei"] - ei) < 1e-12 and r["init"] is not None],
+                     key=lambda r: r["rho0"])
+        if pts:
+            series.append({"x": [r["rho0"] for r in pts], "y": [r["init"] for r in pts], "color": col,
+                           "label": f"DEM Σ_init, E_i/E_t = {ei:g}"})
+    series.append({"kind": "line", "x": [0.2, 5.5], "y": [PLATEAU, PLATEAU], "color": "#888", "dash": True,
+                   "label": "paper plateau 0.4 Σ_t"})
+    if rs:
+        series.append({"x": [r["rho0"] for r in rs], "y": [r["max"] for r in rs], "color": "#9467bd",
+                       "symbol": "star", "label": "DEM Σ_max (all E_i)"})
+    pa = _panel(70, 40, 480, 320, (0.0, 5.5), (0.0, 0.6), "Σ/Σ_t, ρ = 10, φ = 0.87, Σ_i/Σ_t = 1/6", "ρ0",
+                "Σ/Σ_t", series)
+    al = sorted([r for r in rows if r["rho"] == 14.0 and r["phi"] == 0.9], key=lambda r: r["Si"])
+    if al:
+        sig = [r["Si"] for r in al]
+        regc = {1: "#1f77b4", 2: "#2ca02c", 3: "#d62728"}
+        s2 = [{"kind": "line", "x": sig, "y": [r["max"] for r in al], "color": "#444", "label": "Σ_max/Σ_t"}]
+        for g in (1, 2, 3):
+            pts = [r for r in al if r["regime"] == g]
+            if pts:
+                s2.append({"x": [r["Si"] for r in pts], "y": [r["max"] for r in pts], "color": regc[g],
+                           "label": f"regime {g}"})
+        wmax = max(r["W"] for r in al) or 1.0
+        s2.append({"kind": "line", "x": sig, "y": [0.6 * r["W"] / wmax for r in al], "color": "#ff7f0e",
+                   "dash": True, "label": f"W (scaled: 0.6 = {wmax:.3g} Σ_t²/E_t)"})
+        pb = _panel(660, 40, 480, 320, (min(sig) * 0.8, max(sig) * 1.25), (0.0, 0.6),
+                    "Alumina (Sec. 5, Fig. 15): Σ_max and W vs Σ_i", "Σ_i/Σ_t (log)", "Σ_max/Σ_t", s2, logx=True)
+    else:
+        pb = ""
+    return ('<svg xmlns="http://www.w3.org/2000/svg" width="1200" height="410" font-family="sans-serif">\n'
+            '<rect width="1200" height="410" fill="white"/>\n' + pa + "\n" + pb + "\n</svg>\n")
+
+
+def render(cache: Cache, a: argparse.Namespace, bulk: dict[str, Any] | None, notes: str = "") -> str:
+    el_md, el_rows = elastic_table(cache)
+    (ROOT / "docs" / "validation_elastic.svg").write_text(elastic_svg(el_rows), encoding="utf-8")
+    fr = fracture_rows(cache)
+    (ROOT / "docs" / "validation_fracture.svg").write_text(fracture_svg(fr), encoding="utf-8")
+    bulk_md = "_not run_"
+    if bulk is not None:
+        pe = bulk["E_x"] / (E_T / (1 - NU**2))
+        bulk_md = (f"bulk sample (box 10:1:1, {bulk['particles']} particles, seed 101, not a calibration seed; "
+                   f"table measured at n = {bulk['tablet_calibration']['table_n']}): plane-strain modulus "
+                   f"E_x = {bulk['E_x'] / E_T:.4f} E_t, E_y = {bulk['E_y'] / E_T:.4f} E_t against "
+                   f"E_t/(1 − ν²) = {1 / (1 - NU**2):.4f} E_t: ratio {pe:.4f} ({_pct(pe - 1)})")
+    parts = [
+        "# Validation of the brick-and-mortar RVE (issue 5)",
+        "",
+        "Generated by `bench/validation_rve.py` (re-run it to refresh; every number below comes from "
+        "`engine.run` on this engine version). Moduli are normalised by the requested tablet modulus "
+        "E_t, which the measured calibration (`engine/data/calibration.json`) reproduces within the "
+        "bulk check below; stresses by the requested tablet strength Σ_t. Analytic values: "
+        "`engine.analytic` in the consistent forms of PHYSICS.md, the paper's printed forms beside them.",
+        "",
+        notes,
+        "",
+        "## Calibration check (normalisation)",
+        "",
+        bulk_md,
+        "",
+        "## (a) Elasticity: E_x vs Eq 24, E_y vs Eq 27 (static solve, `solver.mode = \"moduli\"`)",
+        "",
+        "ρ = 20, E_i/E_t = 0.1, ν = 0.2 in both phases, 4 particle layers in z, k = ρ0/ρ. Mean ± standard "
+        "deviation over the seeds listed; t_i [d] is the interface thickness in mean particle diameters. "
+        "Acceptance (issue 5): E_x within 15 % of consistent Eq 24, E_y within 10 % of corrected Eq 27.",
+        "",
+        el_md,
+        "![elasticity](validation_elastic.svg)",
+        "",
+        "### Soft interface: E_i/E_t = 1e-3, ρ = 10, k = 0.5, φ = 0.87 (acceptance: E_x/E_t in [0.045, 0.065])",
+        "",
+        soft_table(cache),
+        "## (b) Static solve vs explicit quasi-static run",
+        "",
+        "Same RVE (ρ = 20, k = 0.25, φ = 0.5, E_i/E_t = 0.1, seed 1); the explicit route loads each direction "
+        "to a small max_strain with no bond broken and fits the slope (engine.metrics.elastic_slopes); "
+        "acceptance: agreement within 1 %.",
+        "",
+        routes_table(cache),
+        f"## (c) Convergence of E_x with resolution (static route; ρ = 20, k = 0.25, φ = {a.phi_convergence:g}, "
+        "E_i/E_t = 0.1, seed 1)",
+        "",
+        "Acceptance (issue 5): E_x at 10,000 and 40,000 particles within 3 %.",
+        "",
+        convergence_table(cache, a.phi_convergence),
+        "## (d) Fracture",
+        "",
+        "Explicit quasi-static runs to failure, axial direction only (Σ_init, Σ_max and the regime are "
+        "axial quantities). Strengths are scaled (module docstring of the bench): Σ_t/E_t as in the "
+        "`som` column below, every strength ratio kept; results normalised by Σ_t, dissipated energy W by "
+        "Σ_t²/E_t. Σ_init is the axial stress at 50 broken bonds. Regime rule: `engine.metrics.failure_regime` "
+        "(3 if at least half of the first 50 broken bonds are tablet bonds; else 2 if the broken tablet bonds "
+        "number at least half of the tablet bonds across one tablet cross-section; else 1).",
+        "",
+        "### ρ = 10, φ = 0.87, Σ_i/Σ_t = 1/6: Σ_init vs consistent Eq 30, Σ_max vs the 0.4 Σ_t plateau",
+        "",
+        fracture_table(fr),
+        "### Nacre-like alumina (Sec. 5): regime at Σ_i = 200 MPa, 1.3 GPa, 4 GPa (paper: 1, 2, 3)",
+        "",
+        alumina_table(fr, ALUMINA_SI, {2.0e8: 1, 1.3e9: 2, 4.0e9: 3}),
+        "### Interface-strength study (Fig. 15)",
+        "",
+        alumina_table(fr, FIG15_SI, {2.0e8: 1, 1.3e9: 2, 4.0e9: 3}),
+        "![fracture](validation_fracture.svg)",
+        "",
+        "## Run settings of the fracture rows",
+        "",
+        "| case | n | layers | Σ_t/E_t used | KE tolerance |\n|---|---|---|---|---|\n" + "\n".join(
+            sorted({f"| ρ = {r['rho']:g}, φ = {r['phi']:g} | {r['n']} | "
+                    f"{a.layers_fracture if r['rho'] == 10.0 else a.layers_alumina} | {r['som']:.3g} | "
+                    f"{r['ke']:g} |" for r in fr})),
+        "",
+    ]
+    text = "\n".join(parts)
+    return text
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--parts", default="", help=f"comma-separated parts to run: {','.join(PARTS)}")
+    ap.add_argument("--render", action="store_true", help="write docs/validation.md (also after --parts)")
+    ap.add_argument("--cache", default=str(CACHE))
+    ap.add_argument("--notes", default="", help="markdown file whose text goes under the title (resolution, "
+                                               "findings)")
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--n-elastic", type=int, default=20000)
+    ap.add_argument("--n-elastic-phi09", type=int, default=20000)
+    ap.add_argument("--seeds-phi09", type=int, default=3)
+    ap.add_argument("--n-soft", type=int, default=20000)
+    ap.add_argument("--n-bulk", type=int, default=3000)
+    ap.add_argument("--n-routes", type=int, default=2000)
+    ap.add_argument("--routes-strain", type=float, default=2e-5)
+    ap.add_argument("--n-convergence", type=lambda s: [int(x) for x in s.split(",")], default=[10000, 40000])
+    ap.add_argument("--phi-convergence", type=float, default=0.75)
+    ap.add_argument("--n-fracture", type=int, default=20000)
+    ap.add_argument("--layers-fracture", type=int, default=4)
+    ap.add_argument("--n-alumina", type=int, default=20000)
+    ap.add_argument("--layers-alumina", type=int, default=4)
+    ap.add_argument("--strength-over-modulus", type=float, default=2e-4,
+                    help="Σ_t/E_t of the explicit fracture runs")
+    ap.add_argument("--ke-tol", type=float, default=1e-7, help="kinetic_energy_tolerance of the explicit runs")
+    a = ap.parse_args(argv)
+    cache = Cache(Path(a.cache))
+
+    def log(m: str) -> None:
+        print(time.strftime("%H:%M:%S"), m, flush=True)
+
+    for p in [p for p in a.parts.split(",") if p]:
+        log(f"part {p}")
+        PARTS[p](a, cache, log)
+    if a.render or not a.parts:
+        bulk = next((r for r in cache.data.values() if r["spec"]["geometry"]["type"] == "bulk"), None)
+        notes = Path(a.notes).read_text(encoding="utf-8") if a.notes else ""
+        DOC.write_text(render(cache, a, bulk, notes), encoding="utf-8")
+        log(f"wrote {DOC}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
