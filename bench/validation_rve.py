@@ -135,7 +135,8 @@ def run_one(s: dict[str, Any], cache: Cache | None = None, log: Callable[[str], 
     if cache is not None:
         cache.put(s, row)
     g = s["geometry"]
-    log(f"  ran rho={g['aspect_ratio']:g} k={g['overlap_ratio']:g} phi={g['tablet_fraction']:g} "
+    log(f"  ran {g['type']} rho={g.get('aspect_ratio', 0):g} k={g.get('overlap_ratio', 0):g} "
+        f"phi={g.get('tablet_fraction', 1):g} Ei/Et={_ei(s):g} Si/St={_si(s):.4g} "
         f"n={s['discretization']['particles']} seed={s['discretization']['seed']} "
         f"mode={s['solver']['mode']}: {row['wall_s']:.1f} s")
     return row

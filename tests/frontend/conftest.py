@@ -117,7 +117,7 @@ def service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Service]:
 @pytest.fixture(scope="session")
 def browser() -> Iterator[object]:
     if not Path(CHROMIUM).exists():
-        pytest.skip(f"{CHROMIUM} is missing: apt-get install -y chromium (no browser is downloaded)")
+        pytest.fail(f"{CHROMIUM} is missing: apt-get install -y chromium (no browser is downloaded)")
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as p:

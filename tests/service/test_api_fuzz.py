@@ -11,11 +11,10 @@ import tempfile
 from pathlib import Path
 
 import pytest
-
-schemathesis = pytest.importorskip("schemathesis")
-from hypothesis import HealthCheck, settings  # noqa: E402
-from schemathesis.checks import not_a_server_error  # noqa: E402
-from test_api_support import make_settings, redis_client  # noqa: E402
+import schemathesis
+from hypothesis import HealthCheck, settings
+from schemathesis.checks import not_a_server_error
+from test_api_support import make_settings, redis_client
 
 from backend.crud import create_user  # noqa: E402
 from backend.main import create_app  # noqa: E402

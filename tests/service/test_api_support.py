@@ -70,7 +70,7 @@ def flushed_redis() -> Iterator[redis.Redis]:
 def pg_schema() -> Iterator[str]:
     """A fresh PostgreSQL schema, dropped afterwards; its SQLAlchemy URL."""
     if not _pg_available():
-        pytest.skip("no PostgreSQL at 127.0.0.1:5432")
+        pytest.fail("no PostgreSQL at 127.0.0.1:5432 (it runs on every machine of this project)")
     import psycopg
 
     schema = f"nl_test_{uuid.uuid4().hex[:10]}"
