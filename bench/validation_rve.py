@@ -164,7 +164,7 @@ def part_elastic(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]
 
 def part_soft(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
     for seed in range(1, a.seeds + 1):
-        run_one(spec(10.0, 0.5, 0.87, a.n_soft, seed, e_i=1e-3 * E_T, s_i=1e8), cache, log)
+        run_one(spec(10.0, 0.5, 0.87, a.n_soft, seed, e_i=1e-3 * E_T, s_i=1e7), cache, log)
 
 
 def bulk_check(a: argparse.Namespace, cache: Cache | None, log: Callable[[str], None]) -> dict[str, Any]:
@@ -176,8 +176,10 @@ def bulk_check(a: argparse.Namespace, cache: Cache | None, log: Callable[[str], 
 
 
 def part_routes(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
-    for mode in ("moduli", "full"):
-        run_one(spec(20.0, 0.25, 0.5, a.n_routes, 1, mode=mode, max_strain=a.routes_strain), cache, log)
+    run_one(spec(20.0, 0.25, 0.5, a.n_routes, 1, mode="moduli", max_strain=a.routes_strain), cache, log)
+    for tol in a.routes_ke_tol:
+        run_one(spec(20.0, 0.25, 0.5, a.n_routes, 1, mode="full", max_strain=a.routes_strain, ke_tol=tol), cache,
+                log)
 
 
 def part_convergence(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
@@ -334,19 +336,23 @@ def routes_table(cache: Cache) -> str:
     rs = _rows_for(cache, lambda s: s["geometry"]["type"] == "brick_and_mortar" and
                    s["loading"]["max_strain"] is not None and s["solver"]["mode"] in ("moduli", "full"))
     st = [r for r in rs if r["spec"]["solver"]["mode"] == "moduli"]
-    ex = [r for r in rs if r["spec"]["solver"]["mode"] == "full"]
+    ex = sorted([r for r in rs if r["spec"]["solver"]["mode"] == "full"],
+                key=lambda r: -r["spec"]["solver"]["kinetic_energy_tolerance"])
     if not st or not ex:
         return "_not run_\n"
-    a, b = st[0], ex[0]
+    a = st[0]
     et = a["spec"]["tablet"]["young_modulus"]
-    ox, oy = _rel(b["E_x"], a["E_x"]), _rel(b["E_y"], a["E_y"])
-    return ("| route | n | E_x/E_t | E_y/E_t | steps | wall [s] |\n|---|---|---|---|---|---|\n"
-            f"| static solve (`mode = \"moduli\"`) | {a['particles']} | {a['E_x'] / et:.5f} | {a['E_y'] / et:.5f} | "
-            f"0 | {a['wall_s']:.1f} |\n"
-            f"| explicit quasi-static (`mode = \"full\"`, max_strain {b['spec']['loading']['max_strain']:g}) | "
-            f"{b['particles']} | {b['E_x'] / et:.5f} | {b['E_y'] / et:.5f} | {b['steps']} | {b['wall_s']:.1f} |\n"
-            f"| explicit / static − 1 | | {_pct(ox)} | {_pct(oy)} | within 1 %: "
-            f"{_ok(abs(ox) <= TOL_ROUTES and abs(oy) <= TOL_ROUTES)} | |\n")
+    lines = ["| route | n | E_x/E_t | E_y/E_t | E_x vs static | E_y vs static | within 1 % | steps | wall [s] |",
+             "|---|---|---|---|---|---|---|---|---|",
+             f"| static solve (`mode = \"moduli\"`) | {a['particles']} | {a['E_x'] / et:.5f} | "
+             f"{a['E_y'] / et:.5f} | | | | 0 | {a['wall_s']:.1f} |"]
+    for b in ex:
+        ox, oy = _rel(b["E_x"], a["E_x"]), _rel(b["E_y"], a["E_y"])
+        lines.append(f"| explicit (`mode = \"full\"`, max_strain {b['spec']['loading']['max_strain']:g}, KE tolerance "
+                     f"{b['spec']['solver']['kinetic_energy_tolerance']:g}) | {b['particles']} | {b['E_x'] / et:.5f} | "
+                     f"{b['E_y'] / et:.5f} | {_pct(ox)} | {_pct(oy)} | "
+                     f"{_ok(abs(ox) <= TOL_ROUTES and abs(oy) <= TOL_ROUTES)} | {b['steps']} | {b['wall_s']:.1f} |")
+    return "\n".join(lines) + "\n"
 
 
 def convergence_table(cache: Cache, phi: float) -> str:
@@ -387,12 +393,13 @@ def fracture_rows(cache: Cache) -> list[dict[str, Any]]:
 
 
 def fracture_table(rows: list[dict[str, Any]]) -> str:
-    rs = sorted([r for r in rows if r["rho"] == 10.0 and abs(r["Si"] - 1 / 6) < 1e-9], key=lambda r: (r["Ei"],
-                                                                                                       r["rho0"]))
+    rs = [r for r in rows if r["rho"] == 10.0 and abs(r["Si"] - 1 / 6) < 1e-9]
+    rs.sort(key=lambda r: (r["Ei"], r["rho0"], -r["ke"]))
     if not rs:
         return "_not run_\n"
     lines = ["| E_i/E_t | ρ0 | n | t_i [d] | Σ_init/Σ_t DEM | Eq 30 cons. | err | ≤ 25 % | Eq 29 cons. | "
-             "Σ_max/Σ_t DEM | vs 0.4 | regime | broken (int/tab/mixed) | steps | wall [s] |", "|" + "---|" * 15]
+             "Σ_max/Σ_t DEM | vs 0.4 | regime | broken (int/tab/mixed) | KE tol | steps | wall [s] |",
+             "|" + "---|" * 16]
     for r in rs:
         e = _rel(r["init"], r["init_a"])
         b = r["broken"]
@@ -400,7 +407,7 @@ def fracture_table(rows: list[dict[str, Any]]) -> str:
         lines.append(f"| {r['Ei']:g} | {r['rho0']:g} | {r['n']} | {r['ti']:.2f} | {init} | {r['init_a']:.3f} | "
                      f"{_pct(e)} | {_ok(None if e is None else abs(e) <= TOL_INIT)} | {r['init_u']:.3f} | "
                      f"{r['max']:.3f} | {_pct(_rel(r['max'], PLATEAU))} | {r['regime']} | "
-                     f"{b['interface']}/{b['tablet']}/{b['mixed']} | {r['steps']} | {r['wall']:.0f} |")
+                     f"{b['interface']}/{b['tablet']}/{b['mixed']} | {r['ke']:g} | {r['steps']} | {r['wall']:.0f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -410,7 +417,7 @@ def alumina_table(rows: list[dict[str, Any]], values: tuple[float, ...], expect:
     if not rs:
         return "_not run_\n"
     lines = ["| Σ_i (paper units) | Σ_i/Σ_t | n | t_i [d] | Σ_init/Σ_t | Σ_max/Σ_t | W/(Σ_t²/E_t) | regime | "
-             "paper | broken (int/tab/mixed) | wall [s] |", "|" + "---|" * 11]
+             "paper | broken (int/tab/mixed) | KE tol | wall [s] |", "|" + "---|" * 12]
     for r in rs:
         want = next((v for k, v in expect.items() if abs(r["Si_abs_paper"] - k) / k < 1e-6), None)
         b = r["broken"]
@@ -418,7 +425,7 @@ def alumina_table(rows: list[dict[str, Any]], values: tuple[float, ...], expect:
         lines.append(f"| {r['Si_abs_paper'] / 1e6:.0f} MPa | {r['Si']:.4f} | {r['n']} | {r['ti']:.2f} | {init} | "
                      f"{r['max']:.3f} | {r['W']:.3g} | {r['regime']} | "
                      f"{'' if want is None else want} | {b['interface']}/{b['tablet']}/{b['mixed']} | "
-                     f"{r['wall']:.0f} |")
+                     f"{r['ke']:g} | {r['wall']:.0f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -568,6 +575,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n-bulk", type=int, default=3000)
     ap.add_argument("--n-routes", type=int, default=2000)
     ap.add_argument("--routes-strain", type=float, default=2e-5)
+    ap.add_argument("--routes-ke-tol", type=lambda s: [float(x) for x in s.split(",")], default=[1e-7, 1e-9],
+                    help="KE tolerances of the explicit route (the spec default first)")
     ap.add_argument("--n-convergence", type=lambda s: [int(x) for x in s.split(",")], default=[10000, 40000])
     ap.add_argument("--phi-convergence", type=float, default=0.75)
     ap.add_argument("--n-fracture", type=int, default=20000)

@@ -1,0 +1,147 @@
+"""Issue 5 acceptance of the brick-and-mortar RVE against the analytic models and the paper.
+
+The `validation`-marked tests run the issue's checks at the issue's resolution (`make validation`;
+minutes to hours on a small machine). `NACRELAB_VALIDATION_N` overrides the particle count of the
+20,000-particle checks (for a quicker, coarser look; the acceptance is stated at 20,000). The
+specs are those of `bench/validation_rve.py`, which writes docs/validation.md from the same runs.
+
+One fast test (unmarked) checks the static route against corrected Eq 27 on a small RVE.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import engine
+
+_BENCH = Path(__file__).resolve().parents[2] / "bench" / "validation_rve.py"
+_spec = importlib.util.spec_from_file_location("validation_rve", _BENCH)
+vr = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(vr)
+
+N_FULL = int(os.environ.get("NACRELAB_VALIDATION_N", "20000"))
+SEEDS = (1, 2, 3)
+
+
+def _summary(spec: dict) -> dict:
+    return engine.run(spec).summary
+
+
+# ---------------------------------------------------------------------------------------------
+# fast
+
+
+def test_static_route_matches_corrected_eq27_on_a_small_rve() -> None:
+    """E_y of a 2,000-particle RVE (static solve) against corrected Eq 27, loosely.
+
+    E_y of the layered cell is set by the series stack tablet/interface; the only discretisation
+    error is how well the band assignment of particles reproduces φ and how the bonds that straddle
+    a band edge (mixed bonds, Eq 2 in series) split the compliance. At φ = 0.5, ρ = 20 and 2,000
+    particles the interface is ~2.3 particle diameters thick, so one particle layer more or less
+    per band would move φ by ~±0.2 and E_y by ~±25 %; the measured agreement at this size is 0.2 %
+    (docs/validation.md), and the issue's own acceptance is 10 %: the test uses that 10 %. E_x is
+    checked only for the right side of the Voigt/Reuss bounds (2,000 particles resolve the shear
+    lag too coarsely for Eq 24's 15 %: the overlap is ~20 particle diameters).
+    """
+    s = vr.spec(20.0, 0.25, 0.5, 2000, 1)
+    sm = _summary(s)
+    et, ei, phi = vr.E_T, 0.1 * vr.E_T, 0.5
+    assert sm["particles"] == pytest.approx(2000, rel=0.02)
+    assert sm["interface_thickness_diameters"] > 1.0
+    ey = sm["E_y"] / et
+    ey_a = sm["analytic"]["E_y_bertoldi_normalized"]
+    assert ey == pytest.approx(ey_a, rel=vr.TOL_EY)
+    reuss = 1.0 / (phi / et + (1 - phi) / ei) * et / et
+    voigt = (phi * et + (1 - phi) * ei) / et
+    assert reuss * 0.9 < sm["E_x"] / et < voigt / (1 - vr.NU**2)
+    assert sm["steps"] == 0 and sm["sigma_max"] is None  # no time stepping on the static route
+
+
+# ---------------------------------------------------------------------------------------------
+# validation (issue 5 acceptance)
+
+
+@pytest.mark.validation
+@pytest.mark.parametrize("phi", vr.ELASTIC_PHI)
+@pytest.mark.parametrize("rho0", vr.ELASTIC_RHO0)
+def test_elastic_moduli_vs_eq24_and_eq27(phi: float, rho0: float) -> None:
+    """ρ = 20, E_i/E_t = 0.1: mean of 3 seeds, E_x within 15 % of consistent Eq 24, E_y within 10 %
+    of corrected Eq 27 (normalised by the requested E_t, which the calibration reproduces)."""
+    rows = [_summary(vr.spec(20.0, rho0 / 20.0, phi, N_FULL, seed)) for seed in SEEDS]
+    ex = np.mean([r["E_x"] for r in rows]) / vr.E_T
+    ey = np.mean([r["E_y"] for r in rows]) / vr.E_T
+    an = rows[0]["analytic"]
+    assert ex == pytest.approx(an["E_x_barthelat_normalized"], rel=vr.TOL_EX)
+    assert ey == pytest.approx(an["E_y_bertoldi_normalized"], rel=vr.TOL_EY)
+
+
+@pytest.mark.validation
+def test_soft_interface_axial_modulus_band() -> None:
+    """E_i/E_t = 1e-3, ρ = 10, k = 0.5, φ = 0.87: E_x/E_t in [0.045, 0.065] (mean of 3 seeds)."""
+    ex = np.mean([_summary(vr.spec(10.0, 0.5, 0.87, N_FULL, seed, e_i=1e-3 * vr.E_T, s_i=1e7))["E_x"]
+                  for seed in SEEDS]) / vr.E_T
+    assert vr.SOFT_BAND[0] <= ex <= vr.SOFT_BAND[1]
+
+
+@pytest.mark.validation
+def test_bulk_sample_reproduces_calibrated_modulus() -> None:
+    """The normalisation: a bulk sample (not a calibration seed) gives E_t/(1 − ν²) within 3 %."""
+    s = {"name": "bulk", "geometry": {"type": "bulk", "box_aspect": [10.0, 1.0, 1.0]},
+         "tablet": {"young_modulus": vr.E_T, "poisson_ratio": vr.NU, "strength": 1e9},
+         "loading": {"directions": ["axial", "transverse"]},
+         "discretization": {"particles": 3000, "seed": 101}, "solver": {"mode": "moduli"}}
+    assert _summary(s)["E_x"] == pytest.approx(vr.E_T / (1 - vr.NU**2), rel=0.03)
+
+
+@pytest.mark.validation
+def test_static_and_explicit_routes_agree_within_1_percent() -> None:
+    """The two routes on one RVE (explicit: small max_strain, tight Eq 8 tolerance 1e-9)."""
+    st = _summary(vr.spec(20.0, 0.25, 0.5, 2000, 1, mode="moduli", max_strain=2e-5))
+    ex = _summary(vr.spec(20.0, 0.25, 0.5, 2000, 1, mode="full", max_strain=2e-5, ke_tol=1e-9))
+    assert ex["broken_bonds"] == {"interface": 0, "tablet": 0, "mixed": 0}
+    assert ex["E_x"] == pytest.approx(st["E_x"], rel=vr.TOL_ROUTES)
+    assert ex["E_y"] == pytest.approx(st["E_y"], rel=vr.TOL_ROUTES)
+
+
+@pytest.mark.validation
+def test_axial_modulus_converges_10k_to_40k() -> None:
+    """E_x (static route) at 10,000 and 40,000 particles within 3 % (ρ = 20, k = 0.25, φ = 0.75)."""
+    a = _summary(vr.spec(20.0, 0.25, 0.75, 10000, 1))["E_x"]
+    b = _summary(vr.spec(20.0, 0.25, 0.75, 40000, 1))["E_x"]
+    assert a == pytest.approx(b, rel=vr.TOL_CONV)
+
+
+@pytest.mark.validation
+@pytest.mark.parametrize("e_ratio", vr.FRACTURE_EI)
+@pytest.mark.parametrize("rho0", vr.FRACTURE_RHO0)
+def test_initiation_follows_eq30_and_peak_near_plateau(e_ratio: float, rho0: float) -> None:
+    """ρ = 10, φ = 0.87, Σ_i/Σ_t = 1/6: Σ_init within 25 % of consistent Eq 30; Σ_max near 0.4 Σ_t
+    (read as 0.3-0.5 Σ_t; the paper's low-ρ0, low-contrast points fall below the plateau, so those
+    are only required not to exceed it)."""
+    s = vr.fracture_spec(10.0, rho0 / 10.0, 0.87, N_FULL, 1, e_ratio, 1.0 / 6.0, 2e-4, 4, 1e-7)
+    sm = _summary(s)
+    st = s["tablet"]["strength"]
+    assert sm["sigma_init"] is not None
+    assert sm["sigma_init"] / st == pytest.approx(sm["analytic"]["sigma_init_shear_lag_normalized"],
+                                                  rel=vr.TOL_INIT)
+    peak = sm["sigma_max"] / st
+    if rho0 >= 2.5:
+        assert 0.3 <= peak <= 0.5
+    else:
+        assert peak <= 0.5
+
+
+@pytest.mark.validation
+@pytest.mark.parametrize(("s_i", "regime"), [(2.0e8, 1), (1.3e9, 2), (4.0e9, 3)])
+def test_alumina_failure_regimes(s_i: float, regime: int) -> None:
+    """Sec. 5 nacre-like alumina (ρ = 14, k = 0.25, φ = 0.9, E_i/E_t = 0.1): regime 1 at 200 MPa,
+    2 near 1.3 GPa, 3 at 4 GPa (Σ_t = 5.3 GPa; strengths scaled by one factor, ratios kept)."""
+    al = vr.ALUMINA
+    s = vr.fracture_spec(al["aspect_ratio"], al["overlap_ratio"], al["tablet_fraction"], N_FULL, 1,
+                         al["E_i"] / al["E_t"], s_i / al["S_t"], 2e-4, 4, 1e-7, e_t=al["E_t"])
+    assert _summary(s)["regime"] == regime
