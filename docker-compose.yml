@@ -8,6 +8,7 @@ x-env: &env
   REDIS_URL: redis://redis:6379/0
   DATABASE_URL: postgresql+psycopg://nacrelab:nacrelab@postgres:5432/nacrelab
   NACRELAB_MAX_JOB_WALL_S: "86400"
+  NACRELAB_MAX_WALL_TIME_S: "86400"
 
 services:
   redis:

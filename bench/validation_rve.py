@@ -188,10 +188,13 @@ def part_convergence(a: argparse.Namespace, cache: Cache, log: Callable[[str], N
 
 
 def part_fracture(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
-    for e_ratio in FRACTURE_EI:
+    for e_ratio in a.fracture_ei:
         for rho0 in FRACTURE_RHO0:
-            run_one(fracture_spec(10.0, rho0 / 10.0, 0.87, a.n_fracture, 1, e_ratio, 1.0 / 6.0,
-                                  a.strength_over_modulus, a.layers_fracture, a.ke_tol), cache, log)
+            s = fracture_spec(10.0, rho0 / 10.0, 0.87, a.n_fracture, 1, e_ratio, 1.0 / 6.0,
+                              a.strength_over_modulus, a.layers_fracture, a.ke_tol)
+            if a.max_steps:
+                s["solver"]["max_steps"] = a.max_steps
+            run_one(s, cache, log)
 
 
 def alumina_spec(a: argparse.Namespace, s_i: float, seed: int = 1) -> dict[str, Any]:
@@ -581,6 +584,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--phi-convergence", type=float, default=0.75)
     ap.add_argument("--n-fracture", type=int, default=20000)
     ap.add_argument("--layers-fracture", type=int, default=4)
+    ap.add_argument("--fracture-ei", type=lambda s: [float(x) for x in s.split(",")], default=list(FRACTURE_EI),
+                    help="E_i/E_t values of the fracture part")
+    ap.add_argument("--max-steps", type=int, default=0, help="solver.max_steps of the fracture part (0: none)")
     ap.add_argument("--n-alumina", type=int, default=20000)
     ap.add_argument("--layers-alumina", type=int, default=4)
     ap.add_argument("--strength-over-modulus", type=float, default=2e-4,

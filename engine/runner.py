@@ -226,6 +226,9 @@ def run(spec: Any, progress: Callable[[dict], None] | None = None, checkpoint: A
     saved = checkpoint.load() if checkpoint is not None else None
     resumed = saved is not None
     interval = float(getattr(checkpoint, "interval_s", 30.0)) if checkpoint is not None else np.inf
+    # wall time of one compiled chunk between progress reports and checkpoint chances; chunking
+    # never changes the trajectory (LoadingRun is step-exact across chunk boundaries)
+    chunk_s = min(1.0, max(interval, 0.02))
 
     timings["compile"] = 0.0 if elastic_only else _compile_time()
     t_solve = time.perf_counter()
@@ -261,7 +264,7 @@ def run(spec: Any, progress: Callable[[dict], None] | None = None, checkpoint: A
             finished = lr.finished
             while not finished:
                 budget = None if max_steps is None else int(max_steps) - lr.steps
-                finished = lr.advance(max_steps=budget, max_wall_s=1.0) or (budget is not None and budget <= 0)
+                finished = lr.advance(max_steps=budget, max_wall_s=chunk_s) or (budget is not None and budget <= 0)
                 now = time.perf_counter()
                 frac = (k + min(max(float(lr.fraction_done()), 0.0), 1.0)) / len(directions)
                 if progress is not None:

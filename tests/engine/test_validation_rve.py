@@ -50,14 +50,14 @@ def test_static_route_matches_corrected_eq27_on_a_small_rve() -> None:
     """
     s = vr.spec(20.0, 0.25, 0.5, 2000, 1)
     sm = _summary(s)
-    et, ei, phi = vr.E_T, 0.1 * vr.E_T, 0.5
+    et, ei_ratio, phi = vr.E_T, 0.1, 0.5
     assert sm["particles"] == pytest.approx(2000, rel=0.02)
     assert sm["interface_thickness_diameters"] > 1.0
     ey = sm["E_y"] / et
     ey_a = sm["analytic"]["E_y_bertoldi_normalized"]
     assert ey == pytest.approx(ey_a, rel=vr.TOL_EY)
-    reuss = 1.0 / (phi / et + (1 - phi) / ei) * et / et
-    voigt = (phi * et + (1 - phi) * ei) / et
+    reuss = 1.0 / (phi + (1 - phi) / ei_ratio)  # E/E_t bounds of the two-phase mixture
+    voigt = phi + (1 - phi) * ei_ratio
     assert reuss * 0.9 < sm["E_x"] / et < voigt / (1 - vr.NU**2)
     assert sm["steps"] == 0 and sm["sigma_max"] is None  # no time stepping on the static route
 

@@ -20,9 +20,9 @@ from pathlib import Path
 
 import pytest
 
-from worker.testing import RedisServer, Service, bulk_spec, curves_of, engine_ready, reference_curves, wait_for
+from worker.testing import RedisServer, Service, bulk_spec, curves_of, reference_curves, wait_for
 
-needs_engine = pytest.mark.skipif(not engine_ready(), reason="engine.run is not complete yet")
+needs_engine = pytest.mark.e2e  # the real engine runs every job
 pytestmark = [pytest.mark.e2e, needs_engine]
 
 ACCEPTED: list[str] = []
@@ -88,7 +88,8 @@ def test_sigterm_mid_job_requeues_it_and_the_next_worker_resumes(service: Servic
     """`docker compose stop` / serve's Ctrl-C: a soft shutdown gives the job a few seconds, then puts
     its message back; the next worker resumes from the checkpoint (no reaper needed)."""
     with service.client("carol") as http:
-        job_id = submit(http, bulk_spec(800, seed=35, name="sigterm"))
+        job_id = submit(http, bulk_spec(2000, seed=35, name="sigterm",
+                                     loading={"directions": ["axial", "transverse"], "max_strain": None}))
         ckpt = service.data / "jobs" / job_id / "checkpoint.h5"
         wait_for(ckpt.exists, 600, 0.05, "a first checkpoint")
         w = live_worker(service)

@@ -15,13 +15,13 @@ import h5py
 import pytest
 import redis
 
-from worker.testing import PY, ROOT, Service, bulk_spec, engine_ready, wait_for
+from worker.testing import PY, ROOT, Service, bulk_spec, wait_for
 
 REDIS_DB = int(os.environ.get("NACRELAB_TEST_REDIS_DB", "14"))
 URL = f"redis://127.0.0.1:6379/{REDIS_DB}"
 
-needs_engine = pytest.mark.skipif(not engine_ready(), reason="engine.run is not complete yet")
-needs_backend = pytest.mark.skipif(not (ROOT / "backend" / "main.py").exists(), reason="no backend yet")
+needs_engine = pytest.mark.e2e  # the real engine runs every job
+needs_backend = pytest.mark.e2e  # the real API serves every request
 pytestmark = [pytest.mark.e2e, needs_engine, needs_backend]
 
 

@@ -11,10 +11,9 @@ import subprocess
 
 import pytest
 
-from worker.testing import PY, ROOT, engine_ready
+from worker.testing import PY, ROOT
 
-pytestmark = [pytest.mark.e2e,
-              pytest.mark.skipif(not engine_ready(), reason="engine.run is not complete yet")]
+pytestmark = [pytest.mark.e2e]
 
 
 def test_200_submissions_from_10_clients_none_lost_none_duplicated() -> None:

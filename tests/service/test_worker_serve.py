@@ -15,11 +15,9 @@ from pathlib import Path
 import httpx
 import pytest
 
-from worker.testing import PY, ROOT, bulk_spec, engine_ready, free_port, service_env, wait_for
+from worker.testing import PY, ROOT, bulk_spec, free_port, service_env, wait_for
 
-pytestmark = [pytest.mark.e2e,
-              pytest.mark.skipif(not (ROOT / "backend" / "main.py").exists(), reason="no backend yet")]
-ENGINE = engine_ready()
+pytestmark = [pytest.mark.e2e]
 
 
 def _processes_mentioning(text: str) -> list[int]:
@@ -80,13 +78,13 @@ def test_serve_starts_everything_prints_a_token_and_stops_cleanly(tmp_path: Path
         assert httpx.get(f"{api}/jobs").status_code == 401
         assert "started redis-server" in s.log.read_text()
         job_id = httpx.post(f"{api}/jobs", headers=auth, json=bulk_spec(300, seed=61, name="serve")).json()["id"]
-        if ENGINE:
-            def ended() -> dict | None:
-                j = httpx.get(f"{api}/jobs/{job_id}", headers=auth).json()
-                return j if j["status"] in ("succeeded", "failed", "cancelled") else None
 
-            job = wait_for(ended, 300, 0.3, "the job run by serve's worker")
-            assert job["status"] == "succeeded", (job, s.log.read_text()[-3000:])
+        def ended() -> dict | None:
+            j = httpx.get(f"{api}/jobs/{job_id}", headers=auth).json()
+            return j if j["status"] in ("succeeded", "failed", "cancelled") else None
+
+        job = wait_for(ended, 300, 0.3, "the job run by serve's worker")
+        assert job["status"] == "succeeded", (job, s.log.read_text()[-3000:])
         assert s.interrupt() == 0, s.log.read_text()
     finally:
         s.kill()

@@ -31,7 +31,6 @@ from worker.checkpoint import HDF5Checkpoint
 from worker.testing import (
     bulk_spec,
     curves_of,
-    engine_ready,
     reference_curves,
     service_env,
     start_worker,
@@ -44,7 +43,7 @@ REDIS_DB = int(os.environ.get("NACRELAB_TEST_REDIS_DB", "14"))
 URL = f"redis://127.0.0.1:6379/{REDIS_DB}"
 
 
-needs_engine = pytest.mark.skipif(not engine_ready(), reason="engine.run is not complete yet")
+needs_engine = pytest.mark.e2e  # the real engine runs every job
 
 
 # ---- checkpoint store, in process -------------------------------------------------------------
