@@ -143,10 +143,19 @@ def run_one(s: dict[str, Any], cache: Cache | None = None, log: Callable[[str], 
 
 
 def fracture_spec(rho: float, k: float, phi: float, n: int, seed: int, e_ratio: float, s_ratio: float,
-                  strength_over_modulus: float, layers: int, ke_tol: float, e_t: float = E_T) -> dict[str, Any]:
+                  strength_over_modulus: float, layers: int, ke_tol: float, e_t: float = E_T,
+                  n_init: int | None = None) -> dict[str, Any]:
     s_t = strength_over_modulus * e_t
-    return spec(rho, k, phi, n, seed, e_t=e_t, e_i=e_ratio * e_t, s_t=s_t, s_i=s_ratio * s_t, mode="full",
-                layers=layers, directions=("axial",), ke_tol=ke_tol)
+    out = spec(rho, k, phi, n, seed, e_t=e_t, e_i=e_ratio * e_t, s_t=s_t, s_i=s_ratio * s_t, mode="full",
+               layers=layers, directions=("axial",), ke_tol=ke_tol)
+    if n_init is not None:
+        out["solver"]["init_broken_bonds"] = int(n_init)
+    return out
+
+
+def scaled_n_init(n: int, per_20000: float) -> int:
+    """N of Σ_init at the same fraction of the bonds as the paper's 50 at 20,000 particles."""
+    return max(5, round(per_20000 * n / 20000))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -191,7 +200,8 @@ def part_fracture(a: argparse.Namespace, cache: Cache, log: Callable[[str], None
     for e_ratio in a.fracture_ei:
         for rho0 in FRACTURE_RHO0:
             s = fracture_spec(10.0, rho0 / 10.0, 0.87, a.n_fracture, 1, e_ratio, 1.0 / 6.0,
-                              a.strength_over_modulus, a.layers_fracture, a.ke_tol)
+                              a.strength_over_modulus, a.layers_fracture, a.ke_tol,
+                              n_init=scaled_n_init(a.n_fracture, a.init_per_20000) if a.init_per_20000 else None)
             if a.max_steps:
                 s["solver"]["max_steps"] = a.max_steps
             run_one(s, cache, log)
@@ -201,7 +211,8 @@ def alumina_spec(a: argparse.Namespace, s_i: float, seed: int = 1) -> dict[str, 
     al = ALUMINA
     som = a.strength_over_modulus  # alumina Σ_t/E_t = 0.013 in the paper; the ratios are kept
     return fracture_spec(al["aspect_ratio"], al["overlap_ratio"], al["tablet_fraction"], a.n_alumina, seed,
-                         al["E_i"] / al["E_t"], s_i / al["S_t"], som, a.layers_alumina, a.ke_tol, e_t=al["E_t"])
+                         al["E_i"] / al["E_t"], s_i / al["S_t"], som, a.layers_alumina, a.ke_tol, e_t=al["E_t"],
+                         n_init=scaled_n_init(a.n_alumina, a.init_per_20000) if a.init_per_20000 else None)
 
 
 def part_alumina(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
@@ -293,6 +304,12 @@ def elastic_svg(rows: list[dict[str, Any]]) -> str:
     from engine.calibration import _panel
 
     cols = {0.5: "#1f77b4", 0.75: "#2ca02c", 0.9: "#d62728"}
+    best: dict[tuple[float, float], dict[str, Any]] = {}
+    for r in rows:  # the largest resolution of each (φ, ρ0)
+        key = (r["phi"], r["rho0"])
+        if key not in best or r["n"] > best[key]["n"]:
+            best[key] = r
+    rows = list(best.values())
     sx: list[dict[str, Any]] = []
     sy: list[dict[str, Any]] = []
     r0 = list(np.linspace(0.3, 10.0, 60))
@@ -303,14 +320,15 @@ def elastic_svg(rows: list[dict[str, Any]]) -> str:
         pts = [r for r in rows if r["phi"] == phi]
         if pts:
             sx.append({"x": [r["rho0"] for r in pts], "y": [r["Ex"] for r in pts],
-                       "err": [r["Ex_sd"] for r in pts], "color": col, "label": f"DEM, φ = {phi:g}"})
+                       "err": [r["Ex_sd"] for r in pts], "color": col,
+                       "label": f"DEM, φ = {phi:g} (n = {max(r['n'] for r in pts)})"})
     ph = list(np.linspace(0.3, 0.97, 60))
     sy.append({"kind": "line", "x": ph, "y": [an.bertoldi_ratio(p, 1.0, 0.1, NU) for p in ph], "color": "#1f77b4",
                "label": "Eq 27 corrected (= laminate)"})
     sy.append({"kind": "line", "x": ph, "y": [an.bertoldi_ratio_printed(p, 1.0, 0.1, NU) for p in ph],
                "color": "#888", "dash": True, "label": "Eq 27 as printed"})
     sy.append({"x": [r["phi"] for r in rows], "y": [r["Ey"] for r in rows], "err": [r["Ey_sd"] for r in rows],
-               "color": "#d62728", "label": "DEM (all ρ0)"})
+               "color": "#d62728", "label": "DEM (all ρ0; largest n)"})
     ymax = max([1.0] + [r["Ex"] * 1.1 for r in rows])
     pa = _panel(70, 40, 420, 300, (0.0, 10.0), (0.0, ymax), "(a) E_x/E_t, ρ = 20, E_i/E_t = 0.1", "ρ0 = kρ",
                 "E_x/E_t", sx)
@@ -391,23 +409,25 @@ def fracture_rows(cache: Cache) -> list[dict[str, Any]]:
                     "init_u": r["analytic"]["sigma_init_uniform_normalized"], "regime": r["regime"],
                     "W": r["dissipated_energy"] / (st * st / et), "broken": r["broken_bonds"],
                     "steps": r["steps"], "wall": r["wall_s"], "Si_abs_paper": _si(s) * ALUMINA["S_t"],
-                    "som": st / et, "ke": s["solver"]["kinetic_energy_tolerance"]})
+                    "som": st / et, "ke": s["solver"]["kinetic_energy_tolerance"],
+                    "N": s["solver"].get("init_broken_bonds", 50)})
     return out
 
 
 def fracture_table(rows: list[dict[str, Any]]) -> str:
     rs = [r for r in rows if r["rho"] == 10.0 and abs(r["Si"] - 1 / 6) < 1e-9]
-    rs.sort(key=lambda r: (r["Ei"], r["rho0"], -r["ke"]))
+    rs.sort(key=lambda r: (r["Ei"], r["rho0"], -r["ke"], r["N"]))
     if not rs:
         return "_not run_\n"
-    lines = ["| E_i/E_t | ρ0 | n | t_i [d] | Σ_init/Σ_t DEM | Eq 30 cons. | err | ≤ 25 % | Eq 29 cons. | "
+    lines = ["| E_i/E_t | ρ0 | n | t_i [d] | N | Σ_init/Σ_t DEM | Eq 30 cons. | err | ≤ 25 % | Eq 29 cons. | "
              "Σ_max/Σ_t DEM | vs 0.4 | regime | broken (int/tab/mixed) | KE tol | steps | wall [s] |",
-             "|" + "---|" * 16]
+             "|" + "---|" * 17]
     for r in rs:
         e = _rel(r["init"], r["init_a"])
         b = r["broken"]
         init = "n/a" if r["init"] is None else f"{r['init']:.3f}"
-        lines.append(f"| {r['Ei']:g} | {r['rho0']:g} | {r['n']} | {r['ti']:.2f} | {init} | {r['init_a']:.3f} | "
+        lines.append(f"| {r['Ei']:g} | {r['rho0']:g} | {r['n']} | {r['ti']:.2f} | {r['N']} | {init} | "
+                     f"{r['init_a']:.3f} | "
                      f"{_pct(e)} | {_ok(None if e is None else abs(e) <= TOL_INIT)} | {r['init_u']:.3f} | "
                      f"{r['max']:.3f} | {_pct(_rel(r['max'], PLATEAU))} | {r['regime']} | "
                      f"{b['interface']}/{b['tablet']}/{b['mixed']} | {r['ke']:g} | {r['steps']} | {r['wall']:.0f} |")
@@ -415,17 +435,18 @@ def fracture_table(rows: list[dict[str, Any]]) -> str:
 
 
 def alumina_table(rows: list[dict[str, Any]], values: tuple[float, ...], expect: dict[float, int]) -> str:
-    rs = sorted([r for r in rows if r["rho"] == 14.0 and r["phi"] == 0.9], key=lambda r: r["Si"])
+    rs = sorted([r for r in rows if r["rho"] == 14.0 and r["phi"] == 0.9], key=lambda r: (r["Si"], r["N"]))
     rs = [r for r in rs if any(abs(r["Si_abs_paper"] - v) / v < 1e-6 for v in values)]
     if not rs:
         return "_not run_\n"
-    lines = ["| Σ_i (paper units) | Σ_i/Σ_t | n | t_i [d] | Σ_init/Σ_t | Σ_max/Σ_t | W/(Σ_t²/E_t) | regime | "
-             "paper | broken (int/tab/mixed) | KE tol | wall [s] |", "|" + "---|" * 12]
+    lines = ["| Σ_i (paper units) | Σ_i/Σ_t | n | t_i [d] | N | Σ_init/Σ_t | Σ_max/Σ_t | W/(Σ_t²/E_t) | regime | "
+             "paper | broken (int/tab/mixed) | KE tol | wall [s] |", "|" + "---|" * 13]
     for r in rs:
         want = next((v for k, v in expect.items() if abs(r["Si_abs_paper"] - k) / k < 1e-6), None)
         b = r["broken"]
         init = "n/a" if r["init"] is None else f"{r['init']:.3f}"
-        lines.append(f"| {r['Si_abs_paper'] / 1e6:.0f} MPa | {r['Si']:.4f} | {r['n']} | {r['ti']:.2f} | {init} | "
+        lines.append(f"| {r['Si_abs_paper'] / 1e6:.0f} MPa | {r['Si']:.4f} | {r['n']} | {r['ti']:.2f} | {r['N']} | "
+                     f"{init} | "
                      f"{r['max']:.3f} | {r['W']:.3g} | {r['regime']} | "
                      f"{'' if want is None else want} | {b['interface']}/{b['tablet']}/{b['mixed']} | "
                      f"{r['ke']:g} | {r['wall']:.0f} |")
@@ -586,6 +607,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--layers-fracture", type=int, default=4)
     ap.add_argument("--fracture-ei", type=lambda s: [float(x) for x in s.split(",")], default=list(FRACTURE_EI),
                     help="E_i/E_t values of the fracture part")
+    ap.add_argument("--init-per-20000", type=float, default=0.0,
+                    help="N of Σ_init scaled with n: N = this x n/20000 (50: the paper's fraction); 0: N = 50")
     ap.add_argument("--max-steps", type=int, default=0, help="solver.max_steps of the fracture part (0: none)")
     ap.add_argument("--n-alumina", type=int, default=20000)
     ap.add_argument("--layers-alumina", type=int, default=4)
