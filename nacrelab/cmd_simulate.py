@@ -1,0 +1,66 @@
+"""`nacrelab simulate SPEC.json -o OUT.h5 [--json]`: one job in this process, no service needed.
+
+The spec is validated by the same pydantic models as the API (`engine.spec`); input errors print
+the field, the value and the allowed range and exit with 2, never a stack trace.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+
+def _fail(msg: str) -> int:
+    print(f"nacrelab simulate: {msg}", file=sys.stderr)
+    return 2
+
+
+def _progress_printer(enabled: bool):
+    def progress(info: dict) -> None:
+        if not enabled:
+            return
+        eta = info.get("eta_s")
+        eta_text = f"  ETA {eta:7.0f} s" if eta is not None else ""
+        print(f"\r{info['direction']:>10}  strain {info['strain']:.3e}  stress {info['stress'] / 1e6:9.2f} MPa"
+              f"  broken {info['broken_bonds']:6d}  {100 * info['fraction']:5.1f}%{eta_text}",
+              end="", file=sys.stderr, flush=True)
+
+    return progress
+
+
+def main(args: argparse.Namespace) -> int:
+    if args.data:
+        os.environ["NACRELAB_DATA_DIR"] = str(Path(args.data).expanduser().resolve())
+    path = Path(args.spec)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        return _fail(f"spec file not found: {path}")
+    except (OSError, UnicodeDecodeError) as exc:
+        return _fail(f"cannot read {path}: {exc}")
+    except json.JSONDecodeError as exc:
+        return _fail(f"{path} is not valid JSON: {exc}")
+    from engine.spec import SpecError, validate_spec
+
+    try:
+        spec = validate_spec(data)
+    except SpecError as exc:
+        return _fail(f"invalid spec {path}:\n{exc}")
+
+    import engine
+    from engine.errors import SetupError, SimulationError
+
+    try:
+        result = engine.run(spec, progress=_progress_printer(not args.json and sys.stderr.isatty()))
+    except (SetupError, SpecError, ValueError) as exc:
+        return _fail(f"cannot set up the simulation: {exc}")
+    except SimulationError as exc:
+        return _fail(f"simulation failed: {exc}")
+    result.write_hdf5(args.output)
+    if not args.json and sys.stderr.isatty():
+        print(file=sys.stderr)
+    print(json.dumps(result.summary, indent=2 if args.json else None, sort_keys=True))
+    return 0
