@@ -222,7 +222,12 @@ def part_alumina(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]
 
 def part_fig15(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
     for s_i in FIG15_SI:
-        run_one(alumina_spec(a, s_i), cache, log)
+        s = alumina_spec(a, s_i)
+        if cache.get(s) is None and a.fig15_max_strain:
+            # regime 1 keeps a residual (friction) stress, so "failure complete" may never come: cap the
+            # strain (the runs already cached ended by failure, below the cap)
+            s["loading"]["max_strain"] = a.fig15_max_strain
+        run_one(s, cache, log)
 
 
 PARTS = {"routes": part_routes, "soft": part_soft, "elastic": part_elastic, "fracture": part_fracture,
@@ -343,19 +348,23 @@ def soft_table(cache: Cache) -> str:
                    and s["solver"]["mode"] == "moduli")
     if not rs:
         return "_not run_\n"
-    ex = np.array([r["E_x"] / r["spec"]["tablet"]["young_modulus"] for r in rs])
-    an = rs[0]["analytic"]
-    inside = SOFT_BAND[0] <= ex.mean() <= SOFT_BAND[1]
-    return ("| n | seeds | t_i [d] | E_x/E_t DEM (per seed) | mean | Eq 24 cons. | in [0.045, 0.065] |\n"
-            "|---|---|---|---|---|---|---|\n"
-            f"| {rs[0]['particles']} | {len(rs)} | {rs[0]['interface_thickness_diameters']:.2f} | "
-            f"{', '.join(f'{v:.4f}' for v in ex)} | {ex.mean():.4f} | {an['E_x_barthelat_normalized']:.4f} | "
-            f"{_ok(inside)} |\n")
+    lines = ["| n | seeds | t_i [d] | E_x/E_t DEM (per seed) | mean | Eq 24 cons. | in [0.045, 0.065] |",
+             "|---|---|---|---|---|---|---|"]
+    for n in sorted({r["spec"]["discretization"]["particles"] for r in rs}):
+        g = sorted([r for r in rs if r["spec"]["discretization"]["particles"] == n],
+                   key=lambda r: r["spec"]["discretization"]["seed"])
+        ex = np.array([r["E_x"] / r["spec"]["tablet"]["young_modulus"] for r in g])
+        inside = SOFT_BAND[0] <= ex.mean() <= SOFT_BAND[1]
+        lines.append(f"| {g[0]['particles']} | {len(g)} | {g[0]['interface_thickness_diameters']:.2f} | "
+                     f"{', '.join(f'{v:.4f}' for v in ex)} | {ex.mean():.4f} | "
+                     f"{g[0]['analytic']['E_x_barthelat_normalized']:.4f} | {_ok(inside)} |")
+    return "\n".join(lines) + "\n"
 
 
 def routes_table(cache: Cache) -> str:
     rs = _rows_for(cache, lambda s: s["geometry"]["type"] == "brick_and_mortar" and
-                   s["loading"]["max_strain"] is not None and s["solver"]["mode"] in ("moduli", "full"))
+                   s["loading"]["max_strain"] is not None and s["solver"]["mode"] in ("moduli", "full")
+                   and len(s["loading"]["directions"]) == 2)
     st = [r for r in rs if r["spec"]["solver"]["mode"] == "moduli"]
     ex = sorted([r for r in rs if r["spec"]["solver"]["mode"] == "full"],
                 key=lambda r: -r["spec"]["solver"]["kinetic_energy_tolerance"])
@@ -397,7 +406,7 @@ def convergence_table(cache: Cache, phi: float) -> str:
 
 def fracture_rows(cache: Cache) -> list[dict[str, Any]]:
     out = []
-    for r in _rows_for(cache, lambda s: s["solver"]["mode"] == "full" and s["loading"]["max_strain"] is None
+    for r in _rows_for(cache, lambda s: s["solver"]["mode"] == "full" and s["loading"]["directions"] == ["axial"]
                        and s["geometry"]["type"] == "brick_and_mortar"):
         s = r["spec"]
         rho, k, phi = _geo(s)
@@ -410,7 +419,7 @@ def fracture_rows(cache: Cache) -> list[dict[str, Any]]:
                     "W": r["dissipated_energy"] / (st * st / et), "broken": r["broken_bonds"],
                     "steps": r["steps"], "wall": r["wall_s"], "Si_abs_paper": _si(s) * ALUMINA["S_t"],
                     "som": st / et, "ke": s["solver"]["kinetic_energy_tolerance"],
-                    "N": s["solver"].get("init_broken_bonds", 50)})
+                    "N": s["solver"].get("init_broken_bonds", 50), "cap": s["loading"]["max_strain"]})
     return out
 
 
@@ -445,11 +454,12 @@ def alumina_table(rows: list[dict[str, Any]], values: tuple[float, ...], expect:
         want = next((v for k, v in expect.items() if abs(r["Si_abs_paper"] - k) / k < 1e-6), None)
         b = r["broken"]
         init = "n/a" if r["init"] is None else f"{r['init']:.3f}"
+        cap = "" if r["cap"] is None else f" (max_strain {r['cap']:g})"
         lines.append(f"| {r['Si_abs_paper'] / 1e6:.0f} MPa | {r['Si']:.4f} | {r['n']} | {r['ti']:.2f} | {r['N']} | "
                      f"{init} | "
                      f"{r['max']:.3f} | {r['W']:.3g} | {r['regime']} | "
                      f"{'' if want is None else want} | {b['interface']}/{b['tablet']}/{b['mixed']} | "
-                     f"{r['ke']:g} | {r['wall']:.0f} |")
+                     f"{r['ke']:g}{cap} | {r['wall']:.0f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -610,6 +620,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--init-per-20000", type=float, default=0.0,
                     help="N of Σ_init scaled with n: N = this x n/20000 (50: the paper's fraction); 0: N = 50")
     ap.add_argument("--max-steps", type=int, default=0, help="solver.max_steps of the fracture part (0: none)")
+    ap.add_argument("--fig15-max-strain", type=float, default=0.0,
+                    help="max_strain of the Fig. 15 runs not yet cached (0: none, load to failure)")
     ap.add_argument("--n-alumina", type=int, default=20000)
     ap.add_argument("--layers-alumina", type=int, default=4)
     ap.add_argument("--strength-over-modulus", type=float, default=2e-4,

@@ -8,11 +8,13 @@ from __future__ import annotations
 
 import os
 
-# Idle OpenMP threads sleep instead of spinning between the parallel regions of a step: on a
-# machine shared with other jobs, spinning threads steal the cores that the step needs. Read when
-# the OpenMP runtime starts (the first parallel kernel call), so it must be set before.
+# Idle OpenMP threads spin briefly (GOMP_SPINCOUNT = 100,000 spins, tens of microseconds) between
+# the four parallel regions of a step, then sleep. Measured at 20k particles on 2 idle cores
+# (docs/benchmarks.md): PASSIVE (sleep at once) 16.2 M bond-steps/s with 2 threads, this setting
+# 20.9 M, ACTIVE (spin forever) 21.3 M but burns a core whenever the worker is idle. Read when the
+# OpenMP runtime starts (the first parallel kernel call), so it must be set before.
 if "OMP_WAIT_POLICY" not in os.environ and "GOMP_SPINCOUNT" not in os.environ:
-    os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
+    os.environ["GOMP_SPINCOUNT"] = "100000"
 
 #: Bonds per reduction chunk. Reductions (stress, energies, max |N|R*) are summed per fixed-size
 #: chunk and then over chunks in index order, so results do not depend on the thread count.
