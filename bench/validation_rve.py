@@ -599,7 +599,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--parts", default="", help=f"comma-separated parts to run: {','.join(PARTS)}")
     ap.add_argument("--render", action="store_true", help="write docs/validation.md (also after --parts)")
     ap.add_argument("--cache", default=str(CACHE))
-    ap.add_argument("--notes", default="", help="markdown file whose text goes under the title (resolution, "
+    ap.add_argument("--notes", default=str(Path(__file__).with_name("validation_notes.md")),
+                    help="markdown file whose text goes under the title (resolution, "
                                                "findings)")
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--n-elastic", type=int, default=20000)
