@@ -13,6 +13,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 os.environ.setdefault("NACRELAB_DATA_DIR", str(ROOT / ".pytest-data"))
 Path(os.environ["NACRELAB_DATA_DIR"]).mkdir(parents=True, exist_ok=True)
+# at least 2 Numba threads even on a 1-core machine: the serial == parallel test needs them
+if int(os.environ.get("NUMBA_NUM_THREADS", "0") or 0) < 2 and (os.cpu_count() or 1) < 2:
+    os.environ["NUMBA_NUM_THREADS"] = "2"
 
 _passed = 0
 

@@ -34,10 +34,8 @@ def loaded(threads, steps, serial_below=0):
 
 
 def test_serial_equals_parallel():
-    if numba.config.NUMBA_NUM_THREADS < 2:
-        import pytest
-
-        pytest.skip("needs 2 threads")
+    # tests/conftest.py sets NUMBA_NUM_THREADS >= 2 (threads may outnumber cores), so this always runs
+    assert numba.config.NUMBA_NUM_THREADS >= 2, "the serial/parallel comparison needs 2 Numba threads"
     a = loaded(1, 600).get_state()
     b = loaded(2, 600).get_state()
     c = loaded(1, 600, serial_below=10**9).get_state()  # the serial build of the kernel
