@@ -38,7 +38,6 @@ import copy
 import hashlib
 import json
 import sys
-import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -51,7 +50,9 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 DOC = ROOT / "docs" / "validation.md"
-CACHE = Path(tempfile.gettempdir()) / "nacrelab_validation_cache.json"
+#: Every run's numbers, committed with the repo so that the document can be re-rendered (and extended
+#: part by part) in a later session without recomputing.
+CACHE = ROOT / "bench" / "results" / "validation_cache.json"
 E_T = 1.0e11  # [Pa] tablet modulus of the generic cases (only ratios matter)
 NU = 0.2
 
@@ -103,6 +104,10 @@ class Cache:
 
     def put(self, s: dict[str, Any], row: dict[str, Any]) -> None:
         self.data[self.key(s)] = row
+        self.put_raw()
+
+    def put_raw(self) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
         tmp = self.path.with_suffix(".tmp")
         tmp.write_text(json.dumps(self.data, indent=1))
         tmp.replace(self.path)
@@ -254,7 +259,7 @@ def _ok(v: bool | None) -> str:
 
 
 def _rows_for(cache: Cache, pred: Callable[[dict[str, Any]], bool]) -> list[dict[str, Any]]:
-    return [r for r in cache.data.values() if pred(r["spec"])]
+    return [r for r in cache.data.values() if r["spec"]["geometry"]["type"] != "fe" and pred(r["spec"])]
 
 
 def _geo(s: dict[str, Any]) -> tuple[float, float, float]:
@@ -274,6 +279,24 @@ def _sd(v: np.ndarray) -> str:
     return f" ± {v.std(ddof=1):.4f}" if len(v) > 1 else ""
 
 
+def fe_reference(cache: Cache, rho: float, k: float, phi: float, e_ratio: float, n: int, layers: int,
+                 elements_per_t: int = 24) -> float:
+    """E_x/E_t of the continuum cell (`engine.continuum`, plane strain, ν = NU) with the DEM's end gap
+    (one mean particle diameter, in tablet thicknesses from `engine.rve.rve_sizing` at this n): the
+    elastic solution the DEM converges to, independent of the shear-lag assumptions. Cached."""
+    from engine.continuum import cell_moduli
+    from engine.rve import rve_sizing
+
+    key = f"fe:{rho:g}:{k:g}:{phi:g}:{e_ratio:g}:{n}:{layers}:{elements_per_t}"
+    if key not in cache.data:
+        gap = 1.0 / rve_sizing(rho, phi, layers, n, overlap_ratio=k).tablet_thickness_d
+        m = cell_moduli(rho, k, phi, 1.0, NU, e_ratio, NU, gap_width=gap, elements_per_t=elements_per_t)
+        cache.data[key] = {"spec": {"geometry": {"type": "fe"}}, "E_x": m.E_x, "E_y": m.E_y, "gap_t": gap,
+                           "elements": m.elements}
+        cache.put_raw()
+    return float(cache.data[key]["E_x"])
+
+
 def elastic_table(cache: Cache) -> tuple[str, list[dict[str, Any]]]:
     groups: dict[tuple, list[dict[str, Any]]] = {}
     for r in _rows_for(cache, lambda s: s["geometry"]["type"] == "brick_and_mortar" and s["solver"]["mode"] ==
@@ -284,7 +307,8 @@ def elastic_table(cache: Cache) -> tuple[str, list[dict[str, Any]]]:
             continue
         groups.setdefault((phi, k * rho, r["spec"]["discretization"]["particles"]), []).append(r)
     lines = ["| φ | ρ0 | n | seeds | t_i [d] | E_x/E_t DEM | Eq 24 cons. | Eq 24 printed | err | ≤ 15 % | "
-             "E_y/E_t DEM | Eq 27 corr. | Eq 27 printed | err | ≤ 10 % |", "|" + "---|" * 15]
+             "E_x/E_t FE | DEM vs FE | Eq 24 vs FE | "
+             "E_y/E_t DEM | Eq 27 corr. | Eq 27 printed | err | ≤ 10 % |", "|" + "---|" * 18]
     out = []
     for (phi, rho0, n), rs in sorted(groups.items()):
         et = rs[0]["spec"]["tablet"]["young_modulus"]
@@ -293,14 +317,16 @@ def elastic_table(cache: Cache) -> tuple[str, list[dict[str, Any]]]:
         an = rs[0]["analytic"]
         ex_a, ey_a = an["E_x_barthelat_normalized"], an["E_y_bertoldi_normalized"]
         ex_e, ey_e = _rel(ex.mean(), ex_a), _rel(ey.mean(), ey_a)
+        fe = fe_reference(cache, 20.0, rho0 / 20.0, phi, 0.1, n, rs[0]["spec"]["geometry"]["thickness_layers"])
         lines.append(f"| {phi:g} | {rho0:g} | {n} | {len(rs)} | {rs[0]['interface_thickness_diameters']:.2f} | "
                      f"{ex.mean():.4f}{_sd(ex)} | {ex_a:.4f} | {an['E_x_barthelat_printed_normalized']:.4f} | "
-                     f"{_pct(ex_e)} | {_ok(abs(ex_e) <= TOL_EX)} | {ey.mean():.4f}{_sd(ey)} | {ey_a:.4f} | "
+                     f"{_pct(ex_e)} | {_ok(abs(ex_e) <= TOL_EX)} | {fe:.4f} | {_pct(_rel(ex.mean(), fe))} | "
+                     f"{_pct(_rel(ex_a, fe))} | {ey.mean():.4f}{_sd(ey)} | {ey_a:.4f} | "
                      f"{an['E_y_bertoldi_printed_normalized']:.4f} | {_pct(ey_e)} | {_ok(abs(ey_e) <= TOL_EY)} |")
         out.append({"phi": phi, "rho0": rho0, "n": n, "seeds": len(rs), "Ex": float(ex.mean()),
                     "Ex_sd": float(ex.std(ddof=1)) if len(ex) > 1 else 0.0, "Ey": float(ey.mean()),
                     "Ey_sd": float(ey.std(ddof=1)) if len(ey) > 1 else 0.0, "Ex_a": ex_a, "Ey_a": ey_a,
-                    "Ex_err": ex_e, "Ey_err": ey_e})
+                    "Ex_err": ex_e, "Ey_err": ey_e, "Ex_fe": fe})
     return "\n".join(lines) + "\n", out
 
 
@@ -348,16 +374,18 @@ def soft_table(cache: Cache) -> str:
                    and s["solver"]["mode"] == "moduli")
     if not rs:
         return "_not run_\n"
-    lines = ["| n | seeds | t_i [d] | E_x/E_t DEM (per seed) | mean | Eq 24 cons. | in [0.045, 0.065] |",
-             "|---|---|---|---|---|---|---|"]
+    lines = ["| n | seeds | t_i [d] | E_x/E_t DEM (per seed) | mean | Eq 24 cons. | FE continuum | DEM vs FE | "
+             "in [0.045, 0.065] |", "|---|---|---|---|---|---|---|---|---|"]
     for n in sorted({r["spec"]["discretization"]["particles"] for r in rs}):
         g = sorted([r for r in rs if r["spec"]["discretization"]["particles"] == n],
                    key=lambda r: r["spec"]["discretization"]["seed"])
         ex = np.array([r["E_x"] / r["spec"]["tablet"]["young_modulus"] for r in g])
         inside = SOFT_BAND[0] <= ex.mean() <= SOFT_BAND[1]
+        fe = fe_reference(cache, 10.0, 0.5, 0.87, 1e-3, n, g[0]["spec"]["geometry"]["thickness_layers"])
         lines.append(f"| {g[0]['particles']} | {len(g)} | {g[0]['interface_thickness_diameters']:.2f} | "
                      f"{', '.join(f'{v:.4f}' for v in ex)} | {ex.mean():.4f} | "
-                     f"{g[0]['analytic']['E_x_barthelat_normalized']:.4f} | {_ok(inside)} |")
+                     f"{g[0]['analytic']['E_x_barthelat_normalized']:.4f} | {fe:.4f} | {_pct(_rel(ex.mean(), fe))} | "
+                     f"{_ok(inside)} |")
     return "\n".join(lines) + "\n"
 
 
@@ -609,7 +637,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n-soft", type=int, default=20000)
     ap.add_argument("--n-bulk", type=int, default=3000)
     ap.add_argument("--n-routes", type=int, default=2000)
-    ap.add_argument("--routes-strain", type=float, default=2e-5)
+    ap.add_argument("--routes-strain", type=float, default=2e-4,
+                    help="max_strain of the explicit route: the slope is fitted below 30 %% of it (the elastic "
+                         "window of a run to failure); 2e-5 puts the window inside the start-up transient")
     ap.add_argument("--routes-ke-tol", type=lambda s: [float(x) for x in s.split(",")], default=[1e-7, 1e-9],
                     help="KE tolerances of the explicit route (the spec default first)")
     ap.add_argument("--n-convergence", type=lambda s: [int(x) for x in s.split(",")], default=[10000, 40000])

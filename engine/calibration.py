@@ -10,8 +10,11 @@ periodic box of aspect 10:1:1 as the paper's 165R × 16.5R × 16.5R samples):
   along x with both lateral stresses free gives Ẽ = E/σ_N and ν as functions of α over a grid;
 - strength, by explicit quasi-static tension runs to failure (`engine.loading.LoadingRun`,
   direction x, lateral free): Σ̃ = Σ_max/σ_Rc at a few α (Σ̃ depends on α through the tangential
-  part of the Rankine stress, Eq 7). Sec. 2.5's pure-shear test needs an xy shear control that the
-  loading API does not have; it is not measured.
+  part of the Rankine stress, Eq 7);
+- Sec. 2.5's xy pure shear (σ_yy enforced): in the periodic orthorhombic cell the stress state
+  diag(τ, −τ, 0) (lateral = "shear" of `engine.loading`) is a pure shear τ on the 45° planes;
+  G/σ_N by the static solve and τ_max/σ_Rc by explicit runs (`--shear`, the table's `shear`
+  section; a record and a check of isotropy, not used by the inverse).
 
 Ẽ and Σ̃ are independent of the particle size and of the absolute σ values (linear bonds; the
 strength is reached at small strain), so one table serves every material.
@@ -197,11 +200,14 @@ def measure_elastic(pk: Any, alphas: tuple[float, ...] = ALPHA_GRID, sigma_n: fl
 
 
 def measure_strength(pk: Any, alpha: float, e_over_sigma_n: float, sigma_n: float = 1.0e9,
-                     max_wall_s: float = 1800.0, finish_fraction: float = 0.5) -> dict[str, Any]:
-    """Σ_max/σ_Rc of one packing by an explicit quasi-static tension run along x, lateral free.
+                     max_wall_s: float = 1800.0, finish_fraction: float = 0.5,
+                     lateral: str = "free") -> dict[str, Any]:
+    """Σ_max/σ_Rc of one packing by an explicit quasi-static run along x to failure.
 
-    σ_Rc is set so that the peak comes near STRENGTH_PEAK_STRAIN (with Σ̃ ≈ 0.45); the run stops
-    once the stress falls below `finish_fraction` of its peak (the peak is all the table needs).
+    lateral = "free": tension, lateral stresses free; lateral = "shear": pure shear Σ = diag(τ, −τ, 0)
+    (τ on the 45° planes; the result is τ_max/σ_Rc). σ_Rc is set so that the tension peak comes
+    near STRENGTH_PEAK_STRAIN (with Σ̃ ≈ 0.45); the run stops once the stress falls below
+    `finish_fraction` of its peak (the peak is all the table needs).
     """
     from engine.loading import LoadingRun
     from engine.simulation import Simulation
@@ -210,13 +216,14 @@ def measure_strength(pk: Any, alpha: float, e_over_sigma_n: float, sigma_n: floa
     src = STRENGTH_PEAK_STRAIN * e_over_sigma_n * sigma_n / 0.45
     sim = Simulation(pk.position, pk.radius, pk.box, pk.pairs, np.full(nb, sigma_n), np.full(nb, alpha * sigma_n),
                      np.full(nb, src))
-    run = LoadingRun(sim, direction="x", lateral="free", finish_fraction=finish_fraction)
+    run = LoadingRun(sim, direction="x", lateral=lateral, finish_fraction=finish_fraction)
     t0 = time.perf_counter()
     run.advance(max_wall_s=max_wall_s)
     cv = run.curve
     k = int(np.argmax(cv["stress"][:, 0]))
     broken = cv["broken_interface"] + cv["broken_tablet"] + cv["broken_mixed"]
     return {"strength_over_sigma_rc": run.peak_stress / src, "strain_at_peak": float(cv["strain"][k]),
+            "shear_strain_at_peak": float(cv["strain"][k] - cv["lateral_strain"][k, 0]),
             "broken_at_peak": int(broken[k]), "bonds": nb, "finished": bool(run.finished), "reason": run.reason,
             "steps": int(run.steps), "wall_s": time.perf_counter() - t0}
 
@@ -273,6 +280,54 @@ def _strength_task(n: int, seed: int, alpha: float, max_wall_s: float) -> dict[s
     r = measure_strength(pk, alpha, float(e_tilde), max_wall_s=max_wall_s)
     r.update({"alpha": alpha, "seed": seed, "n": n, "Z_b_D": pk.stats.get("Z_b_D")})
     return r
+
+
+def _shear_task(n: int, seed: int, alpha: float, max_wall_s: float) -> dict[str, Any]:
+    from engine.static_solve import BondNetwork, pure_shear_modulus, youngs_modulus_and_poisson
+
+    pk = _packing(n, seed, PACKING)
+    net = BondNetwork(pk.position, pk.radius, pk.box, pk.pairs, 1.0, alpha, columns=(0, 1, 2))
+    e_tilde, nu = youngs_modulus_and_poisson(net.C, "x")
+    g_tilde = pure_shear_modulus(net.C, "x")
+    r = measure_strength(pk, alpha, float(e_tilde), max_wall_s=max_wall_s, lateral="shear")
+    r.update({"alpha": alpha, "seed": seed, "n": n, "Z_b_D": pk.stats.get("Z_b_D"), "G_over_sigma_n": g_tilde,
+              "G_isotropic_over_sigma_n": e_tilde / (2.0 * (1.0 + nu))})
+    return r
+
+
+def measure_shear_section(n: int, seeds: int, alphas: tuple[float, ...], max_wall_s: float = 1800.0,
+                          jobs: int = 1, log: Any = print) -> dict[str, Any]:
+    """Sec. 2.5's pure-shear test on seeds 1..`seeds`: G/σ_N (static solve) and τ_max/σ_Rc (explicit
+    run to failure) at each α; the `shear` section of the table (not used by the inverse, which
+    takes the tensile strength Σ of the spec)."""
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    t0 = time.perf_counter()
+    args = [(n, s, a, max_wall_s) for a in alphas for s in range(1, seeds + 1)]
+    if jobs > 1:
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as ex:
+            runs = list(ex.map(_shear_task, *zip(*args, strict=True)))
+    else:
+        runs = []
+        for i, a in enumerate(args):
+            runs.append(_shear_task(*a))
+            log(f"shear run {i + 1}/{len(args)} done ({time.perf_counter() - t0:.0f} s)")
+    out: dict[str, Any] = {"method": "pure shear Sigma = diag(tau, -tau, 0) in the periodic cell "
+                                     "(engine.loading lateral='shear'): tau on the 45-degree planes; "
+                                     "G by the static solve, tau_max by explicit runs to failure",
+                           "n": n, "seeds": list(range(1, seeds + 1)), "alpha": list(alphas), "runs": runs,
+                           "command": f"python -m engine.calibration --shear --n {n} --seeds {seeds} "
+                                      "--strength-alphas " + ",".join(f"{a:g}" for a in alphas)}
+    for key in ("strength_over_sigma_rc", "G_over_sigma_n", "G_isotropic_over_sigma_n"):
+        m, sd = [], []
+        for a in alphas:
+            v = [r[key] for r in runs if r["alpha"] == a]
+            m.append(float(np.mean(v)))
+            sd.append(float(np.std(v, ddof=1)) if len(v) > 1 else 0.0)
+        out[key], out[key + "_std"] = m, sd
+    out["wall_s"] = time.perf_counter() - t0
+    return out
 
 
 def regenerate(n: int = 7000, seeds: int = 5, strength_seeds: int | None = None,
@@ -359,8 +414,6 @@ def regenerate(n: int = 7000, seeds: int = 5, strength_seeds: int | None = None,
         "packing_stats": pstats,
         "Z_b_D": float(np.mean(zbd)), "Z_b_D_std": float(np.std(zbd, ddof=1)) if len(zbd) > 1 else 0.0,
         "Z_b": float(np.mean([p["Z_b"] for p in pstats])), "D": float(np.mean([p["D"] for p in pstats])),
-        "shear": "not measured: Sec. 2.5's xy pure shear (sigma_yy = 0) needs a shear control that "
-                 "engine.loading does not provide",
         "bond_law": "Eqs 3-6 as printed (k_n = 4 sigma_N R*, k_t = 4 sigma_T R*, k_twist = 8 sigma_T R*^3, "
                     "k_bend = 4 sigma_N R*^3); Rankine Eq 7 with area 4 pi R*^2",
         "wall_s": time.perf_counter() - t_start,
@@ -515,6 +568,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=str, default=str(CALIBRATION_PATH))
     ap.add_argument("--zbd-scan", action="store_true",
                     help="add E/σ_N against Z_b·D (one packing re-bonded at several κ) to the table at --out")
+    ap.add_argument("--shear", action="store_true",
+                    help="measure Sec. 2.5's pure-shear test (G/σ_N, τ_max/σ_Rc) and add it to the table at --out")
     ap.add_argument("--svg", type=str, default=None, help="write the comparison plot of the table (SVG)")
     ap.add_argument("--markdown", action="store_true", help="print the table as markdown")
     a = ap.parse_args(argv)
@@ -523,6 +578,14 @@ def main(argv: list[str] | None = None) -> int:
             data = json.load(fh)
         data["zbd_scan"] = measure_zbd_scan(n=int(data["resolution"]["n"]))
         data["zbd_scan"]["command"] = "python -m engine.calibration --zbd-scan"
+        Path(a.out).write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
+        return 0
+    if a.shear:
+        with open(a.out, encoding="utf-8") as fh:
+            data = json.load(fh)
+        sh_alphas = tuple(float(x) for x in a.strength_alphas.split(",")) if a.strength_alphas else STRENGTH_ALPHAS
+        data["shear"] = measure_shear_section(a.n, a.seeds, sh_alphas, a.max_wall_s, a.jobs,
+                                              log=lambda m: print(m, flush=True))
         Path(a.out).write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
         return 0
     if a.svg or a.markdown:

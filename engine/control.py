@@ -11,7 +11,11 @@ The compiled step loop (`engine.integrate.run_steps`) applies the rules each ste
   - g Sigma_aa / C_aa: a feed-forward on the lateral/axial strain ratio reached so far (the Poisson
   contraction, so that a steady loading leaves no lag) plus a proportional servo with C_aa the
   affine (Voigt) estimate of the lateral modulus, an upper bound of the true one (so the servo
-  under-corrects and is stable), until Sigma_aa = 0.
+  under-corrects and is stable), until Sigma_aa = 0;
+- lateral = "shear": as "free", but the partner axis b = (a + 1) mod 3 of the loaded axis a is
+  servoed to Sigma_bb = -Sigma_aa: the stress state diag(tau, -tau, 0) is a pure shear tau on the
+  planes at 45 degrees (Sec. 2.5's xy pure shear, rotated into the orthorhombic cell; for x loading
+  the shear strain is gamma = eps_xx - eps_yy).
 
 This module sets the controller's slots from Python.
 """
@@ -25,7 +29,7 @@ from engine import integrate as K
 from engine.errors import SetupError
 
 AXES = {"x": 0, "y": 1, "z": 2, "axial": 0, "transverse": 1}
-LATERAL = {"fixed": 0, "free": 1}
+LATERAL = {"fixed": 0, "free": 1, "shear": 2}
 
 
 def affine_modulus(branch: np.ndarray, k_n: np.ndarray, k_t: np.ndarray, axis: int, volume: float) -> float:

@@ -4,7 +4,7 @@
 
 1. quasi-static control (Eq 8): the axial strain increment of the step from the previous step's
    normalised kinetic energy (hold while it exceeds the tolerance), lateral strain increments
-   (fixed, or a stress servo for lateral = free);
+   (fixed, or a stress servo for lateral = free / shear);
 2. first half kick, drift, affine displacement into the deformed cell, rotation increments
    (prange over fixed particle chunks);
 3. bond pass (prange over fixed bond chunks): beam law (Eqs 3-6), Rankine check (Eq 7, flag only),
@@ -118,8 +118,9 @@ def run_steps(nsteps, dt,
                 deps[axis] = step
                 if ictrl[I_ADAPT] != 0 and ke < 0.1 * ctrl[C_TOL]:
                     ctrl[C_RATE] = min(ctrl[C_RATE] * ctrl[C_INC], ctrl[C_RATE_MAX])
-            if ictrl[I_LATERAL] == 1:
+            if ictrl[I_LATERAL] != 0:
                 lm = ctrl[C_LAT_MAX]
+                partner = (axis + 1) % 3
                 for a in range(3):
                     if a != axis:
                         # feed-forward: follow the lateral/axial strain ratio reached so far (the
@@ -127,7 +128,12 @@ def run_steps(nsteps, dt,
                         ff = 0.0
                         if eps[axis] > 0.0:
                             ff = eps[a] / eps[axis] * deps[axis]
-                        d = ff - ctrl[C_LAT_GAIN] * stress[4 * a] / ctrl[C_LAT_MOD]
+                        # target lateral stress: 0 (free), or -Sigma_axial on the partner axis (pure
+                        # shear: Sigma = diag(tau, -tau, 0) is an xy shear tau on the 45-degree planes)
+                        target = 0.0
+                        if ictrl[I_LATERAL] == 2 and a == partner:
+                            target = -stress[4 * axis]
+                        d = ff - ctrl[C_LAT_GAIN] * (stress[4 * a] - target) / ctrl[C_LAT_MOD]
                         if d > lm:
                             d = lm
                         if d < -lm:

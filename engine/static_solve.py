@@ -364,7 +364,7 @@ def loading_response(C: np.ndarray, direction: str = "x", lateral: str = "fixed"
 
     Orthorhombic cell, shears held at zero (as in the explicit engine). lateral="fixed": the other
     two normal strains are zero (Sec. 3.2, plane-strain tests); lateral="free": the other two normal
-    stresses are zero (Sec. 2.5 tension tests).
+    stresses are zero (Sec. 2.5 tension tests); lateral="shear": pure shear (see below).
     """
     a = _AXIS[direction]
     e = np.zeros(6)
@@ -373,9 +373,24 @@ def loading_response(C: np.ndarray, direction: str = "x", lateral: str = "fixed"
         o = [b for b in range(3) if b != a]
         Coo = C[np.ix_(o, o)]
         e[o] = -np.linalg.solve(Coo, C[o, a])
+    elif lateral == "shear":
+        # pure shear (Sec. 2.5) in the orthorhombic cell: Σ_bb = −Σ_aa on the partner axis
+        # b = (a + 1) mod 3, Σ_cc = 0 on the third: Σ = diag(τ, −τ, 0), a shear τ on the 45° planes
+        b, c = (a + 1) % 3, (a + 2) % 3
+        M = np.array([[C[b, b] + C[a, b], C[b, c] + C[a, c]], [C[c, b], C[c, c]]])
+        rhs = -np.array([C[b, a] + C[a, a], C[c, a]])
+        e[[b, c]] = np.linalg.solve(M, rhs)
     elif lateral != "fixed":
-        raise ValueError("lateral must be 'fixed' or 'free'")
+        raise ValueError("lateral must be 'fixed', 'free' or 'shear'")
     return e, C @ e
+
+
+def pure_shear_modulus(C: np.ndarray, direction: str = "x") -> float:
+    """Shear modulus G [Pa] of the pure-shear test (lateral = "shear"): G = τ/γ, τ = Σ_aa,
+    γ = ε_aa − ε_bb (the engineering shear strain on the 45° planes). Isotropy: G = E/(2(1 + ν))."""
+    a = _AXIS[direction]
+    e, s = loading_response(C, direction, "shear")
+    return float(s[a] / (e[a] - e[(a + 1) % 3]))
 
 
 def youngs_modulus_and_poisson(C: np.ndarray, direction: str = "x") -> tuple[float, float]:

@@ -97,3 +97,39 @@ def test_contacts_only_after_breakage():
     run = LoadingRun(sim, "x", "fixed", record_every=50)
     run.advance(max_steps=100000)
     assert sim.broken_count > 0 and sim.ictrl[K.I_CONTACTS] == 1
+
+
+def test_pure_shear_matches_the_static_solve():
+    """lateral = "shear" (Sec. 2.5's pure shear, rotated into the cell): Σ = diag(τ, −τ, 0) and the
+    explicit shear modulus τ/(ε_xx − ε_yy) equals the static solve's.
+
+    Tolerances: the servo's lateral stress residual is ~1e-5 of τ (as for "free"), bounded at 1e-3;
+    the explicit slope sits above the static one by the quasi-static lag at the default Ẽ
+    tolerance (measured 2.5e-5 here with strain steps ≤ 1e-6; ≤ 0.6% on RVEs, docs/validation.md (b)),
+    bounded at 2e-3.
+    """
+    from engine.calibration import PACKING
+    from engine.packing import make_packing
+    from engine.simulation import Simulation
+    from engine.static_solve import BondNetwork, pure_shear_modulus
+
+    pk = make_packing(800, seed=5, box_aspect=tuple(PACKING["box_aspect"]), kappa=PACKING["kappa"])
+    nb = len(pk.pairs)
+    sn, st = 1.0e10, 0.21e10
+    sim = Simulation(pk.position, pk.radius, pk.box, pk.pairs, np.full(nb, sn), np.full(nb, st), np.full(nb, np.inf))
+    run = LoadingRun(sim, "x", "shear", max_strain=2e-4, strain_step_max=1e-6, record_every=50)
+    assert run.advance(max_steps=400000) and run.reason == "max_strain"
+    cv = run.curve
+    s = cv["stress"][5:]  # the servo starts from rest (first points: residual ~1e-3)
+    assert np.all(np.abs(s[:, 1] + s[:, 0]) < 1e-3 * s[:, 0])  # Σ_yy = −Σ_xx
+    assert np.all(np.abs(s[:, 2]) < 1e-3 * s[:, 0])  # Σ_zz = 0
+    gamma = cv["strain"][-1] - cv["lateral_strain"][-1, 0]  # ε_xx − ε_yy
+    g_explicit = cv["stress"][-1, 0] / gamma
+    net = BondNetwork(pk.position, pk.radius, pk.box, pk.pairs, sn, st, columns=(0, 1, 2))
+    g_static = pure_shear_modulus(net.C, "x")
+    assert g_explicit == pytest.approx(g_static, rel=2e-3)
+    # isotropic packing: G ≈ E/(2(1 + ν)) to the packing's anisotropy (a few % at 800 particles)
+    from engine.static_solve import youngs_modulus_and_poisson
+
+    E, nu = youngs_modulus_and_poisson(net.C, "x")
+    assert g_static == pytest.approx(E / (2 * (1 + nu)), rel=0.08)
