@@ -230,6 +230,9 @@ class Solver(_Model):
         "of the intact bond network. Allowed: 'full', 'moduli'.",
         json_schema_extra={"allowed": "'full', 'moduli'"})
     max_steps: int | None = _f(None, 1, 10**10, doc="Cap on time steps per direction (null: none).")
+    strain_step_max: float = _f(2e-6, 1e-10, 1e-4,
+                                doc="Largest imposed strain increment per time step (the strain rate cap of the "
+                                    "Eq 8 controller, which adapts below it).")
 
 
 # ---- the spec ---------------------------------------------------------------------------------

@@ -257,3 +257,11 @@ def test_spec_module_is_light():
             "print('numba' in sys.modules, 'numpy' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.split() == ["False", "False"]
+
+
+def test_solver_strain_step_default_is_the_engine_default() -> None:
+    """engine.spec stays import-light, so the default is written twice: they must agree."""
+    from engine import config
+    from engine.spec import Solver
+
+    assert Solver().strain_step_max == config.STRAIN_STEP_MAX

@@ -1,0 +1,305 @@
+"""Speed against error (issue 8): what a resolution and a solver tolerance cost, and how wrong they are.
+
+Two scenes:
+- `alumina`: the nacre-like alumina RVE of Sec. 5 at Σ_i = 530 MPa (examples/alumina.json with the
+  paper's strengths, unscaled), axial and transverse to complete failure, through `engine.run`
+  (the route of `nacrelab simulate`). Varied: particle count, Eq 8 kinetic-energy tolerance,
+  time-step factor, seed. 3 particle layers in z for every run (the fewest the cell allows; at 4
+  layers the φ = 0.9 interface cannot be resolved by one diameter below 17,832 particles).
+- `fig8`: one Fig. 8 point (ρ = 20, ρ0 = 5, φ = 0.75, E_i/E_t = 0.1), elastic only, by the static
+  route (`solver.mode = "moduli"`, the default for moduli), particle count 2,000 to 80,000.
+
+For each run: wall time (and its parts: packing, calibration lookup, compile/cache load, elastic part
+= loading up to the first broken bond, fracture part = the rest), steps, particle-steps/s, and the
+relative error of E_x, E_y, Σ_init, Σ_max against the reference (the largest, tightest run; its seed
+spread is reported beside it) and against the analytic models (consistent Eq 24, corrected Eq 27,
+consistent Eq 30; FE continuum for fig8). Runs are cached in bench/results/speed_vs_error.json.
+
+    .venv/bin/python bench/speed_vs_error.py --scene alumina --runs 9500:1e-6:0.5:1 20000:1e-7:0.5:1
+    .venv/bin/python bench/speed_vs_error.py --scene fig8 --sizes 2000 5000 10000 20000 40000 80000
+    .venv/bin/python bench/speed_vs_error.py --render          # tables + docs/speed_vs_error.svg
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+CACHE = ROOT / "bench" / "results" / "speed_vs_error.json"
+SVG = ROOT / "docs" / "speed_vs_error.svg"
+DEFAULT_KE, DEFAULT_DT = 1e-7, 0.5  # the spec defaults (engine.spec)
+LAYERS = 3
+
+
+def alumina_spec(n: int, ke: float, dtf: float, seed: int, s_i: float = 5.3e8) -> dict[str, Any]:
+    s = json.loads((ROOT / "examples" / "alumina.json").read_text())
+    s["name"] = "speed vs error: alumina"
+    s["geometry"]["thickness_layers"] = LAYERS
+    s["interface"]["strength"] = s_i
+    s["discretization"].update({"particles": int(n), "seed": int(seed)})
+    s["solver"] = {"kinetic_energy_tolerance": ke, "time_step_factor": dtf}
+    return s
+
+
+def fig8_spec(n: int, seed: int) -> dict[str, Any]:
+    return {"name": "speed vs error: fig8", "geometry": {"type": "brick_and_mortar", "aspect_ratio": 20.0,
+            "overlap_ratio": 0.25, "tablet_fraction": 0.75, "thickness_layers": 4},
+            "tablet": {"young_modulus": 1e11, "poisson_ratio": 0.2, "strength": 1e9},
+            "interface": {"young_modulus": 1e10, "poisson_ratio": 0.2, "strength": 1e8},
+            "loading": {"directions": ["axial", "transverse"]},
+            "discretization": {"particles": int(n), "seed": int(seed)}, "solver": {"mode": "moduli"}}
+
+
+def load() -> dict[str, Any]:
+    return json.loads(CACHE.read_text()) if CACHE.exists() else {}
+
+
+def save(data: dict[str, Any]) -> None:
+    CACHE.parent.mkdir(parents=True, exist_ok=True)
+    tmp = CACHE.with_suffix(".tmp")
+    tmp.write_text(json.dumps(data, indent=1))
+    tmp.replace(CACHE)
+
+
+def run(spec: dict[str, Any]) -> dict[str, Any]:
+    """engine.run with the elastic/fracture split of each direction's wall time (first broken bond)."""
+    import engine
+
+    t0 = time.perf_counter()
+    first_break: dict[str, float] = {}
+    start: dict[str, float] = {}
+
+    def progress(p: dict[str, Any]) -> None:
+        d = p.get("direction")
+        now = time.perf_counter() - t0
+        start.setdefault(d, now)
+        if p.get("broken_bonds", 0) > 0 and d not in first_break:
+            first_break[d] = now
+
+    res = engine.run(copy.deepcopy(spec), progress=progress)
+    wall = time.perf_counter() - t0
+    sm = res.summary
+    tm = sm.get("timings", {})
+    dirs = sm.get("directions", {})
+    steps = int(sm.get("steps") or 0)
+    elastic_s = sum(first_break[d] - start[d] for d in first_break)
+    row = {"spec": spec, "wall_s": wall, "timings": tm, "steps": steps, "particles": sm["particles"],
+           "bonds": sm["bonds"], "E_x": sm.get("E_x"), "E_y": sm.get("E_y"), "sigma_init": sm.get("sigma_init"),
+           "sigma_max": sm.get("sigma_max"), "regime": sm.get("regime"),
+           "energy_balance_error": sm.get("energy_balance_error"), "elastic_s": elastic_s,
+           "fracture_s": max(float(tm.get("solve", 0.0)) - elastic_s, 0.0),
+           "steps_by_direction": {d: v.get("steps") for d, v in dirs.items()},
+           "analytic": {k: sm["analytic"].get(k) for k in ("E_x_barthelat", "E_y_bertoldi", "sigma_init_shear_lag")},
+           "load_average": os.getloadavg()[0], "threads": int(os.environ.get("NUMBA_NUM_THREADS", "0") or 0)}
+    if sm.get("timings", {}).get("solve") and steps:
+        row["particle_steps_per_s"] = sm["particles"] * steps / float(tm["solve"])
+    return row
+
+
+def key(spec: dict[str, Any]) -> str:
+    return json.dumps(spec, sort_keys=True)
+
+
+def _rel(a: float | None, b: float | None) -> float | None:
+    return None if a is None or b is None or b == 0 else a / b - 1.0
+
+
+def _pct(v: float | None) -> str:
+    return "" if v is None else f"{v * 100:+.1f} %"
+
+
+QUANTITIES = ("E_x", "E_y", "sigma_init", "sigma_max")
+
+
+def alumina_rows(data: dict[str, Any]) -> list[dict[str, Any]]:
+    return [r for r in data.values() if r["spec"]["name"] == "speed vs error: alumina"]
+
+
+def reference_of(rows: list[dict[str, Any]]) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """The largest n, then the tightest tolerance and smallest dt factor; and its seed replicas."""
+    def rank(r):
+        s = r["spec"]["solver"]
+        return (r["spec"]["discretization"]["particles"], -s["kinetic_energy_tolerance"], -s["time_step_factor"])
+
+    ref = max(rows, key=rank)
+    same = [r for r in rows if rank(r) == rank(ref)]
+    return ref, same
+
+
+def alumina_table(data: dict[str, Any]) -> tuple[str, list[dict[str, Any]]]:
+    rows = alumina_rows(data)
+    if not rows:
+        return "_not run_\n", []
+    ref, reps = reference_of(rows)
+    refv = {q: float(np.mean([r[q] for r in reps if r[q] is not None])) for q in QUANTITIES}
+    spread = {q: (float(np.std([r[q] for r in reps], ddof=1)) / refv[q] if len(reps) > 1 else None)
+              for q in QUANTITIES}
+    lines = ["| n | KE tol | dt factor | seed | particles | bonds | steps | wall [s] | particle-steps/s | "
+             "packing [s] | compile [s] | elastic [s] | fracture [s] | E_x err | E_y err | Σ_init err | Σ_max err | "
+             "max err | E_x vs Eq 24 | E_y vs Eq 27 | Σ_init vs Eq 30 | regime | energy balance |",
+             "|" + "---|" * 23]
+    out = []
+    for r in sorted(rows, key=lambda r: (r["spec"]["discretization"]["particles"],
+                                         -r["spec"]["solver"]["kinetic_energy_tolerance"],
+                                         r["spec"]["solver"]["time_step_factor"], r["spec"]["discretization"]["seed"])):
+        s = r["spec"]
+        errs = {q: _rel(r[q], refv[q]) for q in QUANTITIES}
+        is_ref = r in reps
+        mx = None if is_ref else max(abs(v) for v in errs.values() if v is not None)
+        an = r["analytic"]
+        tm = r["timings"]
+        lines.append(
+            f"| {s['discretization']['particles']} | {s['solver']['kinetic_energy_tolerance']:g} | "
+            f"{s['solver']['time_step_factor']:g} | {s['discretization']['seed']} | {r['particles']} | {r['bonds']} | "
+            f"{r['steps']} | {r['wall_s']:.1f} | {r.get('particle_steps_per_s', 0) / 1e6:.2f} M | "
+            f"{tm.get('packing', 0):.1f} | {tm.get('compile', 0):.2f} | {r['elastic_s']:.1f} | {r['fracture_s']:.1f} | "
+            + " | ".join("ref" if is_ref else _pct(errs[q]) for q in QUANTITIES)
+            + f" | {'ref' if is_ref else _pct(mx)} | {_pct(_rel(r['E_x'], an['E_x_barthelat']))} | "
+            f"{_pct(_rel(r['E_y'], an['E_y_bertoldi']))} | {_pct(_rel(r['sigma_init'], an['sigma_init_shear_lag']))} | "
+            f"{r['regime']} | {r['energy_balance_error']:.2e} |")
+        out.append({"wall": r["wall_s"], "err": mx, "n": s["discretization"]["particles"],
+                    "ke": s["solver"]["kinetic_energy_tolerance"], "dt": s["solver"]["time_step_factor"],
+                    "seed": s["discretization"]["seed"], "ref": is_ref})
+    sp = ", ".join(f"{q} {v * 100:.1f} %" for q, v in spread.items() if v is not None)
+    rs = ref["spec"]["solver"]
+    head = (f"Reference: n = {ref['spec']['discretization']['particles']}, KE tolerance "
+            f"{rs['kinetic_energy_tolerance']:g}, dt factor {rs['time_step_factor']:g}"
+            f" ({len(reps)} seed(s); " + (f"seed spread (std/mean): {sp}" if sp else "one seed: no spread measured")
+            + "). Reference values: " + ", ".join(f"{q} = {v:.4g}" for q, v in refv.items()) + ".\n\n")
+    return head + "\n".join(lines) + "\n", out
+
+
+def fig8_table(data: dict[str, Any]) -> str:
+    rows = [r for r in data.values() if r["spec"]["name"] == "speed vs error: fig8"]
+    if not rows:
+        return "_not run_\n"
+    from engine.continuum import cell_moduli
+    from engine.rve import rve_sizing
+
+    rows.sort(key=lambda r: r["spec"]["discretization"]["particles"])
+    ref = rows[-1]
+    lines = ["| n | particles | bonds | wall [s] | E_x/E_t | E_y/E_t | E_x vs largest | E_y vs largest | "
+             "E_x vs FE | E_x vs Eq 24 | E_y vs Eq 27 |", "|" + "---|" * 11]
+    for r in rows:
+        n = r["spec"]["discretization"]["particles"]
+        gap = 1.0 / rve_sizing(20.0, 0.75, 4, n, overlap_ratio=0.25).tablet_thickness_d
+        fe = cell_moduli(20.0, 0.25, 0.75, 1.0, 0.2, 0.1, 0.2, gap_width=gap, elements_per_t=16).E_x
+        et = 1e11
+        an = r["analytic"]
+        lines.append(f"| {n} | {r['particles']} | {r['bonds']} | {r['wall_s']:.1f} | {r['E_x'] / et:.4f} | "
+                     f"{r['E_y'] / et:.4f} | {'ref' if r is ref else _pct(_rel(r['E_x'], ref['E_x']))} | "
+                     f"{'ref' if r is ref else _pct(_rel(r['E_y'], ref['E_y']))} | {_pct(_rel(r['E_x'] / et, fe))} | "
+                     f"{_pct(_rel(r['E_x'], an['E_x_barthelat']))} | {_pct(_rel(r['E_y'], an['E_y_bertoldi']))} |")
+    return "\n".join(lines) + "\n"
+
+
+def pareto_svg(points: list[dict[str, Any]]) -> str:
+    """Max relative error (of E_x, E_y, Σ_init, Σ_max) against wall time, log-log; defaults marked."""
+    pts = [p for p in points if p["err"] is not None and p["err"] > 0]
+    if not pts:
+        return ""
+    W, H, x0, y0, w, h = 640, 400, 70, 30, 520, 310
+    xs = [p["wall"] for p in pts]
+    ys = [p["err"] for p in pts]
+    lx = (math.log10(min(xs)) - 0.1, math.log10(max(xs)) + 0.1)
+    ly = (math.log10(min(ys)) - 0.2, math.log10(max(ys)) + 0.2)
+
+    def X(v):
+        return x0 + (math.log10(v) - lx[0]) / (lx[1] - lx[0]) * w
+
+    def Y(v):
+        return y0 + h - (math.log10(v) - ly[0]) / (ly[1] - ly[0]) * h
+
+    out = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" font-family="sans-serif">',
+           f'<rect width="{W}" height="{H}" fill="white"/>',
+           f'<rect x="{x0}" y="{y0}" width="{w}" height="{h}" fill="none" stroke="#444"/>',
+           f'<text x="{x0 + w / 2}" y="{H - 8}" text-anchor="middle" font-size="12">wall time [s] (log)</text>',
+           f'<text x="16" y="{y0 + h / 2}" font-size="12" transform="rotate(-90 16 {y0 + h / 2})" '
+           f'text-anchor="middle">max error vs reference (log)</text>',
+           f'<text x="{x0 + w / 2}" y="20" text-anchor="middle" font-size="13">Alumina RVE (Σ_i = 530 MPa): '
+           f'error against cost</text>']
+    for e in range(math.ceil(lx[0]), math.floor(lx[1]) + 1):
+        out.append(f'<text x="{X(10**e):.1f}" y="{y0 + h + 16}" text-anchor="middle" font-size="10">{10**e:g}</text>')
+    for e in range(math.ceil(ly[0]), math.floor(ly[1]) + 1):
+        out.append(f'<text x="{x0 - 6}" y="{Y(10**e) + 3:.1f}" text-anchor="end" font-size="10">{10**e:g}</text>')
+    front = []
+    best = float("inf")
+    for p in sorted(pts, key=lambda p: p["wall"]):
+        if p["err"] < best:
+            best = p["err"]
+            front.append(p)
+    out.append('<polyline fill="none" stroke="#2ca02c" stroke-dasharray="4,3" points="'
+               + " ".join(f"{X(p['wall']):.1f},{Y(p['err']):.1f}" for p in front) + '"/>')
+    colors = {9500: "#1f77b4", 20000: "#ff7f0e", 40000: "#d62728"}
+    for p in pts:
+        default = p["ke"] == DEFAULT_KE and p["dt"] == DEFAULT_DT
+        c = colors.get(p["n"], "#555")
+        if default:
+            out.append(f'<rect x="{X(p["wall"]) - 5:.1f}" y="{Y(p["err"]) - 5:.1f}" width="10" height="10" '
+                       f'fill="none" stroke="#000" stroke-width="2"/>')
+        out.append(f'<circle cx="{X(p["wall"]):.1f}" cy="{Y(p["err"]):.1f}" r="4" fill="{c}"/>'
+                   f'<text x="{X(p["wall"]) + 6:.1f}" y="{Y(p["err"]) - 4:.1f}" font-size="9">'
+                   f'{p["n"] // 1000}k, {p["ke"]:g}, {p["dt"]:g}</text>')
+    ly0 = y0 + 14
+    for n, c in colors.items():
+        out.append(f'<circle cx="{x0 + 12}" cy="{ly0 - 4}" r="4" fill="{c}"/><text x="{x0 + 20}" y="{ly0}" '
+                   f'font-size="10">n = {n}</text>')
+        ly0 += 14
+    out.append(f'<rect x="{x0 + 7}" y="{ly0 - 9}" width="10" height="10" fill="none" stroke="#000" stroke-width="2"/>'
+               f'<text x="{x0 + 20}" y="{ly0}" font-size="10">spec defaults (KE 1e-7, dt 0.5)</text>')
+    out.append(f'<text x="{x0 + 20}" y="{ly0 + 14}" font-size="10" fill="#2ca02c">Pareto front (dashed)</text>')
+    out.append("</svg>")
+    return "\n".join(out) + "\n"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scene", choices=("alumina", "fig8"), default="alumina")
+    ap.add_argument("--runs", nargs="*", default=[], help="alumina runs as N:KE_TOL:DT_FACTOR:SEED")
+    ap.add_argument("--sizes", type=int, nargs="*", default=[], help="fig8 particle counts")
+    ap.add_argument("--render", action="store_true")
+    a = ap.parse_args()
+    data = load()
+    todo = []
+    if a.scene == "alumina":
+        for r in a.runs:
+            n, ke, dt, seed = r.split(":")
+            todo.append(alumina_spec(int(n), float(ke), float(dt), int(seed)))
+    else:
+        todo = [fig8_spec(n, 1) for n in a.sizes]
+    for s in todo:
+        k = key(s)
+        if k in data:
+            continue
+        print(time.strftime("%H:%M:%S"), "run", s["discretization"], s["solver"], flush=True)
+        data[k] = run(s)
+        save(data)
+        r = data[k]
+        print(f"  wall {r['wall_s']:.1f} s, steps {r['steps']}, E_x {r['E_x']}, Σ_max {r['sigma_max']}", flush=True)
+    if a.render:
+        md, pts = alumina_table(data)
+        print("## Alumina (Σ_i = 530 MPa), axial + transverse to failure\n")
+        print(md)
+        print("## Fig. 8 point (ρ = 20, ρ0 = 5, φ = 0.75, E_i/E_t = 0.1), static route\n")
+        print(fig8_table(data))
+        svg = pareto_svg(pts)
+        if svg:
+            SVG.write_text(svg, encoding="utf-8")
+            print(f"wrote {SVG}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

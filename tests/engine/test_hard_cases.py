@@ -1,0 +1,184 @@
+"""Numerical stability on hard cases (issue 8). Fast checks run in the default suite; the full
+cases are `validation`-marked (minutes each; `make validation`), and their measured numbers are in
+docs/benchmarks.md ("Hard cases").
+
+Each case states its tolerance and why. Strengths of the fracture cases are scaled to
+Σ_t/E_t = 2e-4 (bench/validation_rve.py docstring: ratios, hence Σ/Σ_t and the regime, are
+invariant in the small-strain limit; the runs need fewer steps).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+import pytest
+
+import engine
+from engine.errors import SetupError, SimulationError
+
+E_T, S_T = 4.0e11, 2e-4 * 4.0e11  # alumina tablet modulus, scaled tablet strength [Pa]
+
+
+def alumina(n: int, s_i_over_s_t: float, seed: int = 1, **solver) -> dict:
+    return {"name": "hard case", "geometry": {"type": "brick_and_mortar", "aspect_ratio": 14.0, "overlap_ratio": 0.25,
+                                              "tablet_fraction": 0.9, "thickness_layers": 3},
+            "tablet": {"young_modulus": E_T, "poisson_ratio": 0.2, "strength": S_T},
+            "interface": {"young_modulus": 0.1 * E_T, "poisson_ratio": 0.2, "strength": s_i_over_s_t * S_T},
+            "loading": {"directions": ["axial"]}, "discretization": {"particles": n, "seed": seed},
+            "solver": {"kinetic_energy_tolerance": 1e-6, **solver}}
+
+
+def rho10(n: int, rho0: float, e_ratio: float, seed: int = 1) -> dict:
+    return {"name": "hard case", "geometry": {"type": "brick_and_mortar", "aspect_ratio": 10.0,
+                                              "overlap_ratio": rho0 / 10.0, "tablet_fraction": 0.87,
+                                              "thickness_layers": 3},
+            "tablet": {"young_modulus": 1e11, "poisson_ratio": 0.2, "strength": 2e7},
+            "interface": {"young_modulus": e_ratio * 1e11, "poisson_ratio": 0.2, "strength": 2e7 / 6},
+            "loading": {"directions": ["axial"]}, "discretization": {"particles": n, "seed": seed},
+            "solver": {"kinetic_energy_tolerance": 1e-6}}
+
+
+def finite_summary(sm: dict) -> None:
+    for k in ("sigma_max", "strain_at_max", "dissipated_energy", "residual_stress", "energy_balance_error"):
+        assert sm[k] is not None and math.isfinite(sm[k]), k
+
+
+# ---------------------------------------------------------------------------------------------
+# Near-critical time step (fast)
+# ---------------------------------------------------------------------------------------------
+
+def test_time_step_above_the_limit_is_refused() -> None:
+    from dem_helpers import make_sim
+
+    sim = make_sim((4, 4, 4), strength=np.inf)
+    from engine.simulation import Simulation
+
+    b = sim.bonds
+    with pytest.raises(SetupError, match="stability limit"):
+        Simulation(sim.particles.position, sim.particles.radius, sim.box, b.pairs, b.sigma_n, b.sigma_t,
+                   b.strength, dt=1.0001 * sim.dt_critical)
+
+
+def test_time_step_factor_outside_the_range_names_the_field() -> None:
+    from engine.spec import SpecError, validate_spec
+
+    s = alumina(9500, 0.1)
+    s["solver"]["time_step_factor"] = 1.2
+    with pytest.raises(SpecError, match="time_step_factor"):
+        validate_spec(s)
+
+
+def test_near_critical_time_step_never_diverges_silently() -> None:
+    """At the largest allowed factor (0.95 of the setup bound) a fracture run with contacts either
+    finishes with a finite summary and a closed energy balance, or stops with SimulationError
+    naming the step: it never returns NaN. Energy balance bound 5 %: the released-energy
+    bookkeeping of breaks is exact, the residual is the trapezoid work of the affine steps (2 %
+    measured on alumina at the default factor)."""
+    from dem_helpers import make_sim
+
+    from engine.loading import LoadingRun
+
+    sim = make_sim((10, 6, 6), strength=2e9, dt_safety=0.95)
+    run = LoadingRun(sim, "x", "fixed", record_every=50)
+    try:
+        run.advance(max_steps=100000)
+    except SimulationError as e:
+        assert "step" in str(e)
+        return
+    cv = run.curve
+    assert np.all(np.isfinite(cv["stress"])) and np.all(np.isfinite(cv["kinetic_energy"]))
+    assert sim.broken_count > 0
+    w = np.max(np.abs(cv["work_cell"]))
+    assert np.max(np.abs(cv["energy_residual"])) < 0.05 * w
+
+
+# ---------------------------------------------------------------------------------------------
+# Validation-marked full cases
+# ---------------------------------------------------------------------------------------------
+
+@pytest.mark.validation
+@pytest.mark.timeout(3600)
+def test_stiffness_contrast_1e_3() -> None:
+    """E_i/E_t = 1e-3: the time step is set by the tablets (same dt as E_i/E_t = 0.1 to 1e-12: the
+    stiffest modes are tablet bonds), the soft interface relaxes ~sqrt(1000/0.1·...) slower, so
+    the explicit route needs many more steps; the moduli match: E_y within 10 % of corrected
+    Eq 27, E_x within 25 % of the continuum FE of the same cell (measured +20 % at 20,000
+    particles, falling with the interface resolution: docs/validation.md)."""
+    from engine.continuum import cell_moduli
+    from engine.rve import rve_sizing
+
+    s = rho10(20000, 5.0, 1e-3)
+    s["geometry"]["thickness_layers"] = 4
+    s["solver"] = {"mode": "moduli"}
+    sm = engine.run(copy.deepcopy(s)).summary
+    gap = 1.0 / rve_sizing(10.0, 0.87, 4, 20000, overlap_ratio=0.5).tablet_thickness_d
+    fe = cell_moduli(10.0, 0.5, 0.87, 1.0, 0.2, 1e-3, 0.2, gap_width=gap)
+    assert sm["E_y"] == pytest.approx(sm["analytic"]["E_y_bertoldi"], rel=0.10)
+    assert sm["E_x"] / 1e11 == pytest.approx(fe.E_x, rel=0.25)
+    # the time step does not depend on the interface stiffness (tablet modes are the stiffest)
+    assert dt_critical(rho10(4000, 5.0, 1e-3)) == pytest.approx(dt_critical(rho10(4000, 5.0, 0.1)), rel=1e-9)
+
+
+def dt_critical(spec: dict) -> float:
+    """Stability limit 2/ω_max [s] of the scene of `spec` (the engine's own bound)."""
+    from engine.runner import _make_loading, build_scene, per_bond_parameters, phase_bond_parameters
+    from engine.spec import validate_spec
+
+    sd = validate_spec(spec).model_dump(mode="json")
+    scene = build_scene(sd)
+    sn, st, sr = per_bond_parameters(scene.bond_phase, phase_bond_parameters(sd))
+    return _make_loading(scene, sn, st, sr, sd, "axial").sim.dt_critical
+
+
+@pytest.mark.validation
+@pytest.mark.timeout(3600)
+def test_avalanche_at_4_gpa() -> None:
+    """Σ_i = 4 GPa (Σ_i/Σ_t = 0.755, regime 3): the tablets fail in one avalanche. No NaN; the
+    loading was held while the burst decayed (Eq 8: the controller's hold counter); halving the
+    strain step moves Σ_max by under 3 % (the quasi-static limit is reached)."""
+    from engine import config
+
+    res = engine.run(copy.deepcopy(alumina(9500, 4.0 / 5.3)))
+    sm = res.summary
+    finite_summary(sm)
+    cv = res.curves["axial"]
+    assert np.max(cv["ke_normalized"]) > 1e-6  # a burst happened
+    assert sm["regime"] == 3
+    slow = alumina(9500, 4.0 / 5.3)
+    slow["solver"]["strain_step_max"] = config.STRAIN_STEP_MAX / 2  # half the strain rate cap
+    sm2 = engine.run(copy.deepcopy(slow)).summary
+    finite_summary(sm2)
+    assert sm2["sigma_max"] == pytest.approx(sm["sigma_max"], rel=0.03)
+
+
+@pytest.mark.validation
+@pytest.mark.timeout(3600)
+def test_overlap_near_critical_has_no_jump() -> None:
+    """ρ0 from 2.5 to 4 around (ρ0)_c = Σ_t/(2Σ_i) = 3: Σ_init and Σ_max move by less than 15 %
+    between neighbouring ρ0 (no spurious switch of the failure mode)."""
+    vals = []
+    for rho0 in (2.5, 3.0, 3.5, 4.0):
+        sm = engine.run(rho10(4000, rho0, 0.1)).summary
+        finite_summary(sm)
+        vals.append((sm["sigma_init"], sm["sigma_max"]))
+    for (a_i, a_m), (b_i, b_m) in zip(vals[:-1], vals[1:], strict=True):
+        assert abs(b_m / a_m - 1) < 0.15
+        assert abs(b_i / a_i - 1) < 0.15
+
+
+@pytest.mark.validation
+@pytest.mark.timeout(3600)
+def test_thinnest_interface_converges() -> None:
+    """φ = 0.9 at 4 layers is the thinnest interface the resolution allows (1 diameter at 17,832
+    particles): E_x and E_y move by under 5 % from 40,000 to 80,000 particles (static route)."""
+    out = []
+    for n in (40000, 80000):
+        s = alumina(n, 0.1)
+        s["geometry"]["thickness_layers"] = 4
+        s["solver"] = {"mode": "moduli"}
+        s["loading"]["directions"] = ["axial", "transverse"]
+        out.append(engine.run(s).summary)
+    assert out[1]["E_x"] == pytest.approx(out[0]["E_x"], rel=0.05)
+    assert out[1]["E_y"] == pytest.approx(out[0]["E_y"], rel=0.05)
