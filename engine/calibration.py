@@ -52,8 +52,8 @@ CALIBRATION_PATH = Path(__file__).resolve().parent / "data" / "calibration.json"
 
 #: α grid of the elastic table: wide enough that ν spans [0, 0.3] (issue 4 acceptance).
 ALPHA_GRID = (0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.21, 0.3, 0.5, 0.7, 1.0, 1.5, 2.5)
-#: α values of the strength runs (each run to failure costs minutes).
-STRENGTH_ALPHAS = (0.02, 0.21, 1.0)
+#: α values of the strength runs (ν from 0.31 to −0.03: the acceptance range ν ∈ [0, 0.3] lies inside).
+STRENGTH_ALPHAS = (0.02, 0.21, 1.0, 1.5)
 #: Packing of the calibration (the `bulk` geometry of DESIGN.md, Sec. 2.4-2.5).
 PACKING = {"kappa": 1.075, "dispersion": 0.05, "D_jammed": 0.5, "D_final": 0.65, "box_aspect": [10.0, 1.0, 1.0]}
 #: Imposed strain at the expected peak in the strength runs (sets σ_Rc relative to σ_N; the

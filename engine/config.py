@@ -69,5 +69,9 @@ KE_RUNAWAY_FACTOR = 10.0
 #: Finishing rule: failure is complete when, after the peak, the axial stress falls below this
 #: fraction of its peak.
 FINISH_FRACTION = 0.05
+#: Crack arrest: after the peak, the run ends once no bond has broken while the imposed strain grew
+#: by this multiple of the strain at the peak (the broken-bond count has capped; regime 1 keeps a
+#: frictional residual stress and would otherwise be strained to the cap). None: off.
+ARREST_STRAIN_FRACTION = 1.0
 #: Default cap on the imposed strain when max_strain is None.
 SAFE_MAX_STRAIN = 0.1

@@ -71,9 +71,9 @@ def cell_moduli(aspect_ratio: float, overlap_ratio: float, tablet_fraction: floa
     """Plane-strain C11, C21, C12, C22 and E_x, E_y (Eqs 22-23) of the RVE cell by finite elements.
 
     gap_width: end-gap width in tablet thicknesses (0 gives a gap of one element column, the
-    shear-lag idealisation of a cut of zero width; None: no gaps, the laminate). elements_per_t: elements through the tablet
-    thickness (the interface gets at least 4). Elements are at most `max_element_aspect` times
-    longer than tall.
+    shear-lag idealisation of a cut of zero width; None: no gaps, the laminate). elements_per_t:
+    elements through the tablet thickness (the interface gets at least 4). Elements are at most
+    `max_element_aspect` times longer than tall.
     """
     import scipy.sparse as sp
     import scipy.sparse.linalg as spla

@@ -3,7 +3,10 @@
 direction "x" (axial) or "y" (transverse) is loaded in tension; lateral = "fixed" keeps the other
 strains at 0 (plane strain, the RVE tests), lateral = "free" drives the lateral stresses to 0 (the
 calibration tension tests). The run finishes when failure is complete (after the peak, the axial
-stress falls below `finish_fraction` of the peak) or max_strain is reached. State, controller and
+stress falls below `finish_fraction` of the peak), when the crack has arrested (after the peak, no
+bond broke while the imposed strain grew by `arrest_strain_fraction` times the strain at the peak:
+the broken-bond count has capped, as for regime 1's frictional residual stress in Sec. 5; None
+switches this rule off), or when max_strain is reached. State, controller and
 curves export to a dict (`get_state`) from which `from_state` resumes bit-identically.
 """
 
@@ -40,7 +43,8 @@ class LoadingRun:
                  strain_step_initial: float | None = None, finish_fraction: float = config.FINISH_FRACTION,
                  record_every: int = 50, progress: Callable[[dict], None] | None = None,
                  progress_every_s: float = 1.0, lateral_gain: float = config.LATERAL_GAIN,
-                 adaptive: bool = True) -> None:
+                 adaptive: bool = True,
+                 arrest_strain_fraction: float | None = config.ARREST_STRAIN_FRACTION) -> None:
         self.sim = sim
         self.direction = direction
         self.lateral = lateral
@@ -50,6 +54,9 @@ class LoadingRun:
                   strain_step_initial, lateral_gain, adaptive)
         self.axis = AXES[direction]
         self.finish_fraction = float(finish_fraction)
+        self.arrest_strain_fraction = None if arrest_strain_fraction is None else float(arrest_strain_fraction)
+        self._last_broken = 0  # broken-bond count at the last record where it grew
+        self._last_break_strain = 0.0  # imposed strain at that record
         self.record_every = int(record_every)
         self.progress = progress
         self.progress_every_s = float(progress_every_s)
@@ -94,9 +101,15 @@ class LoadingRun:
         c = sim.ctrl
         sa = sim.stress_tensor[4 * self.axis]
         peak, eps = c[K.C_PEAK], sim.eps[self.axis]
-        if (sim.broken_count > 0 and peak > 0 and eps > c[K.C_PEAK_STRAIN]
+        nbr = sim.broken_count
+        if nbr > self._last_broken:
+            self._last_broken, self._last_break_strain = nbr, float(eps)
+        if (nbr > 0 and peak > 0 and eps > c[K.C_PEAK_STRAIN]
                 and sa < self.finish_fraction * peak):
             self.finished, self.reason = True, "failure complete"
+        elif (self.arrest_strain_fraction is not None and nbr > 0 and peak > 0 and eps > c[K.C_PEAK_STRAIN]
+              and eps - self._last_break_strain > self.arrest_strain_fraction * c[K.C_PEAK_STRAIN]):
+            self.finished, self.reason = True, "crack arrested"
         elif code == K.MAX_STRAIN or eps >= self._cap:
             self.finished, self.reason = True, "max_strain"
 
@@ -184,7 +197,10 @@ class LoadingRun:
                    "run.cap": self._cap, "run.finish_fraction": self.finish_fraction,
                    "run.record_every": self.record_every, "run.finished": int(self.finished),
                    "run.reason": self.reason, "run.steps": self.steps, "run.wall_s": self.wall_s,
-                   "run.progress_every_s": self.progress_every_s})
+                   "run.progress_every_s": self.progress_every_s,
+                   "run.arrest_strain_fraction": np.nan if self.arrest_strain_fraction is None
+                   else self.arrest_strain_fraction, "run.last_broken": self._last_broken,
+                   "run.last_break_strain": self._last_break_strain})
         for k, v in self.curve.items():
             st[f"curve.{k}"] = v
         return st
@@ -207,6 +223,10 @@ class LoadingRun:
         self._cap = float(sc("run.cap"))
         self.axis = AXES[self.direction]
         self.finish_fraction = float(sc("run.finish_fraction"))
+        af = float(sc("run.arrest_strain_fraction")) if "run.arrest_strain_fraction" in state else np.nan
+        self.arrest_strain_fraction = None if np.isnan(af) else af
+        self._last_broken = int(sc("run.last_broken")) if "run.last_broken" in state else 0
+        self._last_break_strain = float(sc("run.last_break_strain")) if "run.last_break_strain" in state else 0.0
         self.record_every = int(sc("run.record_every"))
         self.finished = bool(sc("run.finished"))
         self.reason = str(sc("run.reason"))

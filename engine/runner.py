@@ -165,7 +165,8 @@ def _make_loading(scene: Scene, sn: np.ndarray, st: np.ndarray, sr: np.ndarray, 
     return LoadingRun(sim, direction=DIRECTION_AXIS[direction], lateral=lateral,
                       max_strain=None if max_strain is None else float(max_strain),
                       ke_tolerance=float(solver["kinetic_energy_tolerance"]),
-                      strain_step_max=float(solver.get("strain_step_max", 2e-6)))
+                      strain_step_max=float(solver.get("strain_step_max", 2e-6)),
+                      arrest_strain_fraction=solver.get("arrest_strain_fraction", 1.0))
 
 
 def _compile_time() -> float:

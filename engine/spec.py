@@ -230,6 +230,11 @@ class Solver(_Model):
         "of the intact bond network. Allowed: 'full', 'moduli'.",
         json_schema_extra={"allowed": "'full', 'moduli'"})
     max_steps: int | None = _f(None, 1, 10**10, doc="Cap on time steps per direction (null: none).")
+    arrest_strain_fraction: float | None = _f(
+        1.0, 0.05, 100.0, doc="Crack arrest: after the peak, a direction ends once no bond broke while the "
+        "imposed strain grew by this multiple of the strain at the peak (the broken-bond count has capped: "
+        "regime 1 keeps a frictional residual stress); null: load until the stress falls below 5 % of the "
+        "peak or max_strain.")
     strain_step_max: float = _f(2e-6, 1e-10, 1e-4,
                                 doc="Largest imposed strain increment per time step (the strain rate cap of the "
                                     "Eq 8 controller, which adapts below it).")

@@ -52,6 +52,23 @@ def test_table_records_its_provenance() -> None:
     # The packings are the paper's (Sec. 2.4): Z_b·D near 4.34.
     assert 4.1 < data["Z_b_D"] < 4.5
     assert data["command"].startswith("python -m engine.calibration --regenerate")
+    # Issue 4: measured at the paper's resolution, 5 seeds at 7000 particles, elastic and strength
+    assert data["resolution"]["n"] >= 7000 and data["resolution"]["strength_n"] >= 7000
+    assert len(data["seeds"]) >= 5 and len(data["strength"]["seeds"]) >= 5
+    # the strength α grid brackets every ν of [0, 0.3] (interpolated, never held constant)
+    t = load_table()
+    assert t.strength_alpha.min() <= t.alpha_for_nu(0.3) and t.alpha_for_nu(0.0) <= t.strength_alpha.max()
+
+
+def test_pure_shear_section_is_isotropic() -> None:
+    """Sec. 2.5's pure shear: the static G of the packings equals E/(2(1 + ν)) of their tension test
+    within 2% (isotropic random packings: measured +0.3%), and τ_max/σ_Rc is a strength of the same
+    order as the tensile one (measured 0.400 against 0.435)."""
+    sh = json.loads(CALIBRATION_PATH.read_text(encoding="utf-8"))["shear"]
+    assert sh["n"] >= 7000 and len(sh["seeds"]) >= 5
+    for g, giso in zip(sh["G_over_sigma_n"], sh["G_isotropic_over_sigma_n"], strict=True):
+        assert g == pytest.approx(giso, rel=0.02)
+    assert all(0.3 < v < 0.5 for v in sh["strength_over_sigma_rc"])
 
 
 def test_reachable_range_covers_the_acceptance_range(table) -> None:
@@ -88,19 +105,19 @@ def test_non_physical_input_is_rejected(table, bad: dict) -> None:
 
 @pytest.mark.parametrize(("E", "nu"), [(1.0e9, 0.0), (4.0e11, 0.2), (1.0e12, 0.3)])
 def test_elastic_round_trip_small_n(table, E: float, nu: float) -> None:
-    """Requested (E, ν) → bond parameters → static solve on a fresh 1000-particle packing."""
+    """Requested (E, ν) → bond parameters → static solve on a fresh 2000-particle packing."""
     p = bond_parameters(E, nu, 1.0e9, table)
     e_meas, nu_meas = [], []
     for seed in (21, 22):  # not among the table's seeds
-        e1, n1 = _static(_fresh(1000, seed), p)
+        e1, n1 = _static(_fresh(2000, seed), p)
         e_meas.append(e1)
         nu_meas.append(n1)
-    # At n = 1000 one packing's E along x scatters by ~3% (seeds 21-24 at α = 0.21: std 2.7%),
-    # and the thin 10:1:1 box (8.6 R across) is softer than the 3000-particle table at small α:
-    # measured −0.2%, −1.6%, −4.9% for ν = 0, 0.2, 0.3. 8% covers both; ν (seed scatter ~0.005,
-    # measured offsets ≤ 0.005) within 0.025.
-    assert np.mean(e_meas) == pytest.approx(E, rel=0.08)
-    assert np.mean(nu_meas) == pytest.approx(nu, abs=0.025)
+    # Against the 7000-particle table, the thin 10:1:1 box of 2000 particles (13 R across) is
+    # softer at small α: measured −1.0%, −1.1%, −3.0% for ν = 0, 0.2, 0.3 (seeds 21-22), with a
+    # seed scatter of ~2% at this n. 6% covers both; ν (measured offsets ≤ 0.007) within 0.02.
+    # (At 1000 particles the ν = 0.3 offset is −7.9%: too close to any useful bound.)
+    assert np.mean(e_meas) == pytest.approx(E, rel=0.06)
+    assert np.mean(nu_meas) == pytest.approx(nu, abs=0.02)
 
 
 def test_strength_round_trip_small_n(table) -> None:
@@ -112,8 +129,8 @@ def test_strength_round_trip_small_n(table) -> None:
     assert r["finished"]
     got = r["strength_over_sigma_rc"] * p["strength"]
     # The peak comes within a few bond breaks of the first one (brittle, weakest link), so one
-    # small sample scatters: at n = 1000, seeds 23, 24, 25 gave −1%, −5%, −16% against the
-    # 2000-particle table. 25% is the fast-suite bound; the validation suite checks 10% at 7000.
+    # small sample scatters: at n = 1000, seeds 23, 24, 25 gave −2%, −7%, −17% against the
+    # 7000-particle table. 25% is the fast-suite bound; the validation suite checks 10% at 7000.
     assert got == pytest.approx(sigma, rel=0.25)
 
 

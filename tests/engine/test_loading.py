@@ -133,3 +133,51 @@ def test_pure_shear_matches_the_static_solve():
 
     E, nu = youngs_modulus_and_poisson(net.C, "x")
     assert g_static == pytest.approx(E / (2 * (1 + nu)), rel=0.08)
+
+
+def _half_cut_sim(arrest_box):
+    """A lattice whose only breakable bonds cross the plane x = L/2 in the lower half (y < H/2):
+    once they break, the upper half still carries the load, the stress recovers with no break."""
+    from dem_helpers import SIGMA_N, SIGMA_T, lattice_packing
+
+    from engine.cell import min_image_np
+    from engine.simulation import Simulation
+
+    x, r, box, pairs = lattice_packing((8, 6, 4), seed=3)
+    d = min_image_np(x[pairs[:, 1]] - x[pairs[:, 0]], box)
+    xm = x[pairs[:, 0], 0] + 0.5 * d[:, 0]
+    ym = (x[pairs[:, 0], 1] + 0.5 * d[:, 1]) % box[1]
+    crosses = (np.abs(xm - box[0] / 2) < 0.5e-6) & (np.abs(d[:, 0]) > 1.0e-6) & (ym < box[1] / 2)
+    strength = np.where(crosses, 3e9, np.inf)
+    nb = len(pairs)
+    sim = Simulation(x, r, box, pairs, np.full(nb, SIGMA_N), np.full(nb, SIGMA_T), strength)
+    arrest_box["weak"] = int(crosses.sum())
+    return sim
+
+
+def test_crack_arrest_ends_a_run_with_a_residual_load_path():
+    """After the peak, no bond broke while the strain grew by arrest_strain_fraction x the peak
+    strain: the run ends ("crack arrested"), the broken count has capped at the weak bonds, and the
+    stress is still far above the 5 % "failure complete" threshold (the intact half carries it).
+    With the rule off the same run goes on to max_strain."""
+    info = {}
+    sim = _half_cut_sim(info)
+    assert info["weak"] > 5
+    run = LoadingRun(sim, "x", "fixed", record_every=20, arrest_strain_fraction=0.2)
+    assert run.advance(max_steps=200000)
+    assert run.reason == "crack arrested"
+    cv = run.curve
+    peak_strain = sim.ctrl[__import__("engine.integrate", fromlist=["C_PEAK_STRAIN"]).C_PEAK_STRAIN]
+    total = cv["broken_tablet"]
+    assert 0 < total[-1] <= info["weak"]
+    last_break = cv["strain"][int(np.argmax(total == total[-1]))]
+    assert cv["strain"][-1] - last_break > 0.2 * peak_strain
+    assert cv["stress"][-1, 0] > 0.2 * run.peak_stress  # a residual load path, not "failure complete"
+    # resume through get_state/from_state keeps the arrest bookkeeping
+    state = run.get_state()
+    again = LoadingRun.from_state(state)
+    assert again.arrest_strain_fraction == 0.2 and again._last_broken == total[-1]
+    off = LoadingRun(_half_cut_sim({}), "x", "fixed", record_every=20, arrest_strain_fraction=None,
+                     max_strain=float(cv["strain"][-1]) * 1.5)
+    assert off.advance(max_steps=400000)
+    assert off.reason == "max_strain"

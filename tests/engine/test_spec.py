@@ -265,3 +265,4 @@ def test_solver_strain_step_default_is_the_engine_default() -> None:
     from engine.spec import Solver
 
     assert Solver().strain_step_max == config.STRAIN_STEP_MAX
+    assert Solver().arrest_strain_fraction == config.ARREST_STRAIN_FRACTION
