@@ -107,12 +107,14 @@ def main() -> None:
               f"{r['packing_s']:.1f} | {r['peak_rss_gib']:.2f} | {r['load_average']:.1f} |", flush=True)
     if len(rows) >= 2:
         ns = [r["particles"] for r in rows]
-        big = [r for r in rows if r["particles"] >= 32000]
         a_wall = fit_exponent(ns, [r["wall_s"] for r in rows])
-        b_mem = fit_exponent([r["particles"] for r in big], [r["peak_rss_gib"] for r in big]) if len(big) >= 2 \
-            else float("nan")
-        print(f"\nfitted exponent, wall time ~ n^a: a = {a_wall:.3f}; peak memory ~ n^b over n >= 32000 "
-              f"(below, the interpreter and libraries dominate): b = {b_mem:.3f}")
+        # memory above the interpreter + libraries (the RSS of the smallest case), over n >= 100,000
+        base = min(r["peak_rss_gib"] for r in rows)
+        big = [r for r in rows if r["particles"] >= 100000 and r["peak_rss_gib"] > base]
+        b_mem = fit_exponent([r["particles"] for r in big], [r["peak_rss_gib"] - base for r in big]) \
+            if len(big) >= 2 else float("nan")
+        print(f"\nfitted exponent, wall time ~ n^a over all sizes: a = {a_wall:.3f}; memory above the "
+              f"{base:.2f} GiB baseline (interpreter, NumPy, Numba) ~ n^b over n >= 100,000: b = {b_mem:.3f}")
 
 if __name__ == "__main__":
     main()

@@ -39,17 +39,18 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 CACHE = ROOT / "bench" / "results" / "speed_vs_error.json"
 SVG = ROOT / "docs" / "speed_vs_error.svg"
-DEFAULT_KE, DEFAULT_DT = 1e-7, 0.5  # the spec defaults (engine.spec)
+DEFAULT_KE, DEFAULT_DT, DEFAULT_DAMPING = 1e-7, 0.5, 0.05  # the spec defaults (engine.spec)
 LAYERS = 3
 
 
-def alumina_spec(n: int, ke: float, dtf: float, seed: int, s_i: float = 5.3e8) -> dict[str, Any]:
+def alumina_spec(n: int, ke: float, dtf: float, seed: int, s_i: float = 5.3e8, damping: float = 0.05
+                 ) -> dict[str, Any]:
     s = json.loads((ROOT / "examples" / "alumina.json").read_text())
     s["name"] = "speed vs error: alumina"
     s["geometry"]["thickness_layers"] = LAYERS
     s["interface"]["strength"] = s_i
     s["discretization"].update({"particles": int(n), "seed": int(seed)})
-    s["solver"] = {"kinetic_energy_tolerance": ke, "time_step_factor": dtf}
+    s["solver"] = {"kinetic_energy_tolerance": ke, "time_step_factor": dtf, "damping": damping}
     return s
 
 
@@ -131,7 +132,8 @@ def reference_of(rows: list[dict[str, Any]]) -> tuple[dict[str, Any], list[dict[
     """The largest n, then the tightest tolerance and smallest dt factor; and its seed replicas."""
     def rank(r):
         s = r["spec"]["solver"]
-        return (r["spec"]["discretization"]["particles"], -s["kinetic_energy_tolerance"], -s["time_step_factor"])
+        return (r["spec"]["discretization"]["particles"], -s["kinetic_energy_tolerance"], -s["time_step_factor"],
+                -s.get("damping", 0.05))
 
     ref = max(rows, key=rank)
     same = [r for r in rows if rank(r) == rank(ref)]
@@ -146,10 +148,10 @@ def alumina_table(data: dict[str, Any]) -> tuple[str, list[dict[str, Any]]]:
     refv = {q: float(np.mean([r[q] for r in reps if r[q] is not None])) for q in QUANTITIES}
     spread = {q: (float(np.std([r[q] for r in reps], ddof=1)) / refv[q] if len(reps) > 1 else None)
               for q in QUANTITIES}
-    lines = ["| n | KE tol | dt factor | seed | particles | bonds | steps | wall [s] | particle-steps/s | "
+    lines = ["| n | KE tol | dt factor | damping | seed | particles | bonds | steps | wall [s] | particle-steps/s | "
              "packing [s] | compile [s] | elastic [s] | fracture [s] | E_x err | E_y err | Σ_init err | Σ_max err | "
              "max err | E_x vs Eq 24 | E_y vs Eq 27 | Σ_init vs Eq 30 | regime | energy balance |",
-             "|" + "---|" * 23]
+             "|" + "---|" * 24]
     out = []
     for r in sorted(rows, key=lambda r: (r["spec"]["discretization"]["particles"],
                                          -r["spec"]["solver"]["kinetic_energy_tolerance"],
@@ -162,7 +164,8 @@ def alumina_table(data: dict[str, Any]) -> tuple[str, list[dict[str, Any]]]:
         tm = r["timings"]
         lines.append(
             f"| {s['discretization']['particles']} | {s['solver']['kinetic_energy_tolerance']:g} | "
-            f"{s['solver']['time_step_factor']:g} | {s['discretization']['seed']} | {r['particles']} | {r['bonds']} | "
+            f"{s['solver']['time_step_factor']:g} | {s['solver'].get('damping', 0.05):g} | "
+            f"{s['discretization']['seed']} | {r['particles']} | {r['bonds']} | "
             f"{r['steps']} | {r['wall_s']:.1f} | {r.get('particle_steps_per_s', 0) / 1e6:.2f} M | "
             f"{tm.get('packing', 0):.1f} | {tm.get('compile', 0):.2f} | {r['elastic_s']:.1f} | {r['fracture_s']:.1f} | "
             + " | ".join("ref" if is_ref else _pct(errs[q]) for q in QUANTITIES)
@@ -171,7 +174,7 @@ def alumina_table(data: dict[str, Any]) -> tuple[str, list[dict[str, Any]]]:
             f"{r['regime']} | {r['energy_balance_error']:.2e} |")
         out.append({"wall": r["wall_s"], "err": mx, "n": s["discretization"]["particles"],
                     "ke": s["solver"]["kinetic_energy_tolerance"], "dt": s["solver"]["time_step_factor"],
-                    "seed": s["discretization"]["seed"], "ref": is_ref})
+                    "seed": s["discretization"]["seed"], "ref": is_ref, "damping": s["solver"].get("damping", 0.05)})
     sp = ", ".join(f"{q} {v * 100:.1f} %" for q, v in spread.items() if v is not None)
     rs = ref["spec"]["solver"]
     head = (f"Reference: n = {ref['spec']['discretization']['particles']}, KE tolerance "
@@ -244,21 +247,22 @@ def pareto_svg(points: list[dict[str, Any]]) -> str:
                + " ".join(f"{X(p['wall']):.1f},{Y(p['err']):.1f}" for p in front) + '"/>')
     colors = {9500: "#1f77b4", 20000: "#ff7f0e", 40000: "#d62728"}
     for p in pts:
-        default = p["ke"] == DEFAULT_KE and p["dt"] == DEFAULT_DT
+        default = p["ke"] == DEFAULT_KE and p["dt"] == DEFAULT_DT and p["damping"] == DEFAULT_DAMPING
         c = colors.get(p["n"], "#555")
         if default:
             out.append(f'<rect x="{X(p["wall"]) - 5:.1f}" y="{Y(p["err"]) - 5:.1f}" width="10" height="10" '
                        f'fill="none" stroke="#000" stroke-width="2"/>')
         out.append(f'<circle cx="{X(p["wall"]):.1f}" cy="{Y(p["err"]):.1f}" r="4" fill="{c}"/>'
                    f'<text x="{X(p["wall"]) + 6:.1f}" y="{Y(p["err"]) - 4:.1f}" font-size="9">'
-                   f'{p["n"] // 1000}k, {p["ke"]:g}, {p["dt"]:g}</text>')
+                   f'{p["n"] // 1000}k, {p["ke"]:g}, {p["dt"]:g}, {p["damping"]:g}</text>')
     ly0 = y0 + 14
     for n, c in colors.items():
         out.append(f'<circle cx="{x0 + 12}" cy="{ly0 - 4}" r="4" fill="{c}"/><text x="{x0 + 20}" y="{ly0}" '
                    f'font-size="10">n = {n}</text>')
         ly0 += 14
     out.append(f'<rect x="{x0 + 7}" y="{ly0 - 9}" width="10" height="10" fill="none" stroke="#000" stroke-width="2"/>'
-               f'<text x="{x0 + 20}" y="{ly0}" font-size="10">spec defaults (KE 1e-7, dt 0.5)</text>')
+               f'<text x="{x0 + 20}" y="{ly0}" font-size="10">spec defaults (KE {DEFAULT_KE:g}, dt {DEFAULT_DT:g}, '
+               f'damping {DEFAULT_DAMPING:g})</text>')
     out.append(f'<text x="{x0 + 20}" y="{ly0 + 14}" font-size="10" fill="#2ca02c">Pareto front (dashed)</text>')
     out.append("</svg>")
     return "\n".join(out) + "\n"
@@ -267,7 +271,7 @@ def pareto_svg(points: list[dict[str, Any]]) -> str:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scene", choices=("alumina", "fig8"), default="alumina")
-    ap.add_argument("--runs", nargs="*", default=[], help="alumina runs as N:KE_TOL:DT_FACTOR:SEED")
+    ap.add_argument("--runs", nargs="*", default=[], help="alumina runs as N:KE_TOL:DT_FACTOR:SEED[:DAMPING]")
     ap.add_argument("--sizes", type=int, nargs="*", default=[], help="fig8 particle counts")
     ap.add_argument("--render", action="store_true")
     a = ap.parse_args()
@@ -275,8 +279,9 @@ def main() -> int:
     todo = []
     if a.scene == "alumina":
         for r in a.runs:
-            n, ke, dt, seed = r.split(":")
-            todo.append(alumina_spec(int(n), float(ke), float(dt), int(seed)))
+            n, ke, dt, seed, *damp = r.split(":")
+            todo.append(alumina_spec(int(n), float(ke), float(dt), int(seed),
+                                     damping=float(damp[0]) if damp else DEFAULT_DAMPING))
     else:
         todo = [fig8_spec(n, 1) for n in a.sizes]
     for s in todo:

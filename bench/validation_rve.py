@@ -136,6 +136,7 @@ def run_one(s: dict[str, Any], cache: Cache | None = None, log: Callable[[str], 
     row["tablet_calibration"] = {k: sm["calibration"]["tablet"].get(k) for k in ("alpha", "E_over_sigma_n",
                                                                                  "table_n")}
     row["spec"] = s
+    row["reason"] = {d: v.get("end_reason") for d, v in sm.get("directions", {}).items()}
     row["wall_s"] = time.perf_counter() - t0
     if cache is not None:
         cache.put(s, row)
@@ -198,13 +199,14 @@ def part_routes(a: argparse.Namespace, cache: Cache, log: Callable[[str], None])
 
 def part_convergence(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
     for n in a.n_convergence:
-        run_one(spec(20.0, 0.25, a.phi_convergence, n, 1), cache, log)
+        for seed in range(1, a.seeds_convergence + 1):
+            run_one(spec(20.0, 0.25, a.phi_convergence, n, seed), cache, log)
 
 
 def part_fracture(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
     for e_ratio in a.fracture_ei:
-        for rho0 in FRACTURE_RHO0:
-            s = fracture_spec(10.0, rho0 / 10.0, 0.87, a.n_fracture, 1, e_ratio, 1.0 / 6.0,
+        for rho0, seed in [(r0, sd) for sd in range(1, a.seeds_fracture + 1) for r0 in FRACTURE_RHO0]:
+            s = fracture_spec(10.0, rho0 / 10.0, 0.87, a.n_fracture, seed, e_ratio, 1.0 / 6.0,
                               a.strength_over_modulus, a.layers_fracture, a.ke_tol,
                               n_init=scaled_n_init(a.n_fracture, a.init_per_20000) if a.init_per_20000 else None)
             if a.max_steps:
@@ -221,13 +223,14 @@ def alumina_spec(a: argparse.Namespace, s_i: float, seed: int = 1) -> dict[str, 
 
 
 def part_alumina(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
-    for s_i in ALUMINA_SI:
-        run_one(alumina_spec(a, s_i), cache, log)
+    for seed in range(1, a.seeds_fracture + 1):
+        for s_i in ALUMINA_SI:
+            run_one(alumina_spec(a, s_i, seed), cache, log)
 
 
 def part_fig15(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
-    for s_i in FIG15_SI:
-        s = alumina_spec(a, s_i)
+    for s_i, seed in [(v, sd) for sd in range(1, a.seeds_fracture + 1) for v in FIG15_SI]:
+        s = alumina_spec(a, s_i, seed)
         if cache.get(s) is None and a.fig15_max_strain:
             # regime 1 keeps a residual (friction) stress, so "failure complete" may never come: cap the
             # strain (the runs already cached ended by failure, below the cap)
@@ -416,19 +419,25 @@ def routes_table(cache: Cache) -> str:
 def convergence_table(cache: Cache, phi: float) -> str:
     rs = _rows_for(cache, lambda s: s["geometry"]["type"] == "brick_and_mortar" and s["solver"]["mode"] == "moduli"
                    and _geo(s) == (20.0, 0.25, phi) and abs(_ei(s) - 0.1) < 1e-12 and s["loading"]["max_strain"]
-                   is None and s["discretization"]["seed"] == 1)
-    rs.sort(key=lambda r: r["particles"])
-    if len(rs) < 2:
+                   is None and s["geometry"].get("thickness_layers", 4) == 4)
+    groups: dict[int, list[dict[str, Any]]] = {}
+    for r in rs:
+        groups.setdefault(r["spec"]["discretization"]["particles"], []).append(r)
+    if len(groups) < 2:
         return "_not run_\n"
     et = rs[0]["spec"]["tablet"]["young_modulus"]
-    ref = rs[-1]
-    lines = ["| n | t_i [d] | E_x/E_t | E_y/E_t | E_x vs largest n | within 3 % | wall [s] |",
-             "|---|---|---|---|---|---|---|"]
-    for r in rs:
-        d = _rel(r["E_x"], ref["E_x"])
-        lines.append(f"| {r['particles']} | {r['interface_thickness_diameters']:.2f} | {r['E_x'] / et:.4f} | "
-                     f"{r['E_y'] / et:.4f} | {_pct(d)} | {_ok(abs(d) <= TOL_CONV) if r is not ref else ''} | "
-                     f"{r['wall_s']:.0f} |")
+    n_ref = max(groups)
+    ref = float(np.mean([r["E_x"] for r in groups[n_ref]]))
+    lines = ["| n | seeds | t_i [d] | E_x/E_t (mean ± std) | E_y/E_t | E_x vs largest n | within 3 % | wall [s] |",
+             "|---|---|---|---|---|---|---|---|"]
+    for n in sorted(groups):
+        g = groups[n]
+        ex = np.array([r["E_x"] for r in g]) / et
+        ey = np.array([r["E_y"] for r in g]) / et
+        d = _rel(float(ex.mean()) * et, ref)
+        lines.append(f"| {g[0]['particles']} | {len(g)} | {g[0]['interface_thickness_diameters']:.2f} | "
+                     f"{ex.mean():.4f}{_sd(ex)} | {ey.mean():.4f} | {_pct(d)} | "
+                     f"{_ok(abs(d) <= TOL_CONV) if n != n_ref else ''} | {np.mean([r['wall_s'] for r in g]):.0f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -447,23 +456,42 @@ def fracture_rows(cache: Cache) -> list[dict[str, Any]]:
                     "W": r["dissipated_energy"] / (st * st / et), "broken": r["broken_bonds"],
                     "steps": r["steps"], "wall": r["wall_s"], "Si_abs_paper": _si(s) * ALUMINA["S_t"],
                     "som": st / et, "ke": s["solver"]["kinetic_energy_tolerance"],
-                    "N": s["solver"].get("init_broken_bonds", 50), "cap": s["loading"]["max_strain"]})
+                    "N": s["solver"].get("init_broken_bonds", 50), "cap": s["loading"]["max_strain"],
+                    "seed": s["discretization"]["seed"], "reason": (r.get("reason") or {}).get("axial") or "n/a"})
     return out
+
+
+def fig15_summary(rows: list[dict[str, Any]], values: tuple[float, ...]) -> str:
+    """Mean ± std over seeds per Σ_i of the Fig. 15 study, with the regime of each seed."""
+    lines = ["| Σ_i (paper units) | Σ_i/Σ_t | seeds | Σ_max/Σ_t (mean ± std) | W/(Σ_t²/E_t) (mean ± std) | "
+             "regimes (per seed) |", "|---|---|---|---|---|---|"]
+    got = False
+    for v in values:
+        g = [r for r in rows if r["rho"] == 14.0 and r["phi"] == 0.9 and abs(r["Si_abs_paper"] - v) / v < 1e-6]
+        if not g:
+            continue
+        got = True
+        g.sort(key=lambda r: r["seed"])
+        mx = np.array([r["max"] for r in g])
+        w = np.array([r["W"] for r in g])
+        lines.append(f"| {v / 1e6:.0f} MPa | {g[0]['Si']:.4f} | {len(g)} | {mx.mean():.3f}{_sd(mx)} | "
+                     f"{w.mean():.3g}{_sd(w)} | {', '.join(str(r['regime']) for r in g)} |")
+    return ("\n".join(lines) + "\n") if got else "_not run_\n"
 
 
 def fracture_table(rows: list[dict[str, Any]]) -> str:
     rs = [r for r in rows if r["rho"] == 10.0 and abs(r["Si"] - 1 / 6) < 1e-9]
-    rs.sort(key=lambda r: (r["Ei"], r["rho0"], -r["ke"], r["N"]))
+    rs.sort(key=lambda r: (r["Ei"], r["rho0"], -r["ke"], r["N"], r["seed"]))
     if not rs:
         return "_not run_\n"
-    lines = ["| E_i/E_t | ρ0 | n | t_i [d] | N | Σ_init/Σ_t DEM | Eq 30 cons. | err | ≤ 25 % | Eq 29 cons. | "
+    lines = ["| E_i/E_t | ρ0 | seed | n | t_i [d] | N | Σ_init/Σ_t DEM | Eq 30 cons. | err | ≤ 25 % | Eq 29 cons. | "
              "Σ_max/Σ_t DEM | vs 0.4 | regime | broken (int/tab/mixed) | KE tol | steps | wall [s] |",
-             "|" + "---|" * 17]
+             "|" + "---|" * 18]
     for r in rs:
         e = _rel(r["init"], r["init_a"])
         b = r["broken"]
         init = "n/a" if r["init"] is None else f"{r['init']:.3f}"
-        lines.append(f"| {r['Ei']:g} | {r['rho0']:g} | {r['n']} | {r['ti']:.2f} | {r['N']} | {init} | "
+        lines.append(f"| {r['Ei']:g} | {r['rho0']:g} | {r['seed']} | {r['n']} | {r['ti']:.2f} | {r['N']} | {init} | "
                      f"{r['init_a']:.3f} | "
                      f"{_pct(e)} | {_ok(None if e is None else abs(e) <= TOL_INIT)} | {r['init_u']:.3f} | "
                      f"{r['max']:.3f} | {_pct(_rel(r['max'], PLATEAU))} | {r['regime']} | "
@@ -472,22 +500,23 @@ def fracture_table(rows: list[dict[str, Any]]) -> str:
 
 
 def alumina_table(rows: list[dict[str, Any]], values: tuple[float, ...], expect: dict[float, int]) -> str:
-    rs = sorted([r for r in rows if r["rho"] == 14.0 and r["phi"] == 0.9], key=lambda r: (r["Si"], r["N"]))
+    rs = sorted([r for r in rows if r["rho"] == 14.0 and r["phi"] == 0.9], key=lambda r: (r["Si"], r["N"], r["seed"]))
     rs = [r for r in rs if any(abs(r["Si_abs_paper"] - v) / v < 1e-6 for v in values)]
     if not rs:
         return "_not run_\n"
-    lines = ["| Σ_i (paper units) | Σ_i/Σ_t | n | t_i [d] | N | Σ_init/Σ_t | Σ_max/Σ_t | W/(Σ_t²/E_t) | regime | "
-             "paper | broken (int/tab/mixed) | KE tol | wall [s] |", "|" + "---|" * 13]
+    lines = ["| Σ_i (paper units) | Σ_i/Σ_t | seed | n | t_i [d] | N | Σ_init/Σ_t | Σ_max/Σ_t | W/(Σ_t²/E_t) | "
+             "regime | paper | broken (int/tab/mixed) | KE tol | end | wall [s] |", "|" + "---|" * 15]
     for r in rs:
         want = next((v for k, v in expect.items() if abs(r["Si_abs_paper"] - k) / k < 1e-6), None)
         b = r["broken"]
         init = "n/a" if r["init"] is None else f"{r['init']:.3f}"
         cap = "" if r["cap"] is None else f" (max_strain {r['cap']:g})"
-        lines.append(f"| {r['Si_abs_paper'] / 1e6:.0f} MPa | {r['Si']:.4f} | {r['n']} | {r['ti']:.2f} | {r['N']} | "
+        lines.append(f"| {r['Si_abs_paper'] / 1e6:.0f} MPa | {r['Si']:.4f} | {r['seed']} | {r['n']} | {r['ti']:.2f} | "
+                     f"{r['N']} | "
                      f"{init} | "
                      f"{r['max']:.3f} | {r['W']:.3g} | {r['regime']} | "
                      f"{'' if want is None else want} | {b['interface']}/{b['tablet']}/{b['mixed']} | "
-                     f"{r['ke']:g}{cap} | {r['wall']:.0f} |")
+                     f"{r['ke']:g}{cap} | {r['reason']} | {r['wall']:.0f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -585,7 +614,7 @@ def render(cache: Cache, a: argparse.Namespace, bulk: dict[str, Any] | None, not
         "",
         routes_table(cache),
         f"## (c) Convergence of E_x with resolution (static route; ρ = 20, k = 0.25, φ = {a.phi_convergence:g}, "
-        "E_i/E_t = 0.1, seed 1)",
+        "E_i/E_t = 0.1, mean over the seeds listed)",
         "",
         "Acceptance (issue 5): E_x at 10,000 and 40,000 particles within 3 %.",
         "",
@@ -606,6 +635,9 @@ def render(cache: Cache, a: argparse.Namespace, bulk: dict[str, Any] | None, not
         "",
         alumina_table(fr, ALUMINA_SI, {2.0e8: 1, 1.3e9: 2, 4.0e9: 3}),
         "### Interface-strength study (Fig. 15)",
+        "",
+        fig15_summary(fr, FIG15_SI),
+        "Every run:",
         "",
         alumina_table(fr, FIG15_SI, {2.0e8: 1, 1.3e9: 2, 4.0e9: 3}),
         "![fracture](validation_fracture.svg)",
@@ -644,6 +676,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="KE tolerances of the explicit route (the spec default first)")
     ap.add_argument("--n-convergence", type=lambda s: [int(x) for x in s.split(",")], default=[10000, 40000])
     ap.add_argument("--phi-convergence", type=float, default=0.75)
+    ap.add_argument("--seeds-convergence", type=int, default=3)
+    ap.add_argument("--seeds-fracture", type=int, default=3, help="seeds of the fracture, alumina and Fig. 15 runs")
     ap.add_argument("--n-fracture", type=int, default=20000)
     ap.add_argument("--layers-fracture", type=int, default=4)
     ap.add_argument("--fracture-ei", type=lambda s: [float(x) for x in s.split(",")], default=list(FRACTURE_EI),

@@ -104,7 +104,9 @@ class LoadingRun:
         nbr = sim.broken_count
         if nbr > self._last_broken:
             self._last_broken, self._last_break_strain = nbr, float(eps)
-        if (nbr > 0 and peak > 0 and eps > c[K.C_PEAK_STRAIN]
+        # ">=": a burst during a hold can set the peak at the strain being held; the stress then falls
+        # (and rings) at that same strain, which must still count as after the peak
+        if (nbr > 0 and peak > 0 and eps >= c[K.C_PEAK_STRAIN]
                 and sa < self.finish_fraction * peak):
             self.finished, self.reason = True, "failure complete"
         elif (self.arrest_strain_fraction is not None and nbr > 0 and peak > 0 and eps > c[K.C_PEAK_STRAIN]

@@ -342,6 +342,7 @@ def _summarize(sd: Mapping[str, Any], scene: Scene, params: Mapping[str, Any], c
             "broken_bonds": {"interface": int(c["broken_interface"][-1]), "tablet": int(c["broken_tablet"][-1]),
                              "mixed": int(c["broken_mixed"][-1]) if "broken_mixed" in c else 0},
             "steps": int(runs[direction].steps),
+            "end_reason": str(runs[direction].reason),  # "failure complete", "crack arrested", "max_strain"
         }
     main = _principal_direction(runs, list(curves)) if curves else None
     if main is not None:

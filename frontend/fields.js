@@ -64,6 +64,10 @@ export const FIELDS = [
     hi: 1000000, def: 50, advanced: true },
   { group: "Solver", path: "solver.max_steps", label: "Max steps per direction", kind: "int", lo: 1, hi: 1e10,
     def: null, nullable: true, placeholder: "no cap", advanced: true },
+  { group: "Solver", path: "solver.strain_step_max", label: "Max strain step per time step", kind: "number",
+    lo: 1e-10, hi: 1e-4, def: 2e-6, advanced: true },
+  { group: "Solver", path: "solver.arrest_strain_fraction", label: "Crack arrest (× strain at peak)", kind: "number",
+    lo: 0.05, hi: 100, def: 1.0, nullable: true, placeholder: "off", advanced: true },
 ];
 
 export const FIELD_BY_PATH = Object.fromEntries(FIELDS.map((f) => [f.path, f]));
