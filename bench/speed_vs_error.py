@@ -39,11 +39,11 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 CACHE = ROOT / "bench" / "results" / "speed_vs_error.json"
 SVG = ROOT / "docs" / "speed_vs_error.svg"
-DEFAULT_KE, DEFAULT_DT, DEFAULT_DAMPING = 1e-7, 0.5, 0.05  # the spec defaults (engine.spec)
+DEFAULT_KE, DEFAULT_DT, DEFAULT_DAMPING = 1e-7, 0.5, 0.7  # the spec defaults (engine.spec)
 LAYERS = 3
 
 
-def alumina_spec(n: int, ke: float, dtf: float, seed: int, s_i: float = 5.3e8, damping: float = 0.05
+def alumina_spec(n: int, ke: float, dtf: float, seed: int, s_i: float = 5.3e8, damping: float = DEFAULT_DAMPING
                  ) -> dict[str, Any]:
     s = json.loads((ROOT / "examples" / "alumina.json").read_text())
     s["name"] = "speed vs error: alumina"

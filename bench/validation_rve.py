@@ -54,6 +54,9 @@ DOC = ROOT / "docs" / "validation.md"
 #: part by part) in a later session without recomputing.
 CACHE = ROOT / "bench" / "results" / "validation_cache.json"
 E_T = 1.0e11  # [Pa] tablet modulus of the generic cases (only ratios matter)
+#: Damping of every validation run: 0.05, the spec default when this cache was measured (the default
+#: is 0.7 since; docs/benchmarks.md shows Σ_max within 1.6 % between the two on the alumina RVE).
+DAMPING = 0.05
 NU = 0.2
 
 # Acceptance criteria of issue 5
@@ -83,7 +86,7 @@ def spec(rho: float, k: float, phi: float, n: int, seed: int = 1, e_t: float = E
             "interface": {"young_modulus": e_i, "poisson_ratio": NU, "strength": s_i},
             "loading": {"directions": list(directions), "max_strain": max_strain},
             "discretization": {"particles": int(n), "seed": int(seed)},
-            "solver": {"mode": mode, "kinetic_energy_tolerance": ke_tol}}
+            "solver": {"mode": mode, "kinetic_energy_tolerance": ke_tol, "damping": DAMPING}}
 
 
 # ---------------------------------------------------------------------------------------------

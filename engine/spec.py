@@ -219,8 +219,10 @@ class Solver(_Model):
     time_step_factor: float = _f(0.5, 0.01, 0.95,
                                  doc="Time step as a fraction of the stability limit 2/ω_max "
                                      "(translations and rotations).")
-    damping: float = _f(0.05, 0.0, 1.0, doc="Dimensionless damping coefficient of the particle "
-                                            "motion (0 = none).")
+    damping: float = _f(0.7, 0.0, 1.0, doc="Local non-viscous (Cundall) damping coefficient of the particle "
+                                           "motion (0 = none). 0.7 reaches the quasi-static state 3.7x faster "
+                                           "than 0.05 with Σ_max within 1.6 % (docs/benchmarks.md, speed "
+                                           "against error).")
     particle_density: float = _f(3950.0, 1.0, 1.0e5, unit="kg/m^3",
                                  doc="Particle mass density [kg/m³] (quasi-static: scales time only).")
     init_broken_bonds: int = _f(50, 1, 1_000_000,

@@ -56,7 +56,7 @@ export const FIELDS = [
     lo: 1e-12, hi: 1e-3, def: 1e-7, advanced: true },
   { group: "Solver", path: "solver.time_step_factor", label: "Time step factor", kind: "number", lo: 0.01,
     hi: 0.95, def: 0.5, advanced: true },
-  { group: "Solver", path: "solver.damping", label: "Damping", kind: "number", lo: 0, hi: 1, def: 0.05,
+  { group: "Solver", path: "solver.damping", label: "Damping", kind: "number", lo: 0, hi: 1, def: 0.7,
     advanced: true },
   { group: "Solver", path: "solver.particle_density", label: "Particle density", kind: "number", unit: "kg/m³",
     lo: 1, hi: 1e5, def: 3950, advanced: true },

@@ -266,3 +266,4 @@ def test_solver_strain_step_default_is_the_engine_default() -> None:
 
     assert Solver().strain_step_max == config.STRAIN_STEP_MAX
     assert Solver().arrest_strain_fraction == config.ARREST_STRAIN_FRACTION
+    assert Solver().damping == config.DEFAULT_DAMPING
