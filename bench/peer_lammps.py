@@ -51,6 +51,13 @@ def packing(n: int, seed: int = 1):
     return pk.position, pk.radius, pk.box, pk.pairs
 
 
+def intact_mask(nb: int, case: str) -> np.ndarray:
+    """(nb,) True for the bonds kept: all of them, or 90 % at random (seed 2) for `broken10`."""
+    if case == "broken10":
+        return np.random.default_rng(2).random(nb) >= 0.10
+    return np.ones(nb, bool)
+
+
 def engine_row(n: int, case: str, threads: int, steps: int) -> dict:
     """One engine measurement in this process (the Numba thread count is set before any kernel)."""
     import numba
@@ -62,9 +69,7 @@ def engine_row(n: int, case: str, threads: int, steps: int) -> dict:
     from engine.simulation import Simulation
 
     x, r, box, pairs = packing(n)
-    keep = np.ones(len(pairs), bool)
-    if case == "broken10":
-        keep = np.random.default_rng(2).random(len(pairs)) >= 0.10
+    keep = intact_mask(len(pairs), case)
     nb_all = len(pairs)
     sim = Simulation(x, r, box, pairs, np.full(nb_all, SIGMA_N), np.full(nb_all, SIGMA_T), np.full(nb_all, np.inf),
                      density=DENSITY)
@@ -88,9 +93,7 @@ def engine_row(n: int, case: str, threads: int, steps: int) -> dict:
 def write_lammps_inputs(d: Path, n: int, case: str, steps: int, dt: float) -> tuple[int, int]:
     """Data file and input script for LAMMPS; returns (particles, bonds)."""
     x, r, box, pairs = packing(n)
-    keep = np.ones(len(pairs), bool)
-    if case == "broken10":
-        keep = np.random.default_rng(2).random(len(pairs)) >= 0.10
+    keep = intact_mask(len(pairs), case)
     pairs = pairs[keep]
     rs = 2.0 * r[pairs[:, 0]] * r[pairs[:, 1]] / (r[pairs[:, 0]] + r[pairs[:, 1]])  # Eq 2 in radius form
     rstar = float(rs.mean())

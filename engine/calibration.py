@@ -262,6 +262,17 @@ def _mean_std(rows: list[list[float]]) -> tuple[list[float], list[float]]:
     return a.mean(axis=0).tolist(), std.tolist()
 
 
+def _mean_std_by_alpha(runs: list[dict[str, Any]], alphas: tuple[float, ...], key: str
+                       ) -> tuple[list[float], list[float]]:
+    """Mean and sample std over seeds of `key` for each α of `alphas` (runs carry their "alpha")."""
+    m, sd = [], []
+    for a in alphas:
+        v = [r[key] for r in runs if r["alpha"] == a]
+        m.append(float(np.mean(v)))
+        sd.append(float(np.std(v, ddof=1)) if len(v) > 1 else 0.0)
+    return m, sd
+
+
 def _elastic_task(n: int, seed: int, alphas: tuple[float, ...]) -> dict[str, Any]:
     pk = _packing(n, seed, PACKING)
     t0 = time.perf_counter()
@@ -320,12 +331,7 @@ def measure_shear_section(n: int, seeds: int, alphas: tuple[float, ...], max_wal
                            "command": f"python -m engine.calibration --shear --n {n} --seeds {seeds} "
                                       "--strength-alphas " + ",".join(f"{a:g}" for a in alphas)}
     for key in ("strength_over_sigma_rc", "G_over_sigma_n", "G_isotropic_over_sigma_n"):
-        m, sd = [], []
-        for a in alphas:
-            v = [r[key] for r in runs if r["alpha"] == a]
-            m.append(float(np.mean(v)))
-            sd.append(float(np.std(v, ddof=1)) if len(v) > 1 else 0.0)
-        out[key], out[key + "_std"] = m, sd
+        out[key], out[key + "_std"] = _mean_std_by_alpha(runs, alphas, key)
     out["wall_s"] = time.perf_counter() - t0
     return out
 
@@ -380,11 +386,7 @@ def regenerate(n: int = 7000, seeds: int = 5, strength_seeds: int | None = None,
             strength = json.load(fh)["strength"]
     else:
         runs = results[seeds:]
-        s_mean, s_std = [], []
-        for a in strength_alphas:
-            v = [r["strength_over_sigma_rc"] for r in runs if r["alpha"] == a]
-            s_mean.append(float(np.mean(v)))
-            s_std.append(float(np.std(v, ddof=1)) if len(v) > 1 else 0.0)
+        s_mean, s_std = _mean_std_by_alpha(runs, strength_alphas, "strength_over_sigma_rc")
         strength = {"method": "explicit quasi-static tension (engine.loading.LoadingRun), x, lateral free, "
                               "Sigma_max / sigma_Rc", "n": strength_n, "alpha": list(strength_alphas),
                     "strength_over_sigma_rc": s_mean, "strength_over_sigma_rc_std": s_std,

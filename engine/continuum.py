@@ -37,10 +37,16 @@ class CellModuli:
     elements: int
 
 
-def plane_strain_D(E: float, nu: float) -> np.ndarray:
-    """Plane-strain elasticity matrix (3, 3) [Pa] in Voigt order xx, yy, xy (engineering shear)."""
+def plane_strain_D(E: float | np.ndarray, nu: float | np.ndarray) -> np.ndarray:
+    """Plane-strain elasticity matrix [Pa] in Voigt order xx, yy, xy (engineering shear): (3, 3) for
+    scalars, (m, 3, 3) for arrays of E and ν."""
+    E, nu = np.asarray(E, float), np.asarray(nu, float)
     f = E / ((1.0 + nu) * (1.0 - 2.0 * nu))
-    return f * np.array([[1.0 - nu, nu, 0.0], [nu, 1.0 - nu, 0.0], [0.0, 0.0, 0.5 - nu]])
+    D = np.zeros(E.shape + (3, 3))
+    D[..., 0, 0] = D[..., 1, 1] = f * (1.0 - nu)
+    D[..., 0, 1] = D[..., 1, 0] = f * nu
+    D[..., 2, 2] = f * (0.5 - nu)
+    return D
 
 
 def _grid(breaks: list[float], length: float, h: float) -> np.ndarray:
@@ -107,11 +113,7 @@ def cell_moduli(aspect_ratio: float, overlap_ratio: float, tablet_fraction: floa
     hye = np.broadcast_to(np.diff(ys)[:, None], (ny, nx)).ravel()
     Ee, nue = E.ravel(), nu.ravel()
     ne = nx * ny
-    f = Ee / ((1.0 + nue) * (1.0 - 2.0 * nue))
-    D = np.zeros((ne, 3, 3))
-    D[:, 0, 0] = D[:, 1, 1] = f * (1.0 - nue)
-    D[:, 0, 1] = D[:, 1, 0] = f * nue
-    D[:, 2, 2] = f * (0.5 - nue)
+    D = plane_strain_D(Ee, nue)
     gp = np.array([-1.0, 1.0]) / np.sqrt(3.0)
     xi_n = np.array([-1.0, 1.0, 1.0, -1.0])
     eta_n = np.array([-1.0, -1.0, 1.0, 1.0])

@@ -167,7 +167,9 @@ def test_crack_arrest_ends_a_run_with_a_residual_load_path():
     assert run.advance(max_steps=200000)
     assert run.reason == "crack arrested"
     cv = run.curve
-    peak_strain = sim.ctrl[__import__("engine.integrate", fromlist=["C_PEAK_STRAIN"]).C_PEAK_STRAIN]
+    from engine import integrate as K
+
+    peak_strain = sim.ctrl[K.C_PEAK_STRAIN]
     total = cv["broken_tablet"]
     assert 0 < total[-1] <= info["weak"]
     last_break = cv["strain"][int(np.argmax(total == total[-1]))]
