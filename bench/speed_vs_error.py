@@ -103,14 +103,35 @@ def run(spec: dict[str, Any]) -> dict[str, Any]:
            "fracture_s": max(float(tm.get("solve", 0.0)) - elastic_s, 0.0),
            "steps_by_direction": {d: v.get("steps") for d, v in dirs.items()},
            "analytic": {k: sm["analytic"].get(k) for k in ("E_x_barthelat", "E_y_bertoldi", "sigma_init_shear_lag")},
-           "load_average": os.getloadavg()[0], "threads": int(os.environ.get("NUMBA_NUM_THREADS", "0") or 0)}
+           "load_average": os.getloadavg()[0], "threads": threads(), "commit": commit(),
+           "curves": {d: {"step": np.asarray(c["step"]).tolist(), "strain": np.asarray(c["strain"]).tolist(),
+                          "broken": (np.asarray(c["broken_interface"]) + np.asarray(c["broken_tablet"])
+                                     + np.asarray(c["broken_mixed"])).tolist()}
+                      for d, c in res.curves.items()}}
     if sm.get("timings", {}).get("solve") and steps:
         row["particle_steps_per_s"] = sm["particles"] * steps / float(tm["solve"])
     return row
 
 
-def key(spec: dict[str, Any]) -> str:
-    return json.dumps(spec, sort_keys=True)
+def threads() -> int:
+    """Numba threads of this process (NUMBA_NUM_THREADS, else all cores)."""
+    return int(os.environ.get("NUMBA_NUM_THREADS", "0") or 0) or (os.cpu_count() or 1)
+
+
+def key(spec: dict[str, Any], nthreads: int = 1) -> str:
+    """Cache key: the spec (results depend on it only: the kernels are bit-identical for any thread
+    count) plus the thread count when it is not 1 (wall times depend on it)."""
+    return json.dumps(spec, sort_keys=True) + ("" if nthreads == 1 else f"|threads={nthreads}")
+
+
+def commit() -> str:
+    import subprocess
+
+    try:
+        return subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return ""
 
 
 def _rel(a: float | None, b: float | None) -> float | None:
@@ -136,7 +157,11 @@ def reference_of(rows: list[dict[str, Any]]) -> tuple[dict[str, Any], list[dict[
                 -s.get("damping", 0.05))
 
     ref = max(rows, key=rank)
-    same = [r for r in rows if rank(r) == rank(ref)]
+    same, seeds = [], set()
+    for r in rows:  # one row per seed (a seed re-timed with another thread count has the same results)
+        if rank(r) == rank(ref) and r["spec"]["discretization"]["seed"] not in seeds:
+            seeds.add(r["spec"]["discretization"]["seed"])
+            same.append(r)
     return ref, same
 
 
@@ -148,24 +173,26 @@ def alumina_table(data: dict[str, Any]) -> tuple[str, list[dict[str, Any]]]:
     refv = {q: float(np.mean([r[q] for r in reps if r[q] is not None])) for q in QUANTITIES}
     spread = {q: (float(np.std([r[q] for r in reps], ddof=1)) / refv[q] if len(reps) > 1 else None)
               for q in QUANTITIES}
-    lines = ["| n | KE tol | dt factor | damping | seed | particles | bonds | steps | wall [s] | particle-steps/s | "
+    lines = ["| n | KE tol | dt factor | damping | seed | threads | commit | particles | bonds | steps | wall [s] | "
+             "particle-steps/s | "
              "packing [s] | compile [s] | elastic [s] | fracture [s] | E_x err | E_y err | Σ_init err | Σ_max err | "
              "max err | E_x vs Eq 24 | E_y vs Eq 27 | Σ_init vs Eq 30 | regime | energy balance |",
-             "|" + "---|" * 24]
+             "|" + "---|" * 26]
     out = []
     for r in sorted(rows, key=lambda r: (r["spec"]["discretization"]["particles"],
                                          -r["spec"]["solver"]["kinetic_energy_tolerance"],
                                          r["spec"]["solver"]["time_step_factor"], r["spec"]["discretization"]["seed"])):
         s = r["spec"]
         errs = {q: _rel(r[q], refv[q]) for q in QUANTITIES}
-        is_ref = r in reps
+        is_ref = r in reps or any(r["spec"] == q["spec"] for q in reps)
         mx = None if is_ref else max(abs(v) for v in errs.values() if v is not None)
         an = r["analytic"]
         tm = r["timings"]
         lines.append(
             f"| {s['discretization']['particles']} | {s['solver']['kinetic_energy_tolerance']:g} | "
             f"{s['solver']['time_step_factor']:g} | {s['solver'].get('damping', 0.05):g} | "
-            f"{s['discretization']['seed']} | {r['particles']} | {r['bonds']} | "
+            f"{s['discretization']['seed']} | {r.get('threads') or 1} | {r.get('commit') or '≤25be3a3'} | "
+            f"{r['particles']} | {r['bonds']} | "
             f"{r['steps']} | {r['wall_s']:.1f} | {r.get('particle_steps_per_s', 0) / 1e6:.2f} M | "
             f"{tm.get('packing', 0):.1f} | {tm.get('compile', 0):.2f} | {r['elastic_s']:.1f} | {r['fracture_s']:.1f} | "
             + " | ".join("ref" if is_ref else _pct(errs[q]) for q in QUANTITIES)
@@ -274,6 +301,7 @@ def main() -> int:
     ap.add_argument("--runs", nargs="*", default=[], help="alumina runs as N:KE_TOL:DT_FACTOR:SEED[:DAMPING]")
     ap.add_argument("--sizes", type=int, nargs="*", default=[], help="fig8 particle counts")
     ap.add_argument("--render", action="store_true")
+    ap.add_argument("--force", action="store_true", help="re-run cached runs (re-timing)")
     a = ap.parse_args()
     data = load()
     todo = []
@@ -285,8 +313,8 @@ def main() -> int:
     else:
         todo = [fig8_spec(n, 1) for n in a.sizes]
     for s in todo:
-        k = key(s)
-        if k in data:
+        k = key(s, threads())
+        if k in data and not a.force:
             continue
         print(time.strftime("%H:%M:%S"), "run", s["discretization"], s["solver"], flush=True)
         data[k] = run(s)

@@ -28,27 +28,15 @@ def _search(x, r, box, skin, bonded_keys):
     out = np.empty((cap, 2), np.int64)
     m = 0
     nn = np.int64(n)
-    brute = ncell[0] < 3 or ncell[1] < 3 or ncell[2] < 3
-    if brute:
-        for i in range(n):
-            for j in range(i + 1, n):
-                dx, dy, dz = min_image(x[j, 0] - x[i, 0], x[j, 1] - x[i, 1], x[j, 2] - x[i, 2],
-                                       box[0], box[1], box[2])
-                rc = r[i] + r[j] + skin
-                if dx * dx + dy * dy + dz * dz < rc * rc:
-                    key = i * nn + j
-                    k = np.searchsorted(bonded_keys, key)
-                    if k < len(bonded_keys) and bonded_keys[k] == key:
-                        continue
-                    if m == cap:
-                        new = np.empty((2 * cap, 2), np.int64)
-                        new[:m] = out[:m]
-                        out = new
-                        cap *= 2
-                    out[m, 0] = i
-                    out[m, 1] = j
-                    m += 1
-        return out[:m].copy()
+    # an axis with fewer than 3 cells (a thin periodic cell: 3-4 particle layers through z) is one
+    # cell wide and searched with offset 0 only; the minimum image still finds the nearest copy
+    reach = np.empty(3, np.int64)
+    for a in range(3):
+        if ncell[a] < 3:
+            ncell[a] = 1
+            reach[a] = 0
+        else:
+            reach[a] = 1
     cell = np.empty(n, np.int64)
     for p in range(n):
         c = 0
@@ -72,9 +60,9 @@ def _search(x, r, box, skin, bonded_keys):
         cz = ci % ncell[2]
         cy = (ci // ncell[2]) % ncell[1]
         cx = ci // (ncell[1] * ncell[2])
-        for ox in range(-1, 2):
-            for oy in range(-1, 2):
-                for oz in range(-1, 2):
+        for ox in range(-reach[0], reach[0] + 1):
+            for oy in range(-reach[1], reach[1] + 1):
+                for oz in range(-reach[2], reach[2] + 1):
                     c = (((cx + ox) % ncell[0]) * ncell[1] + (cy + oy) % ncell[1]) * ncell[2] + (cz + oz) % ncell[2]
                     for e in range(start[c], start[c + 1]):
                         j = order[e]
