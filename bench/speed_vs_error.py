@@ -68,10 +68,18 @@ def load() -> dict[str, Any]:
 
 
 def save(data: dict[str, Any]) -> None:
+    """Merge `data` into the cache file (under a lock: several bench processes may run at once)."""
+    import fcntl
+
     CACHE.parent.mkdir(parents=True, exist_ok=True)
-    tmp = CACHE.with_suffix(".tmp")
-    tmp.write_text(json.dumps(data, indent=1))
-    tmp.replace(CACHE)
+    with open(CACHE.with_suffix(".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        merged = load()
+        merged.update(data)
+        data.update(merged)
+        tmp = CACHE.with_suffix(f".tmp{os.getpid()}")
+        tmp.write_text(json.dumps(merged, indent=1))
+        tmp.replace(CACHE)
 
 
 def run(spec: dict[str, Any]) -> dict[str, Any]:

@@ -241,10 +241,11 @@ def run(spec: Any, progress: Callable[[dict], None] | None = None, checkpoint: A
 
         # the axial and transverse unit strains (columns xx, yy) are all Eqs 22-23 need (bulk: zz too,
         # for E and ν with free lateral faces); the sparse direct solve is ~3x faster than
-        # block-Jacobi CG on the long, soft-interface RVE cells
+        # block-Jacobi CG on the long, soft-interface RVE cells, AMG-CG faster from 25,000 particles
+        # (static_solve.AMG_ABOVE)
         is_bulk = sd["geometry"]["type"] == "bulk"
         net = BondNetwork(scene.position, scene.radius, scene.box, scene.pairs, sn, st,
-                          columns=(0, 1, 2) if is_bulk else (0, 1), solver="direct")
+                          columns=(0, 1, 2) if is_bulk else (0, 1), solver="auto")
         ex_s, ey_s = rve_moduli(net.C)
         static = {"E_x": ex_s, "E_y": ey_s, "residual": net.residual}
         if is_bulk:

@@ -156,6 +156,32 @@ def bond_stiffness_matrix(x_i: np.ndarray, x_j: np.ndarray, r_i: float, r_j: flo
 # The network
 # ---------------------------------------------------------------------------------------------
 
+#: `solver="auto"`: SuperLU below this many particles, AMG-preconditioned CG from it on. Measured on
+#: the alumina RVE (4 layers, E_i/E_t = 0.1, machine busy): 13,000 particles direct 17 s, AMG 12.5 s;
+#: 40,000 direct 292 s, AMG 39 s (C equal to 2e-15). At E_i/E_t = 1e-3 AMG needs ~140 iterations
+#: (13,000: 53 s against 15.6 s direct), so the switch sits where direct's fill starts to dominate.
+AMG_ABOVE = 25000
+AMG_MAX_ITERATIONS = 3000
+
+
+def rigid_body_modes(x: np.ndarray) -> np.ndarray:
+    """(6n, 6) rigid-body modes of particles at x (n, 3), dofs (w, θ) per particle: 3 translations
+    (w = e_a) and 3 rotations (w = e_a × (x − x̄), θ = e_a). The near-null space of the bond network's
+    stiffness for smoothed aggregation (in a periodic cell the rotations are null only locally)."""
+    n = len(x)
+    xc = x - x.mean(axis=0)
+    B = np.zeros((6 * n, 6))
+    for a in range(3):
+        B[a::6, a] = 1.0
+        e = np.zeros(3)
+        e[a] = 1.0
+        w = np.cross(e, xc)
+        for c in range(3):
+            B[c::6, 3 + a] = w[:, c]
+        B[3 + a::6, 3 + a] = 1.0
+    return B
+
+
 def minimum_image(position: np.ndarray, box: np.ndarray, pairs: np.ndarray) -> np.ndarray:
     """(nb, 3) branch vectors l = x_j − x_i [m] as minimum images in the orthorhombic cell."""
     l = position[pairs[:, 1]] - position[pairs[:, 0]]
@@ -245,6 +271,10 @@ class BondNetwork:
         free = free[3:]  # pin w of the first active particle (uniform translation null space)
         self._free = free
         Kqq = K[free][:, free].tocsc()
+        if self.solver == "auto":
+            self.solver = "direct" if n < AMG_ABOVE else "amg"
+        if self.solver == "amg":
+            self._near_null = rigid_body_modes(pos / self._r0)[free - 6]
         if self.solver == "cg":
             blocks = np.zeros((n, 6, 6))
             np.add.at(blocks, pairs[:, 0], Kb[:, 6:12, 6:12])
@@ -277,6 +307,24 @@ class BondNetwork:
             lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                            options={"SymmetricMode": True})
             X = lu.solve(rhs)
+        elif self.solver == "amg":
+            # CG preconditioned by smoothed-aggregation algebraic multigrid (pyamg) whose near-null
+            # space is the 6 rigid-body modes of the particles: ~30 iterations at E_i/E_t = 0.1,
+            # ~140 at 1e-3, independent of n; 7x faster than SuperLU at 40,000 particles
+            import pyamg
+
+            ml = pyamg.smoothed_aggregation_solver(A.tocsr(), B=self._near_null, strength=("symmetric", {"theta": 0.0}),
+                                                   smooth=("jacobi", {"omega": 4.0 / 3.0, "degree": 1}),
+                                                   max_coarse=500, keep=False)
+            X = np.zeros_like(rhs)
+            for c in range(rhs.shape[1]):
+                if not np.any(rhs[:, c]):
+                    continue
+                X[:, c] = ml.solve(rhs[:, c], tol=self.tol, accel="cg", maxiter=AMG_MAX_ITERATIONS)
+                r = np.linalg.norm(A @ X[:, c] - rhs[:, c]) / np.linalg.norm(rhs[:, c])
+                if not r < 10 * self.tol:
+                    raise RuntimeError(f"AMG-CG did not converge: relative residual {r:.2e} after "
+                                       f"{AMG_MAX_ITERATIONS} iterations")
         elif self.solver == "cg":
             # CG preconditioned by the inverse 6×6 particle blocks (translation-rotation coupling
             # of each particle); stops at relative residual `tol` per right-hand side.
@@ -289,7 +337,7 @@ class BondNetwork:
                 if info != 0:
                     raise RuntimeError(f"CG did not converge (info={info})")
         else:
-            raise ValueError("solver must be 'direct' or 'cg'")
+            raise ValueError("solver must be 'direct', 'cg', 'amg' or 'auto'")
         if not np.all(np.isfinite(X)):
             raise RuntimeError("singular bond network (a floppy particle or cluster)")
         return X
@@ -345,7 +393,9 @@ def elastic_response(position: np.ndarray, radius: np.ndarray, box: np.ndarray, 
     engineering shear strains, Σ = C e. See the module docstring for the kinematics. `columns`
     selects the unit strains solved (one linear solve each): (0, 1, 2) gives the normal 3×3 block
     and the normal-shear coupling (enough for `youngs_modulus_and_poisson` and `rve_moduli`).
-    solver: "cg" (block-Jacobi conjugate gradient to relative residual `tol`) or "direct" (SuperLU).
+    solver: "cg" (block-Jacobi conjugate gradient to relative residual `tol`), "direct" (SuperLU),
+    "amg" (conjugate gradient preconditioned by smoothed-aggregation AMG, to `tol`), or "auto"
+    (direct below `AMG_ABOVE` particles, amg from it on).
     """
     return BondNetwork(position, radius, box, pairs, sigma_n, sigma_t, lever=lever, solver=solver, tol=tol,
                        columns=columns).C

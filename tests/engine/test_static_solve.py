@@ -114,7 +114,7 @@ def _simple_cubic(m: int = 4) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nd
 
 
 @pytest.mark.parametrize("alpha", [0.1, 0.6])
-@pytest.mark.parametrize("solver", ["cg", "direct"])
+@pytest.mark.parametrize("solver", ["cg", "direct", "amg"])
 def test_simple_cubic_lattice_closed_form(alpha: float, solver: str) -> None:
     """Equal spheres (radius R) on a simple-cubic lattice of spacing a = 2R, bonds to the six
     nearest neighbours (R* = R/2, k_n = 4σ_N R* = 2σ_N R, k_t = 2σ_T R).
@@ -215,6 +215,21 @@ def test_cg_equals_direct(packing) -> None:
     # The condensed stiffness error is quadratic in the CG error (tolerance 1e-10): 1e-8 is loose.
     assert np.allclose(c_cg[:3], c_lu[:3], rtol=0, atol=1e-8 * SIGMA_N)
     assert np.isnan(c_cg[3, 3])  # the shear-shear block was not solved
+
+
+@pytest.mark.parametrize("contrast", [1.0, 1e-3])
+def test_amg_equals_direct(packing, contrast: float) -> None:
+    """AMG-preconditioned CG (the static route from 25,000 particles) gives the direct solve's C,
+    also with a 1e-3 stiffness contrast between two halves of the packing (the soft-interface case,
+    where the iteration count grows ~5x). Tolerance: CG to relative residual 1e-10 leaves an error
+    quadratic in it in the condensed C; 1e-8 of the largest entry is loose."""
+    nb = len(packing.pairs)
+    soft = packing.position[packing.pairs[:, 0], 0] < 0.5 * packing.box[0]
+    s_n = np.where(soft, contrast, 1.0) * SIGMA_N * np.ones(nb)
+    args = (packing.position, packing.radius, packing.box, packing.pairs, s_n, 0.5 * s_n)
+    c_amg = elastic_response(*args, solver="amg", columns=(0, 1, 2))
+    c_lu = elastic_response(*args, solver="direct", columns=(0, 1, 2))
+    assert np.allclose(c_amg[:3], c_lu[:3], rtol=0, atol=1e-8 * np.abs(c_lu[:3]).max())
 
 
 def test_rve_moduli_of_homogeneous_sample_are_plane_strain(network: BondNetwork) -> None:
