@@ -126,10 +126,12 @@ def threads() -> int:
     return int(os.environ.get("NUMBA_NUM_THREADS", "0") or 0) or (os.cpu_count() or 1)
 
 
-def key(spec: dict[str, Any], nthreads: int = 1) -> str:
-    """Cache key: the spec (results depend on it only: the kernels are bit-identical for any thread
-    count) plus the thread count when it is not 1 (wall times depend on it)."""
-    return json.dumps(spec, sort_keys=True) + ("" if nthreads == 1 else f"|threads={nthreads}")
+def key(spec: dict[str, Any], nthreads: int = 1, rev: str = "") -> str:
+    """Cache key: the spec (results depend on it and on the code only: the kernels are bit-identical
+    for any thread count), the thread count when it is not 1 (wall times depend on it), and the
+    commit of a re-run (`--force`: the same spec measured again on newer code is a new row)."""
+    return (json.dumps(spec, sort_keys=True) + ("" if nthreads == 1 else f"|threads={nthreads}")
+            + (f"|commit={rev}" if rev else ""))
 
 
 def commit() -> str:
@@ -173,14 +175,38 @@ def reference_of(rows: list[dict[str, Any]]) -> tuple[dict[str, Any], list[dict[
     return ref, same
 
 
+def seed_spread(rows: list[dict[str, Any]], ref: dict[str, Any]) -> tuple[dict[str, float | None], str]:
+    """Seed spread (std/mean over seeds) at the reference's n, dt factor and damping, at the
+    tolerance with the most seeds (the reference tolerance itself when it has several)."""
+    def same(r):
+        a, b = r["spec"], ref["spec"]
+        return (a["discretization"]["particles"] == b["discretization"]["particles"]
+                and a["solver"]["time_step_factor"] == b["solver"]["time_step_factor"]
+                and a["solver"].get("damping") == b["solver"].get("damping"))
+
+    by_tol: dict[float, dict[int, dict[str, Any]]] = {}
+    for r in rows:
+        if same(r):
+            by_tol.setdefault(r["spec"]["solver"]["kinetic_energy_tolerance"], {})[r["spec"]["discretization"]["seed"]] = r
+    tol = min(by_tol, key=lambda t: (-len(by_tol[t]), t))
+    grp = list(by_tol[tol].values())
+    if len(grp) < 2:
+        return {q: None for q in QUANTITIES}, ""
+    out = {}
+    for q in QUANTITIES:
+        v = [r[q] for r in grp if r[q] is not None]
+        out[q] = float(np.std(v, ddof=1) / np.mean(v)) if len(v) > 1 else None
+    return out, (f"n = {ref['spec']['discretization']['particles']}, KE tolerance {tol:g}, seeds "
+                 + ", ".join(str(k) for k in sorted(by_tol[tol])))
+
+
 def alumina_table(data: dict[str, Any]) -> tuple[str, list[dict[str, Any]]]:
     rows = alumina_rows(data)
     if not rows:
         return "_not run_\n", []
     ref, reps = reference_of(rows)
     refv = {q: float(np.mean([r[q] for r in reps if r[q] is not None])) for q in QUANTITIES}
-    spread = {q: (float(np.std([r[q] for r in reps], ddof=1)) / refv[q] if len(reps) > 1 else None)
-              for q in QUANTITIES}
+    spread, spread_at = seed_spread(rows, ref)
     lines = ["| n | KE tol | dt factor | damping | seed | threads | commit | particles | bonds | steps | wall [s] | "
              "particle-steps/s | "
              "packing [s] | compile [s] | elastic [s] | fracture [s] | E_x err | E_y err | Σ_init err | Σ_max err | "
@@ -211,6 +237,8 @@ def alumina_table(data: dict[str, Any]) -> tuple[str, list[dict[str, Any]]]:
                     "ke": s["solver"]["kinetic_energy_tolerance"], "dt": s["solver"]["time_step_factor"],
                     "seed": s["discretization"]["seed"], "ref": is_ref, "damping": s["solver"].get("damping", 0.05)})
     sp = ", ".join(f"{q} {v * 100:.1f} %" for q, v in spread.items() if v is not None)
+    if sp:
+        sp += f" ({spread_at})"
     rs = ref["spec"]["solver"]
     head = (f"Reference: n = {ref['spec']['discretization']['particles']}, KE tolerance "
             f"{rs['kinetic_energy_tolerance']:g}, dt factor {rs['time_step_factor']:g}"
@@ -322,8 +350,12 @@ def main() -> int:
         todo = [fig8_spec(n, 1) for n in a.sizes]
     for s in todo:
         k = key(s, threads())
-        if k in data and not a.force:
-            continue
+        if k in data:
+            if not a.force:
+                continue
+            k = key(s, threads(), commit())
+            if k in data:
+                continue
         print(time.strftime("%H:%M:%S"), "run", s["discretization"], s["solver"], flush=True)
         data[k] = run(s)
         save(data)

@@ -3,8 +3,10 @@
 The compiled step loop (`engine.integrate.run_steps`) applies the rules each step:
 
 - normalised kinetic energy E~ = E_kin/(n max |N| R*) (Eq 8) of the previous step;
-- E~ > tol: the loading is held (no strain increment this step) and the strain increment per step
-  is reduced by RATE_DECREASE, down to STRAIN_STEP_MIN: a fracture burst decays before loading on;
+- E~ > tol: the loading is held (no strain increment this step) until E~ falls below tol: a
+  fracture burst decays before loading on; on entering a hold the strain increment per step is
+  reduced once by RATE_DECREASE (down to STRAIN_STEP_MIN), so that loading resumes a little slower
+  than it was when E~ crossed the tolerance;
 - E~ < tol/10: the increment grows by RATE_INCREASE, up to STRAIN_STEP_MAX;
 - lateral = "fixed": the lateral strains stay 0 (plane strain for the RVE);
 - lateral = "free": each lateral strain follows d eps_a = (eps_a/eps_axial) d eps_axial

@@ -106,7 +106,11 @@ def run_steps(nsteps, dt,
             ke = obs[O_KE_NORM]
             if ke > ctrl[C_TOL]:
                 ictrl[I_HELD] += 1  # hold the loading while a burst decays
-                if ictrl[I_ADAPT] != 0:
+                # the increment is cut once per hold, on entering it (the previous step loaded): a
+                # cut per held step would leave the loading at STRAIN_STEP_MIN after every hold and
+                # crawl back at RATE_INCREASE per step (81 % of the steps of a 20,000-particle
+                # alumina run were at the minimum increment)
+                if ictrl[I_ADAPT] != 0 and obs[O_DEPS0 + axis] > 0.0:
                     ctrl[C_RATE] = max(ctrl[C_RATE] * ctrl[C_DEC], ctrl[C_RATE_MIN])
             else:
                 step = ctrl[C_RATE]

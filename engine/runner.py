@@ -247,7 +247,7 @@ def run(spec: Any, progress: Callable[[dict], None] | None = None, checkpoint: A
         net = BondNetwork(scene.position, scene.radius, scene.box, scene.pairs, sn, st,
                           columns=(0, 1, 2) if is_bulk else (0, 1), solver="auto")
         ex_s, ey_s = rve_moduli(net.C)
-        static = {"E_x": ex_s, "E_y": ey_s, "residual": net.residual}
+        static = {"E_x": ex_s, "E_y": ey_s, "residual": net.residual, "solver": net.solver}
         if is_bulk:
             static["E"], static["nu"] = youngs_modulus_and_poisson(net.C)
     else:
@@ -318,6 +318,8 @@ def _summarize(sd: Mapping[str, Any], scene: Scene, params: Mapping[str, Any], c
         s["E_x"], s["E_y"] = plane_strain_moduli(slopes["axial"], slopes["transverse"])
     if static is not None:
         s["E_x_static"], s["E_y_static"] = float(static["E_x"]), float(static["E_y"])
+        # the static route's error: worst relative residual of its linear solves, and which solver
+        s["static_residual"], s["static_solver"] = float(static["residual"]), str(static["solver"])
         if s["E_x"] is None:
             s["E_x"], s["E_y"] = s["E_x_static"], s["E_y_static"]
         if "E" in static:
