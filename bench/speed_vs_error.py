@@ -187,7 +187,8 @@ def seed_spread(rows: list[dict[str, Any]], ref: dict[str, Any]) -> tuple[dict[s
     by_tol: dict[float, dict[int, dict[str, Any]]] = {}
     for r in rows:
         if same(r):
-            by_tol.setdefault(r["spec"]["solver"]["kinetic_energy_tolerance"], {})[r["spec"]["discretization"]["seed"]] = r
+            tol = r["spec"]["solver"]["kinetic_energy_tolerance"]
+            by_tol.setdefault(tol, {})[r["spec"]["discretization"]["seed"]] = r
     tol = min(by_tol, key=lambda t: (-len(by_tol[t]), t))
     grp = list(by_tol[tol].values())
     if len(grp) < 2:

@@ -183,3 +183,36 @@ def test_crack_arrest_ends_a_run_with_a_residual_load_path():
                      max_strain=float(cv["strain"][-1]) * 1.5)
     assert off.advance(max_steps=400000)
     assert off.reason == "max_strain"
+
+
+def test_a_hold_cuts_the_strain_increment_once():
+    """Eq 8 controller: while E~ exceeds the tolerance the loading is held, and the increment per
+    step is cut by RATE_DECREASE once, on entering the hold, however long the hold lasts; loading
+    resumes at that increment (before the fix it was cut on every held step and fell to
+    STRAIN_STEP_MIN). Exact comparisons: the kernel multiplies by the same float constants."""
+    from engine import config
+    from engine import integrate as K
+
+    sim = make_sim((6, 6, 6), strength=np.inf)
+    run = LoadingRun(sim, "x", "fixed", record_every=1, ke_tolerance=1e-7, strain_step_initial=1e-7)
+    run.advance(max_steps=20)  # loading, E~ small
+    assert sim.obs[K.O_DEPS0] > 0  # the last step loaded
+    # a burst: random velocities far above the tolerance; the next step still loads (Eq 8 reads the
+    # previous step's E~), the ones after it are held
+    rng = np.random.default_rng(3)
+    sim.set_velocities(velocity=rng.normal(0.0, 1.0, sim.particles.velocity.shape))
+    run.advance(max_steps=1)
+    assert sim.obs[K.O_DEPS0] > 0 and sim.normalized_kinetic_energy > 1e-7
+    rate_before, eps0, held0 = float(sim.ctrl[K.C_RATE]), float(sim.eps[0]), int(sim.ictrl[K.I_HELD])
+    run.advance(max_steps=5)
+    assert sim.ictrl[K.I_HELD] - held0 == 5  # held for all 5 steps
+    assert float(sim.eps[0]) == eps0  # no strain imposed while held
+    cut = max(rate_before * config.RATE_DECREASE, config.STRAIN_STEP_MIN)
+    assert float(sim.ctrl[K.C_RATE]) == cut  # one cut for the whole hold
+    # the burst decays under damping; loading resumes at the cut increment
+    for _ in range(20000):
+        run.advance(max_steps=1)
+        if float(sim.eps[0]) > eps0:
+            break
+    assert float(sim.eps[0]) > eps0
+    assert float(sim.obs[K.O_DEPS0]) == cut
