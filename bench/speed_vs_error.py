@@ -135,11 +135,14 @@ def key(spec: dict[str, Any], nthreads: int = 1, rev: str = "") -> str:
 
 
 def commit() -> str:
+    """Short hash of the engine version that produced a row."""
     import subprocess
 
     try:
-        return subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
-                              text=True, check=True).stdout.strip()
+        # the engine's version: the last commit that changed engine/ (bench or docs commits do not
+        # change a run's numbers)
+        return subprocess.run(["git", "-C", str(ROOT), "log", "-1", "--format=%h", "--", "engine"],
+                              capture_output=True, text=True, check=True).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return ""
 

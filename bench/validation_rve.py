@@ -215,6 +215,20 @@ def part_convergence(a: argparse.Namespace, cache: Cache, log: Callable[[str], N
             run_one(spec(20.0, 0.25, a.phi_convergence, n, seed), cache, log)
 
 
+def fracture_convergence_spec(a: argparse.Namespace, n: int, seed: int) -> dict[str, Any]:
+    """The (c) convergence RVE (ρ = 20, k = 0.25, φ, E_i/E_t = 0.1, Σ_i/Σ_t = 0.1) to failure, axial, 4
+    layers, at the current spec default damping (0.7; the older fracture rows pin 0.05)."""
+    s = fracture_spec(20.0, 0.25, a.phi_convergence, n, seed, 0.1, 0.1, a.strength_over_modulus, 4, a.ke_tol)
+    s["solver"]["damping"] = 0.7
+    return s
+
+
+def part_fracture_convergence(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
+    for seed in range(1, a.seeds_convergence + 1):
+        for n in a.n_convergence:
+            run_one(fracture_convergence_spec(a, n, seed), cache, log)
+
+
 def part_fracture(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
     for e_ratio in a.fracture_ei:
         for rho0, seed in [(r0, sd) for sd in range(1, a.seeds_fracture + 1) for r0 in FRACTURE_RHO0]:
@@ -252,6 +266,7 @@ def part_fig15(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) 
 
 PARTS = {"routes": part_routes, "soft": part_soft, "elastic": part_elastic, "fracture": part_fracture,
          "alumina": part_alumina, "convergence": part_convergence, "fig15": part_fig15,
+         "fracture_convergence": part_fracture_convergence,
          "bulk": lambda a, c, log: bulk_check(a, c, log)}
 
 
@@ -453,6 +468,31 @@ def convergence_table(cache: Cache, phi: float) -> str:
     return "\n".join(lines) + "\n"
 
 
+def fracture_convergence_table(rows: list[dict[str, Any]], phi: float) -> str:
+    rs = [r for r in rows if r["rho"] == 20.0 and r["phi"] == phi and abs(r["Ei"] - 0.1) < 1e-12]
+    groups: dict[int, list[dict[str, Any]]] = {}
+    for r in rs:
+        groups.setdefault(r["n_req"], []).append(r)
+    if len(groups) < 2:
+        return "_not run_\n"
+    n_ref = max(groups)
+    ref = float(np.mean([r["max"] for r in groups[n_ref]]))
+    lines = ["| n | seeds | t_i [d] | Σ_max/Σ_t (mean ± std) | Σ_max vs largest n | within 7 % | Σ_init/Σ_t | "
+             "W/(Σ_t²/E_t) | regimes | end | wall [s] |", "|" + "---|" * 11]
+    for n in sorted(groups):
+        g = sorted(groups[n], key=lambda r: r["seed"])
+        mx = np.array([r["max"] for r in g])
+        ini = np.array([r["init"] for r in g if r["init"] is not None])
+        w = np.array([r["W"] for r in g])
+        d = _rel(float(mx.mean()), ref)
+        lines.append(f"| {g[0]['n']} | {len(g)} | {g[0]['ti']:.2f} | {mx.mean():.3f}{_sd(mx)} | {_pct(d)} | "
+                     f"{_ok(abs(d) <= 0.07) if n != n_ref else ''} | "
+                     f"{(f'{ini.mean():.3f}' + _sd(ini)) if len(ini) else 'n/a'} | {w.mean():.3g}{_sd(w)} | "
+                     f"{', '.join(str(r['regime']) for r in g)} | {', '.join(r['reason'] for r in g)} | "
+                     f"{np.mean([r['wall'] for r in g]):.0f} |")
+    return "\n".join(lines) + "\n"
+
+
 def fracture_rows(cache: Cache) -> list[dict[str, Any]]:
     out = []
     for r in _rows_for(cache, lambda s: s["solver"]["mode"] == "full" and s["loading"]["directions"] == ["axial"]
@@ -469,7 +509,8 @@ def fracture_rows(cache: Cache) -> list[dict[str, Any]]:
                     "steps": r["steps"], "wall": r["wall_s"], "Si_abs_paper": _si(s) * ALUMINA["S_t"],
                     "som": st / et, "ke": s["solver"]["kinetic_energy_tolerance"],
                     "N": s["solver"].get("init_broken_bonds", 50), "cap": s["loading"]["max_strain"],
-                    "seed": s["discretization"]["seed"], "reason": (r.get("reason") or {}).get("axial") or "n/a"})
+                    "seed": s["discretization"]["seed"], "reason": (r.get("reason") or {}).get("axial") or "n/a",
+                    "n_req": s["discretization"]["particles"]})
     return out
 
 
@@ -631,6 +672,10 @@ def render(cache: Cache, a: argparse.Namespace, bulk: dict[str, Any] | None, not
         "Acceptance (issue 5): E_x at 10,000 and 40,000 particles within 3 %.",
         "",
         convergence_table(cache, a.phi_convergence),
+        "Σ_max at the same two resolutions (explicit runs to failure, axial; Σ_i/Σ_t = 0.1, Σ_t/E_t = "
+        f"{a.strength_over_modulus:g}, KE tolerance {a.ke_tol:g}, damping 0.7; acceptance (issue 5): within 7 %):",
+        "",
+        fracture_convergence_table(fr, a.phi_convergence),
         "## (d) Fracture",
         "",
         "Explicit quasi-static runs to failure, axial direction only (Σ_init, Σ_max and the regime are "
@@ -658,7 +703,8 @@ def render(cache: Cache, a: argparse.Namespace, bulk: dict[str, Any] | None, not
         "",
         "| case | n | layers | Σ_t/E_t used | KE tolerance |\n|---|---|---|---|---|\n" + "\n".join(
             sorted({f"| ρ = {r['rho']:g}, φ = {r['phi']:g} | {r['n']} | "
-                    f"{a.layers_fracture if r['rho'] == 10.0 else a.layers_alumina} | {r['som']:.3g} | "
+                    f"{a.layers_fracture if r['rho'] == 10.0 else 4 if r['rho'] == 20.0 else a.layers_alumina} | "
+                    f"{r['som']:.3g} | "
                     f"{r['ke']:g} |" for r in fr})),
         "",
     ]
