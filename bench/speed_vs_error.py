@@ -39,7 +39,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 CACHE = ROOT / "bench" / "results" / "speed_vs_error.json"
 SVG = ROOT / "docs" / "speed_vs_error.svg"
-DEFAULT_KE, DEFAULT_DT, DEFAULT_DAMPING = 1e-7, 0.5, 0.7  # the spec defaults (engine.spec)
+DEFAULT_KE, DEFAULT_DT, DEFAULT_DAMPING = 1e-6, 0.5, 0.7  # the spec defaults (engine.spec)
 LAYERS = 3
 
 

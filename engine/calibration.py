@@ -59,6 +59,9 @@ PACKING = {"kappa": 1.075, "dispersion": 0.05, "D_jammed": 0.5, "D_final": 0.65,
 #: Imposed strain at the expected peak in the strength runs (sets σ_Rc relative to σ_N; the
 #: result Σ_max/σ_Rc does not depend on it in the small-strain regime).
 STRENGTH_PEAK_STRAIN = 6e-4
+#: Eq 8 tolerance of the strength runs: the value the committed table was measured with (the spec
+#: default is looser since; the table's strengths stay those of this tolerance)
+STRENGTH_KE_TOLERANCE = 1e-7
 #: Paper values (Table 1, Eqs 16-17) at Z_b·D = 4.34, for comparison only.
 PAPER_SIGMA_N_OVER_E = 3.33
 PAPER_SIGMA_RC_OVER_STRENGTH = 2.12
@@ -216,7 +219,8 @@ def measure_strength(pk: Any, alpha: float, e_over_sigma_n: float, sigma_n: floa
     src = STRENGTH_PEAK_STRAIN * e_over_sigma_n * sigma_n / 0.45
     sim = Simulation(pk.position, pk.radius, pk.box, pk.pairs, np.full(nb, sigma_n), np.full(nb, alpha * sigma_n),
                      np.full(nb, src))
-    run = LoadingRun(sim, direction="x", lateral=lateral, finish_fraction=finish_fraction)
+    run = LoadingRun(sim, direction="x", lateral=lateral, finish_fraction=finish_fraction,
+                     ke_tolerance=STRENGTH_KE_TOLERANCE)
     t0 = time.perf_counter()
     run.advance(max_wall_s=max_wall_s)
     cv = run.curve

@@ -54,7 +54,7 @@ CONTACT_SKIN = 0.2
 
 #: Quasi-static controller (Eq 8): normalised kinetic energy tolerance, the strain increment per
 #: step limits, and the multiplicative adaptation factors.
-KE_TOLERANCE = 1e-7
+KE_TOLERANCE = 1e-6
 STRAIN_STEP_MAX = 2e-6
 STRAIN_STEP_MIN = 1e-9
 RATE_INCREASE = 1.02

@@ -214,8 +214,11 @@ class Discretization(_Model):
 class Solver(_Model):
     """Numerical controls of the quasi-static explicit solver (Sec. 2.3) and of the metrics."""
 
-    kinetic_energy_tolerance: float = _f(1e-7, 1e-12, 1e-3,
-                                         doc="Bound on the normalised kinetic energy Ẽ of Eq 8.")
+    kinetic_energy_tolerance: float = _f(1e-6, 1e-12, 1e-3,
+                                         doc="Bound on the normalised kinetic energy Ẽ of Eq 8. 1e-6 is within "
+                                             "2 % of 1e-7 (the paper's value) on E_x, E_y, Σ_init and Σ_max of "
+                                             "the alumina RVE at 5x fewer steps (docs/benchmarks.md, speed "
+                                             "against error).")
     time_step_factor: float = _f(0.5, 0.01, 0.95,
                                  doc="Time step as a fraction of the stability limit 2/ω_max "
                                      "(translations and rotations).")

@@ -53,7 +53,7 @@ export const FIELDS = [
   { group: "Solver", path: "solver.mode", label: "Mode", kind: "select",
     options: [["full", "full: load to failure"], ["moduli", "moduli only (static solve)"]], def: "full" },
   { group: "Solver", path: "solver.kinetic_energy_tolerance", label: "Kinetic energy tolerance Ẽ", kind: "number",
-    lo: 1e-12, hi: 1e-3, def: 1e-7, advanced: true },
+    lo: 1e-12, hi: 1e-3, def: 1e-6, advanced: true },
   { group: "Solver", path: "solver.time_step_factor", label: "Time step factor", kind: "number", lo: 0.01,
     hi: 0.95, def: 0.5, advanced: true },
   { group: "Solver", path: "solver.damping", label: "Damping", kind: "number", lo: 0, hi: 1, def: 0.7,

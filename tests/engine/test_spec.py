@@ -42,9 +42,12 @@ def errors_of(data):
 
 
 def test_defaults_are_the_design_example():
+    """Every default is DESIGN.md's example, except the Eq 8 tolerance: the example asks for the
+    paper's 1e-7, the default is 1e-6 (issue 8: within 2 % of 1e-7 at 5x fewer steps)."""
     full = validate_spec({"name": "nacre-like alumina"})
     example = validate_spec(EXAMPLE)
-    assert full == example
+    assert full.solver.kinetic_energy_tolerance == 1e-6 and example.solver.kinetic_energy_tolerance == 1e-7
+    assert full == validate_spec({**EXAMPLE, "solver": {}})
     assert isinstance(full, Spec)
     assert full.geometry.type == "brick_and_mortar"
     assert full.interface.young_modulus == 4.0e10 and full.solver.init_broken_bonds == 50
@@ -208,7 +211,8 @@ def test_hash_stable_under_key_order_and_defaults():
     reordered = json.loads(json.dumps(EXAMPLE, sort_keys=True))
     reordered = {k: reordered[k] for k in reversed(list(reordered))}
     assert spec_hash(reordered, "0.1.0") == a
-    assert spec_hash({"name": "nacre-like alumina"}, "0.1.0") == a  # defaults filled before hashing
+    # defaults filled before hashing
+    assert spec_hash({"name": "nacre-like alumina", "solver": {"kinetic_energy_tolerance": 1e-7}}, "0.1.0") == a
     assert spec_hash(validate_spec(EXAMPLE), "0.1.0") == a
     assert canonical_json(EXAMPLE) == canonical_json(validate_spec(reordered))
     assert spec_hash(EXAMPLE, "0.2.0") != a
