@@ -162,6 +162,24 @@ def alumina_rows(data: dict[str, Any]) -> list[dict[str, Any]]:
     return [r for r in data.values() if r["spec"]["name"] == "speed vs error: alumina"]
 
 
+_ENGINE_LOG: list[str] | None = None
+
+
+def engine_age(row: dict[str, Any]) -> int:
+    """0 for a row of the newest engine commit, 1 for the one before, ...; unlabelled rows are oldest."""
+    global _ENGINE_LOG
+    if _ENGINE_LOG is None:
+        import subprocess
+
+        try:
+            _ENGINE_LOG = subprocess.run(["git", "-C", str(ROOT), "log", "--format=%h", "--", "engine"],
+                                         capture_output=True, text=True, check=True).stdout.split()
+        except (OSError, subprocess.CalledProcessError):
+            _ENGINE_LOG = []
+    c = row.get("commit")
+    return _ENGINE_LOG.index(c) if c in _ENGINE_LOG else len(_ENGINE_LOG) + 1
+
+
 def reference_of(rows: list[dict[str, Any]]) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """The largest n, then the tightest tolerance and smallest dt factor; and its seed replicas."""
     def rank(r):
@@ -169,9 +187,11 @@ def reference_of(rows: list[dict[str, Any]]) -> tuple[dict[str, Any], list[dict[
         return (r["spec"]["discretization"]["particles"], -s["kinetic_energy_tolerance"], -s["time_step_factor"],
                 -s.get("damping", 0.05))
 
-    ref = max(rows, key=rank)
+    ref = max(rows, key=lambda r: (rank(r), -engine_age(r)))
     same, seeds = [], set()
-    for r in rows:  # one row per seed (a seed re-timed with another thread count has the same results)
+    # one row per seed, from the newest engine version (a seed re-timed with another thread count has
+    # the same results)
+    for r in sorted(rows, key=engine_age):
         if rank(r) == rank(ref) and r["spec"]["discretization"]["seed"] not in seeds:
             seeds.add(r["spec"]["discretization"]["seed"])
             same.append(r)
@@ -188,7 +208,7 @@ def seed_spread(rows: list[dict[str, Any]], ref: dict[str, Any]) -> tuple[dict[s
                 and a["solver"].get("damping") == b["solver"].get("damping"))
 
     by_tol: dict[float, dict[int, dict[str, Any]]] = {}
-    for r in rows:
+    for r in sorted(rows, key=engine_age, reverse=True):  # the newest engine's row of a seed wins
         if same(r):
             tol = r["spec"]["solver"]["kinetic_energy_tolerance"]
             by_tol.setdefault(tol, {})[r["spec"]["discretization"]["seed"]] = r
