@@ -162,6 +162,9 @@ def alumina_rows(data: dict[str, Any]) -> list[dict[str, Any]]:
     return [r for r in data.values() if r["spec"]["name"] == "speed vs error: alumina"]
 
 
+#: The engine commit of the current explicit route (the Eq 8 controller cuts the increment once per
+#: hold from here on); rows of older engines are listed but not plotted.
+CONTROLLER_SINCE = "351e2a7"
 _ENGINE_LOG: list[str] | None = None
 
 
@@ -234,16 +237,34 @@ def alumina_table(data: dict[str, Any]) -> tuple[str, list[dict[str, Any]]]:
     lines = ["| n | KE tol | dt factor | damping | seed | threads | commit | particles | bonds | steps | wall [s] | "
              "particle-steps/s | "
              "packing [s] | compile [s] | elastic [s] | fracture [s] | E_x err | E_y err | Σ_init err | Σ_max err | "
-             "max err | E_x vs Eq 24 | E_y vs Eq 27 | Σ_init vs Eq 30 | regime | energy balance |",
-             "|" + "---|" * 26]
+             "max err | max err vs same n | E_x vs Eq 24 | E_y vs Eq 27 | Σ_init vs Eq 30 | regime | "
+             "energy balance |",
+             "|" + "---|" * 27]
+    current = [r for r in rows if engine_age(r) <= engine_age({"commit": CONTROLLER_SINCE})]
+
+    def same_n_ref(r):
+        """The tightest-tolerance current row at r's n and seed (dt factor 0.5, damping 0.7)."""
+        c = [q for q in current if q["spec"]["discretization"] == r["spec"]["discretization"]
+             and q["spec"]["solver"]["time_step_factor"] == 0.5 and q["spec"]["solver"].get("damping") == 0.7]
+        return min(c, key=lambda q: (q["spec"]["solver"]["kinetic_energy_tolerance"], engine_age(q))) if c else None
+
     out = []
     for r in sorted(rows, key=lambda r: (r["spec"]["discretization"]["particles"],
                                          -r["spec"]["solver"]["kinetic_energy_tolerance"],
                                          r["spec"]["solver"]["time_step_factor"], r["spec"]["discretization"]["seed"])):
         s = r["spec"]
         errs = {q: _rel(r[q], refv[q]) for q in QUANTITIES}
-        is_ref = r in reps or any(r["spec"] == q["spec"] for q in reps)
+        # a re-timing of a reference row (same spec and engine, other thread count) is the reference too
+        is_ref = r in reps or any(r["spec"] == q["spec"] and r.get("commit") == q.get("commit") for q in reps)
         mx = None if is_ref else max(abs(v) for v in errs.values() if v is not None)
+        loc = same_n_ref(r) if r in current else None
+        if loc is None:
+            loc_txt = ""
+        elif loc["spec"] == r["spec"]:
+            loc_txt = "local ref"
+        else:
+            loc_txt = _pct(max(abs(_rel(r[q], loc[q])) for q in QUANTITIES if r[q] is not None and loc[q] is not None))
+            loc_txt += f" (vs {loc['spec']['solver']['kinetic_energy_tolerance']:g})"
         an = r["analytic"]
         tm = r["timings"]
         lines.append(
@@ -254,10 +275,12 @@ def alumina_table(data: dict[str, Any]) -> tuple[str, list[dict[str, Any]]]:
             f"{r['steps']} | {r['wall_s']:.1f} | {r.get('particle_steps_per_s', 0) / 1e6:.2f} M | "
             f"{tm.get('packing', 0):.1f} | {tm.get('compile', 0):.2f} | {r['elastic_s']:.1f} | {r['fracture_s']:.1f} | "
             + " | ".join("ref" if is_ref else _pct(errs[q]) for q in QUANTITIES)
-            + f" | {'ref' if is_ref else _pct(mx)} | {_pct(_rel(r['E_x'], an['E_x_barthelat']))} | "
+            + f" | {'ref' if is_ref else _pct(mx)} | {loc_txt} | {_pct(_rel(r['E_x'], an['E_x_barthelat']))} | "
             f"{_pct(_rel(r['E_y'], an['E_y_bertoldi']))} | {_pct(_rel(r['sigma_init'], an['sigma_init_shear_lag']))} | "
             f"{r['regime']} | {r['energy_balance_error']:.2e} |")
-        out.append({"wall": r["wall_s"], "err": mx, "n": s["discretization"]["particles"],
+        if engine_age(r) > engine_age({"commit": CONTROLLER_SINCE}):
+            continue  # the plot shows the current explicit route only (older rows stay in the table)
+        out.append({"wall": r["wall_s"], "err": mx, "n": s["discretization"]["particles"], "threads": r.get("threads"),
                     "ke": s["solver"]["kinetic_energy_tolerance"], "dt": s["solver"]["time_step_factor"],
                     "seed": s["discretization"]["seed"], "ref": is_ref, "damping": s["solver"].get("damping", 0.05)})
     sp = ", ".join(f"{q} {v * 100:.1f} %" for q, v in spread.items() if v is not None)
@@ -341,7 +364,8 @@ def pareto_svg(points: list[dict[str, Any]]) -> str:
                        f'fill="none" stroke="#000" stroke-width="2"/>')
         out.append(f'<circle cx="{X(p["wall"]):.1f}" cy="{Y(p["err"]):.1f}" r="4" fill="{c}"/>'
                    f'<text x="{X(p["wall"]) + 6:.1f}" y="{Y(p["err"]) - 4:.1f}" font-size="9">'
-                   f'{p["n"] // 1000}k, {p["ke"]:g}, {p["dt"]:g}, {p["damping"]:g}</text>')
+                   f'{p["n"] // 1000}k, {p["ke"]:g}, {p["dt"]:g}, {p["damping"]:g}'
+                   f'{", 2 thr" if (p.get("threads") or 1) > 1 else ""}</text>')
     ly0 = y0 + 14
     for n, c in colors.items():
         out.append(f'<circle cx="{x0 + 12}" cy="{ly0 - 4}" r="4" fill="{c}"/><text x="{x0 + 20}" y="{ly0}" '

@@ -673,7 +673,9 @@ def render(cache: Cache, a: argparse.Namespace, bulk: dict[str, Any] | None, not
         "",
         convergence_table(cache, a.phi_convergence),
         "Σ_max at the same two resolutions (explicit runs to failure, axial; Σ_i/Σ_t = 0.1, Σ_t/E_t = "
-        f"{a.strength_over_modulus:g}, KE tolerance {a.ke_tol:g}, damping 0.7; acceptance (issue 5): within 7 %):",
+        f"{a.strength_over_modulus:g}, KE tolerance "
+        + ", ".join(sorted({f"{r['ke']:g}" for r in fr if r["rho"] == 20.0})) + ", damping 0.7; acceptance (issue 5): "
+        "within 7 %):",
         "",
         fracture_convergence_table(fr, a.phi_convergence),
         "## (d) Fracture",
