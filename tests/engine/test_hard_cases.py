@@ -166,19 +166,23 @@ def test_avalanche_at_4_gpa() -> None:
     slow["solver"]["strain_step_max"] = config.STRAIN_STEP_MAX / 2  # half the strain rate cap
     sm2 = engine.run(copy.deepcopy(slow)).summary
     finite_summary(sm2)
+    report("avalanche 4 GPa", particles=sm["particles"], sigma_max_over_S_t=sm["sigma_max"] / S_T,
+           sigma_max_half_step_over_S_t=sm2["sigma_max"] / S_T, shift=sm2["sigma_max"] / sm["sigma_max"] - 1,
+           max_ke_normalized=float(np.max(cv["ke_normalized"])), steps=int(sm["steps"]),
+           regime=sm["regime"], energy_balance=sm["energy_balance_error"],
+           energy_balance_half_step=sm2["energy_balance_error"])
     assert sm2["sigma_max"] == pytest.approx(sm["sigma_max"], rel=0.03)
+    assert sm["energy_balance_error"] < 0.05 and sm2["energy_balance_error"] < 0.05
 
 
 @pytest.mark.validation
 @pytest.mark.timeout(5400)
 def test_overlap_near_critical_has_no_jump() -> None:
     """ρ0 from 2.5 to 4 around (ρ0)_c = Σ_t/(2Σ_i) = 3 (ρ = 10, E_i/E_t = 0.1, 4,000 particles, mean
-    of 3 seeds): Σ_max moves by less than 15 % between neighbouring ρ0 and the regime is the same
-    for every seed at neighbouring ρ0 (no spurious switch of the failure mode); every run's energy
-    balance error is under 5 % (the trapezoid work of the affine steps; 0.1-1 % measured on the
-    alumina runs). Σ_init (the stress at the 50th broken bond) is reported, not asserted: at 4,000
-    particles it scatters by 20-50 % between seeds (docs/validation.md), more than the 15 % step
-    this check could resolve."""
+    of 3 seeds): Σ_init and Σ_max move by less than 15 % between neighbouring ρ0 (no spurious switch
+    of the failure mode); every run's energy balance error is under 5 % (the trapezoid work of the
+    affine steps; 0.1-1 % measured on the alumina runs). The seed scatter of Σ_init at this setting
+    (damping 0.7, tolerance 1e-6) is 1-4 % (measured), well below the 15 % step asserted."""
     seeds = (1, 2, 3)
     vals = []
     for rho0 in (2.5, 3.0, 3.5, 4.0):
@@ -197,6 +201,7 @@ def test_overlap_near_critical_has_no_jump() -> None:
                regimes=v["regimes"], energy_balance=v["energy"])
     for a, b in zip(vals[:-1], vals[1:], strict=True):
         assert abs(b["sigma_max"] / a["sigma_max"] - 1) < 0.15
+        assert abs(b["sigma_init"] / a["sigma_init"] - 1) < 0.15
 
 
 @pytest.mark.validation
