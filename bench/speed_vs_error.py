@@ -303,15 +303,19 @@ def fig8_table(data: dict[str, Any]) -> str:
 
     rows.sort(key=lambda r: r["spec"]["discretization"]["particles"])
     ref = rows[-1]
-    lines = ["| n | particles | bonds | wall [s] | E_x/E_t | E_y/E_t | E_x vs largest | E_y vs largest | "
-             "E_x vs FE | E_x vs Eq 24 | E_y vs Eq 27 |", "|" + "---|" * 11]
+    from engine.static_solve import AMG_ABOVE
+
+    lines = ["| n | particles | bonds | steps | solver | wall [s] | E_x/E_t | E_y/E_t | E_x vs largest | "
+             "E_y vs largest | E_x vs FE | E_x vs Eq 24 | E_y vs Eq 27 |", "|" + "---|" * 13]
     for r in rows:
         n = r["spec"]["discretization"]["particles"]
         gap = 1.0 / rve_sizing(20.0, 0.75, 4, n, overlap_ratio=0.25).tablet_thickness_d
         fe = cell_moduli(20.0, 0.25, 0.75, 1.0, 0.2, 0.1, 0.2, gap_width=gap, elements_per_t=16).E_x
         et = 1e11
         an = r["analytic"]
-        lines.append(f"| {n} | {r['particles']} | {r['bonds']} | {r['wall_s']:.1f} | {r['E_x'] / et:.4f} | "
+        solver = "SuperLU" if r["particles"] < AMG_ABOVE else "AMG-CG"
+        lines.append(f"| {n} | {r['particles']} | {r['bonds']} | 0 (static) | {solver} | {r['wall_s']:.1f} | "
+                     f"{r['E_x'] / et:.4f} | "
                      f"{r['E_y'] / et:.4f} | {'ref' if r is ref else _pct(_rel(r['E_x'], ref['E_x']))} | "
                      f"{'ref' if r is ref else _pct(_rel(r['E_y'], ref['E_y']))} | {_pct(_rel(r['E_x'] / et, fe))} | "
                      f"{_pct(_rel(r['E_x'], an['E_x_barthelat']))} | {_pct(_rel(r['E_y'], an['E_y_bertoldi']))} |")
