@@ -9,7 +9,8 @@ The job is the nacre-like alumina preset (Sec. 5) at small n. The API refuses φ
 9,400 particles (the interface must be at least one particle diameter thick; the bad-value test
 checks that message), and a loading run at that size takes many minutes on 2 cores, so the job keeps
 the preset's materials, ρ and k but takes φ = 0.75 with 2,000 particles, 3 layers through z, axial
-loading and a strain cap of 0.08 % (the elastic part of the curve): about a minute on 2 busy cores.
+loading, a strain cap of 0.08 % (the elastic part of the curve) and the paper's Eq 8 tolerance 1e-7
+(the default 1e-6 would finish it in seconds): about a minute on 2 busy cores.
 The study sweeps the interface modulus × 2 seeds, both directions loaded to 0.01 % strain.
 """
 
@@ -128,6 +129,10 @@ def test_alumina_job_live_then_result(page: Page, service, console) -> None:
     page.click("#preset-alumina")
     page.uncheck("input[name='loading.directions.transverse']")
     fill(page, {"name": "alumina small (browser test)", **SMALL})
+    # the paper's Eq 8 tolerance (the default 1e-6 finishes this small run in seconds, too fast to
+    # watch the bar move); the field sits in the solver group's advanced controls
+    page.click("summary:has-text('More solver controls')")
+    fill(page, {"solver.kinetic_energy_tolerance": "1e-7"})
     shot(page, "submit")
     with page.expect_response(re.compile(r"/api/v1/jobs$")) as resp:
         page.click("#submit-button")
@@ -136,6 +141,7 @@ def test_alumina_job_live_then_result(page: Page, service, console) -> None:
     sent = json.loads(resp.value.request.post_data or "{}")
     assert sent["tablet"]["young_modulus"] == 4.0e11 and sent["interface"]["strength"] == 5.3e8  # SI
     assert sent["geometry"]["aspect_ratio"] == 14 and sent["loading"]["max_strain"] == 0.0008
+    assert sent["solver"]["kinetic_energy_tolerance"] == 1e-7
     job_id = body["id"]
     expect(page.locator("#page-job")).to_have_attribute("data-id", job_id)
 
