@@ -35,8 +35,9 @@ from typing import Any
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+for _p in (ROOT, ROOT / "bench"):
+    if str(_p) not in sys.path:
+        sys.path.insert(0, str(_p))
 CACHE = ROOT / "bench" / "results" / "speed_vs_error.json"
 SVG = ROOT / "docs" / "speed_vs_error.svg"
 DEFAULT_KE, DEFAULT_DT, DEFAULT_DAMPING = 1e-6, 0.5, 0.7  # the spec defaults (engine.spec)
@@ -68,18 +69,10 @@ def load() -> dict[str, Any]:
 
 
 def save(data: dict[str, Any]) -> None:
-    """Merge `data` into the cache file (under a lock: several bench processes may run at once)."""
-    import fcntl
+    """Merge `data` into the cache file (several bench processes may run at once)."""
+    from results_cache import merge_into
 
-    CACHE.parent.mkdir(parents=True, exist_ok=True)
-    with open(CACHE.with_suffix(".lock"), "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        merged = load()
-        merged.update(data)
-        data.update(merged)
-        tmp = CACHE.with_suffix(f".tmp{os.getpid()}")
-        tmp.write_text(json.dumps(merged, indent=1))
-        tmp.replace(CACHE)
+    data.update(merge_into(CACHE, data))
 
 
 def run(spec: dict[str, Any]) -> dict[str, Any]:

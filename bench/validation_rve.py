@@ -46,8 +46,9 @@ from typing import Any
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+for _p in (ROOT, ROOT / "bench"):
+    if str(_p) not in sys.path:
+        sys.path.insert(0, str(_p))
 
 DOC = ROOT / "docs" / "validation.md"
 #: Every run's numbers, committed with the repo so that the document can be re-rendered (and extended
@@ -110,19 +111,10 @@ class Cache:
         self.put_raw()
 
     def put_raw(self) -> None:
-        """Merge into the file under a lock (several validation processes may run at once)."""
-        import fcntl
-        import os
+        """Merge into the file (several validation processes may run at once)."""
+        from results_cache import merge_into
 
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        with open(self.path.with_suffix(".lock"), "w") as lock:
-            fcntl.flock(lock, fcntl.LOCK_EX)
-            on_disk = json.loads(self.path.read_text()) if self.path.exists() else {}
-            on_disk.update(self.data)
-            self.data = on_disk
-            tmp = self.path.with_suffix(f".tmp{os.getpid()}")
-            tmp.write_text(json.dumps(self.data, indent=1))
-            tmp.replace(self.path)
+        self.data = merge_into(self.path, self.data)
 
 
 SUMMARY_KEYS = ("E_x", "E_y", "E_x_static", "E_y_static", "sigma_init", "sigma_max", "strain_at_max",

@@ -1,0 +1,24 @@
+"""The benchmarks' JSON result caches: merged into the file under a lock, because several bench
+processes (one per core) may add rows to the same cache at once."""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+
+def merge_into(path: Path, rows: dict[str, Any]) -> dict[str, Any]:
+    """Write `rows` over the cache file's rows (atomically, under `path`.lock); return the merged dict."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path.with_suffix(".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        merged = json.loads(path.read_text()) if path.exists() else {}
+        merged.update(rows)
+        tmp = path.with_suffix(f".tmp{os.getpid()}")
+        tmp.write_text(json.dumps(merged, indent=1))
+        tmp.replace(path)
+    return merged
