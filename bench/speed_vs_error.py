@@ -29,6 +29,7 @@ import math
 import os
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -53,6 +54,67 @@ def alumina_spec(n: int, ke: float, dtf: float, seed: int, s_i: float = 5.3e8, d
     s["discretization"].update({"particles": int(n), "seed": int(seed)})
     s["solver"] = {"kinetic_energy_tolerance": ke, "time_step_factor": dtf, "damping": damping}
     return s
+
+
+REFERENCE_NAME = "speed vs error: alumina reference"
+DIRECTION_AXIS = {"axial": 0, "transverse": 1}  # Voigt column of the loaded axis in the curves' stress
+
+
+def reference_specs(n: int, seed: int, ke: float = DEFAULT_KE) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The two runs of a reference row at n particles: the axial direction alone to complete failure
+    (Σ_init, Σ_max, regime: the same numbers as the axial half of a full run of the same spec, since each
+    direction starts from the intact sample) and the static route for E_x, E_y (Eqs 22-23 from the
+    linear solve of the intact network; the explicit route agrees with it within 1 %, issue 5). The
+    transverse run to failure, 60-65 % of a full run's steps, is what this leaves out."""
+    axial = alumina_spec(n, ke, DEFAULT_DT, seed)
+    axial["name"] = REFERENCE_NAME
+    axial["loading"]["directions"] = ["axial"]
+    static = alumina_spec(n, ke, DEFAULT_DT, seed)
+    static["name"] = REFERENCE_NAME + " (static moduli)"
+    static["solver"] = {"mode": "moduli"}
+    return axial, static
+
+
+def run_static(n: int, seed: int) -> dict[str, Any]:
+    """The static-route moduli of the alumina packing (n, seed): the zero-tolerance limit of the
+    explicit elastic part (no time stepping), stored as its own cache row."""
+    import engine
+
+    _, static = reference_specs(n, seed)
+    t0 = time.perf_counter()
+    st = engine.run(copy.deepcopy(static)).summary
+    return {"spec": static, "E_x": st.get("E_x"), "E_y": st.get("E_y"), "static_solver": st.get("static_solver"),
+            "particles": st.get("particles"), "wall_s": time.perf_counter() - t0, "threads": threads(),
+            "commit": commit()}
+
+
+def static_moduli(data: dict[str, Any], n: int, seed: int) -> dict[str, float] | None:
+    """E_x, E_y of the static route for the alumina packing (n, seed): from a reference row or a
+    `--static` row (the packing, hence the answer, depends on n and seed only)."""
+    for r in data.values():
+        name = r["spec"]["name"]
+        if name in (REFERENCE_NAME, REFERENCE_NAME + " (static moduli)") and \
+                r["spec"]["discretization"]["particles"] == n and r["spec"]["discretization"]["seed"] == seed:
+            return {"E_x": r["E_x"], "E_y": r["E_y"]}
+    return None
+
+
+def run_reference(n: int, seed: int, ke: float = DEFAULT_KE) -> dict[str, Any]:
+    """One reference row: the axial run to failure plus the static moduli (`reference_specs`)."""
+    import engine
+
+    axial, static = reference_specs(n, seed, ke)
+    row = run(axial)
+    t0 = time.perf_counter()
+    st = engine.run(copy.deepcopy(static)).summary
+    row.update({"E_x": st.get("E_x"), "E_y": st.get("E_y"), "route": "axial + static",
+                "static_wall_s": time.perf_counter() - t0, "static_solver": st.get("static_solver"),
+                "E_x_analytic": st["analytic"].get("E_x_barthelat"),
+                "E_y_analytic": st["analytic"].get("E_y_bertoldi")})
+    row["analytic"].update({"E_x_barthelat": st["analytic"].get("E_x_barthelat"),
+                            "E_y_bertoldi": st["analytic"].get("E_y_bertoldi")})
+    row["wall_s"] += row["static_wall_s"]
+    return row
 
 
 def fig8_spec(n: int, seed: int) -> dict[str, Any]:
@@ -83,12 +145,21 @@ def run(spec: dict[str, Any]) -> dict[str, Any]:
     first_break: dict[str, float] = {}
     start: dict[str, float] = {}
 
+    last_print = [0.0]
+
     def progress(p: dict[str, Any]) -> None:
         d = p.get("direction")
         now = time.perf_counter() - t0
         start.setdefault(d, now)
         if p.get("broken_bonds", 0) > 0 and d not in first_break:
             first_break[d] = now
+        if now - last_print[0] >= 60.0:  # a line a minute on stderr, so that a long run can be watched
+            last_print[0] = now
+            eta = p.get("eta_s")
+            print(f"  [{now:7.0f} s] {d}: step {p.get('step')}, strain {p.get('strain', 0):.3e}, "
+                  f"stress {p.get('stress', 0):.3e} Pa, broken {p.get('broken_bonds')}, "
+                  f"done {100 * p.get('fraction', 0):.0f} %, ETA {eta if eta is None else round(eta)} s",
+                  file=sys.stderr, flush=True)
 
     res = engine.run(copy.deepcopy(spec), progress=progress)
     wall = time.perf_counter() - t0
@@ -107,7 +178,9 @@ def run(spec: dict[str, Any]) -> dict[str, Any]:
            "load_average": os.getloadavg()[0], "threads": threads(), "commit": commit(),
            "curves": {d: {"step": np.asarray(c["step"]).tolist(), "strain": np.asarray(c["strain"]).tolist(),
                           "broken": (np.asarray(c["broken_interface"]) + np.asarray(c["broken_tablet"])
-                                     + np.asarray(c["broken_mixed"])).tolist()}
+                                     + np.asarray(c["broken_mixed"])).tolist(),
+                          # the loaded axis' stress, so that Σ_init can be re-read at another N later
+                          "stress": np.asarray(c["stress"])[:, DIRECTION_AXIS[d]].tolist()}
                       for d, c in res.curves.items()}}
     if sm.get("timings", {}).get("solve") and steps:
         row["particle_steps_per_s"] = sm["particles"] * steps / float(tm["solve"])
@@ -152,7 +225,12 @@ QUANTITIES = ("E_x", "E_y", "sigma_init", "sigma_max")
 
 
 def alumina_rows(data: dict[str, Any]) -> list[dict[str, Any]]:
-    return [r for r in data.values() if r["spec"]["name"] == "speed vs error: alumina"]
+    """Full runs (axial + transverse to failure) and reference rows (axial to failure + static moduli)."""
+    return [r for r in data.values() if r["spec"]["name"] in ("speed vs error: alumina", REFERENCE_NAME)]
+
+
+def is_reference_route(r: dict[str, Any]) -> bool:
+    return r["spec"]["name"] == REFERENCE_NAME
 
 
 #: The engine commit of the current explicit route (the Eq 8 controller cuts the increment once per
@@ -177,37 +255,64 @@ def engine_age(row: dict[str, Any]) -> int:
 
 
 def reference_of(rows: list[dict[str, Any]]) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """The largest n, then the tightest tolerance and smallest dt factor; and its seed replicas."""
+    """The largest n, then the tightest tolerance and smallest dt factor; and its seed replicas.
+
+    One row per seed, from either route: a full run and a reference row (axial to failure + static
+    moduli) of the same n, seed and solver settings have the same Σ_init, Σ_max (the same axial run)
+    and E_x, E_y within the routes' 1 %; the reference row wins where a seed has both."""
     def rank(r):
         s = r["spec"]["solver"]
         return (r["spec"]["discretization"]["particles"], -s["kinetic_energy_tolerance"], -s["time_step_factor"],
                 -s.get("damping", 0.05))
 
-    ref = max(rows, key=lambda r: (rank(r), -engine_age(r)))
-    same, seeds = [], set()
-    # one row per seed, from the newest engine version (a seed re-timed with another thread count has
-    # the same results)
-    for r in sorted(rows, key=engine_age):
-        if rank(r) == rank(ref) and r["spec"]["discretization"]["seed"] not in seeds:
-            seeds.add(r["spec"]["discretization"]["seed"])
-            same.append(r)
-    return ref, same
+    ref = max(rows, key=lambda r: (rank(r), is_reference_route(r), -engine_age(r)))
+    by_seed: dict[int, dict[str, Any]] = {}
+    # the reference route first, then the newest engine version (a seed re-timed with another thread
+    # count has the same results)
+    for r in sorted(rows, key=lambda r: (not is_reference_route(r), engine_age(r))):
+        if rank(r) == rank(ref):
+            by_seed.setdefault(r["spec"]["discretization"]["seed"], r)
+    return ref, [by_seed[k] for k in sorted(by_seed)]
 
 
-def seed_spread(rows: list[dict[str, Any]], ref: dict[str, Any]) -> tuple[dict[str, float | None], str]:
+def seed_spread(rows: list[dict[str, Any]], ref: dict[str, Any],
+                moduli: Callable[[dict[str, Any]], dict[str, float] | None] | None = None
+                ) -> tuple[dict[str, float | None], str]:
     """Seed spread (std/mean over seeds) at the reference's n, dt factor and damping, at the
-    tolerance with the most seeds (the reference tolerance itself when it has several)."""
+    tolerance with the most seeds (the reference tolerance itself when it has several). Where the
+    reference's n has a single seed, the spread of the largest n with several seeds stands in (the
+    label says which n it is)."""
+    if moduli is not None:  # E_x, E_y of each row from `moduli` (the static route) where it has them
+        rows = [dict(r, **(moduli(r) or {})) for r in rows]
+    out, at = _seed_spread_at(rows, ref, ref["spec"]["discretization"]["particles"])
+    if at:
+        return out, at
+    b = ref["spec"]["solver"]
+    ns = sorted({r["spec"]["discretization"]["particles"] for r in rows
+                 if r["spec"]["solver"]["time_step_factor"] == b["time_step_factor"]
+                 and r["spec"]["solver"].get("damping") == b.get("damping")}, reverse=True)
+    for n in ns:
+        out, at = _seed_spread_at(rows, ref, n)
+        if at:
+            return out, at + "; the reference's n has one seed"
+    return out, ""
+
+
+def _seed_spread_at(rows: list[dict[str, Any]], ref: dict[str, Any], n: int) -> tuple[dict[str, float | None], str]:
     def same(r):
         a, b = r["spec"], ref["spec"]
-        return (a["discretization"]["particles"] == b["discretization"]["particles"]
+        return (a["discretization"]["particles"] == n
                 and a["solver"]["time_step_factor"] == b["solver"]["time_step_factor"]
                 and a["solver"].get("damping") == b["solver"].get("damping"))
 
     by_tol: dict[float, dict[int, dict[str, Any]]] = {}
-    for r in sorted(rows, key=engine_age, reverse=True):  # the newest engine's row of a seed wins
+    # per seed, the reference route's row, else the newest engine's row, wins (as in `reference_of`)
+    for r in sorted(rows, key=lambda r: (not is_reference_route(r), engine_age(r)), reverse=True):
         if same(r):
             tol = r["spec"]["solver"]["kinetic_energy_tolerance"]
             by_tol.setdefault(tol, {})[r["spec"]["discretization"]["seed"]] = r
+    if not by_tol:
+        return {q: None for q in QUANTITIES}, ""
     tol = min(by_tol, key=lambda t: (-len(by_tol[t]), t))
     grp = list(by_tol[tol].values())
     if len(grp) < 2:
@@ -216,7 +321,7 @@ def seed_spread(rows: list[dict[str, Any]], ref: dict[str, Any]) -> tuple[dict[s
     for q in QUANTITIES:
         v = [r[q] for r in grp if r[q] is not None]
         out[q] = float(np.std(v, ddof=1) / np.mean(v)) if len(v) > 1 else None
-    return out, (f"n = {ref['spec']['discretization']['particles']}, KE tolerance {tol:g}, seeds "
+    return out, (f"n = {n}, KE tolerance {tol:g}, seeds "
                  + ", ".join(str(k) for k in sorted(by_tol[tol])))
 
 
@@ -226,23 +331,35 @@ def alumina_table(data: dict[str, Any]) -> tuple[str, list[dict[str, Any]]]:
         return "_not run_\n", []
     ref, reps = reference_of(rows)
     refv = {q: float(np.mean([r[q] for r in reps if r[q] is not None])) for q in QUANTITIES}
-    spread, spread_at = seed_spread(rows, ref)
-    lines = ["| n | KE tol | dt factor | damping | seed | threads | commit | particles | bonds | steps | wall [s] | "
-             "particle-steps/s | "
+    # the moduli reference is the static route (the zero-tolerance limit of the explicit elastic part)
+    # wherever every replica seed has it
+    stat = [static_moduli(data, r["spec"]["discretization"]["particles"], r["spec"]["discretization"]["seed"])
+            for r in reps]
+    moduli_static = all(m is not None for m in stat)
+    if moduli_static:
+        for q in ("E_x", "E_y"):
+            refv[q] = float(np.mean([m[q] for m in stat]))
+    def moduli_of(r: dict[str, Any]) -> dict[str, float] | None:
+        return static_moduli(data, r["spec"]["discretization"]["particles"], r["spec"]["discretization"]["seed"])
+
+    spread, spread_at = seed_spread(rows, ref, moduli_of if moduli_static else None)
+    lines = ["| n | route | KE tol | dt factor | damping | seed | threads | commit | particles | bonds | steps | "
+             "wall [s] | particle-steps/s | "
              "packing [s] | compile [s] | elastic [s] | fracture [s] | E_x err | E_y err | Σ_init err | Σ_max err | "
-             "max err | max err vs same n | E_x vs Eq 24 | E_y vs Eq 27 | Σ_init vs Eq 30 | regime | "
-             "energy balance |",
-             "|" + "---|" * 27]
+             "max err | max err vs same n | E_x, E_y explicit vs static | E_x vs Eq 24 | E_y vs Eq 27 | "
+             "Σ_init vs Eq 30 | regime | energy balance |",
+             "|" + "---|" * 29]
     current = [r for r in rows if engine_age(r) <= engine_age({"commit": CONTROLLER_SINCE})]
 
     def same_n_ref(r):
         """The tightest-tolerance current row at r's n and seed (dt factor 0.5, damping 0.7)."""
         c = [q for q in current if q["spec"]["discretization"] == r["spec"]["discretization"]
-             and q["spec"]["solver"]["time_step_factor"] == 0.5 and q["spec"]["solver"].get("damping") == 0.7]
+             and q["spec"]["solver"]["time_step_factor"] == 0.5 and q["spec"]["solver"].get("damping") == 0.7
+             and is_reference_route(q) == is_reference_route(r)]
         return min(c, key=lambda q: (q["spec"]["solver"]["kinetic_energy_tolerance"], engine_age(q))) if c else None
 
     out = []
-    for r in sorted(rows, key=lambda r: (r["spec"]["discretization"]["particles"],
+    for r in sorted(rows, key=lambda r: (r["spec"]["discretization"]["particles"], is_reference_route(r),
                                          -r["spec"]["solver"]["kinetic_energy_tolerance"],
                                          r["spec"]["solver"]["time_step_factor"], r["spec"]["discretization"]["seed"])):
         s = r["spec"]
@@ -260,19 +377,24 @@ def alumina_table(data: dict[str, Any]) -> tuple[str, list[dict[str, Any]]]:
             loc_txt += f" (vs {loc['spec']['solver']['kinetic_energy_tolerance']:g})"
         an = r["analytic"]
         tm = r["timings"]
+        sm_ = None if is_reference_route(r) else static_moduli(data, s["discretization"]["particles"],
+                                                                s["discretization"]["seed"])
+        route_gap = "" if sm_ is None else f"{_pct(_rel(r['E_x'], sm_['E_x']))}, {_pct(_rel(r['E_y'], sm_['E_y']))}"
         lines.append(
-            f"| {s['discretization']['particles']} | {s['solver']['kinetic_energy_tolerance']:g} | "
+            f"| {s['discretization']['particles']} | {'axial + static' if is_reference_route(r) else 'full'} | "
+            f"{s['solver']['kinetic_energy_tolerance']:g} | "
             f"{s['solver']['time_step_factor']:g} | {s['solver'].get('damping', 0.05):g} | "
             f"{s['discretization']['seed']} | {r.get('threads') or 1} | {r.get('commit') or '≤25be3a3'} | "
             f"{r['particles']} | {r['bonds']} | "
             f"{r['steps']} | {r['wall_s']:.1f} | {r.get('particle_steps_per_s', 0) / 1e6:.2f} M | "
             f"{tm.get('packing', 0):.1f} | {tm.get('compile', 0):.2f} | {r['elastic_s']:.1f} | {r['fracture_s']:.1f} | "
             + " | ".join("ref" if is_ref else _pct(errs[q]) for q in QUANTITIES)
-            + f" | {'ref' if is_ref else _pct(mx)} | {loc_txt} | {_pct(_rel(r['E_x'], an['E_x_barthelat']))} | "
+            + f" | {'ref' if is_ref else _pct(mx)} | {loc_txt} | {route_gap} | "
+            f"{_pct(_rel(r['E_x'], an['E_x_barthelat']))} | "
             f"{_pct(_rel(r['E_y'], an['E_y_bertoldi']))} | {_pct(_rel(r['sigma_init'], an['sigma_init_shear_lag']))} | "
             f"{r['regime']} | {r['energy_balance_error']:.2e} |")
-        if engine_age(r) > engine_age({"commit": CONTROLLER_SINCE}):
-            continue  # the plot shows the current explicit route only (older rows stay in the table)
+        if engine_age(r) > engine_age({"commit": CONTROLLER_SINCE}) or is_reference_route(r):
+            continue  # the plot shows full runs of the current explicit route only (the rest stay in the table)
         out.append({"wall": r["wall_s"], "err": mx, "n": s["discretization"]["particles"], "threads": r.get("threads"),
                     "ke": s["solver"]["kinetic_energy_tolerance"], "dt": s["solver"]["time_step_factor"],
                     "seed": s["discretization"]["seed"], "ref": is_ref, "damping": s["solver"].get("damping", 0.05)})
@@ -282,8 +404,13 @@ def alumina_table(data: dict[str, Any]) -> tuple[str, list[dict[str, Any]]]:
     rs = ref["spec"]["solver"]
     head = (f"Reference: n = {ref['spec']['discretization']['particles']}, KE tolerance "
             f"{rs['kinetic_energy_tolerance']:g}, dt factor {rs['time_step_factor']:g}"
-            f" ({len(reps)} seed(s); " + (f"seed spread (std/mean): {sp}" if sp else "one seed: no spread measured")
-            + "). Reference values: " + ", ".join(f"{q} = {v:.4g}" for q, v in refv.items()) + ".\n\n")
+            f" ({len(reps)} seed(s): " + ", ".join(f"{r['spec']['discretization']['seed']} "
+                                                    f"({'axial + static' if is_reference_route(r) else 'full'})"
+                                                    for r in reps) + "; "
+            + (f"seed spread (std/mean): {sp}" if sp else "one seed: no spread measured")
+            + "). E_x, E_y of the reference: " + ("the static route of the same packings (mean over the seeds)"
+                                                  if moduli_static else "the rows' own (explicit) values")
+            + ". Reference values: " + ", ".join(f"{q} = {v:.4g}" for q, v in refv.items()) + ".\n\n")
     return head + "\n".join(lines) + "\n", out
 
 
@@ -381,6 +508,10 @@ def main() -> int:
     ap.add_argument("--scene", choices=("alumina", "fig8"), default="alumina")
     ap.add_argument("--runs", nargs="*", default=[], help="alumina runs as N:KE_TOL:DT_FACTOR:SEED[:DAMPING]")
     ap.add_argument("--sizes", type=int, nargs="*", default=[], help="fig8 particle counts")
+    ap.add_argument("--static", nargs="*", default=[],
+                    help="static-route moduli of alumina packings as N:SEED (the moduli reference)")
+    ap.add_argument("--reference", nargs="*", default=[],
+                    help="alumina reference rows as N:SEED[:KE_TOL] (axial to failure + static moduli)")
     ap.add_argument("--render", action="store_true")
     ap.add_argument("--force", action="store_true", help="re-run cached runs (re-timing)")
     a = ap.parse_args()
@@ -393,6 +524,32 @@ def main() -> int:
                                      damping=float(damp[0]) if damp else DEFAULT_DAMPING))
     else:
         todo = [fig8_spec(n, 1) for n in a.sizes]
+    for r in a.static:
+        n, seed = (int(v) for v in r.split(":"))
+        _, st = reference_specs(n, seed)
+        if key(st) in data and not a.force:
+            continue
+        print(time.strftime("%H:%M:%S"), "static", st["discretization"], flush=True)
+        data[key(st)] = run_static(n, seed)
+        save(data)
+        print(f"  wall {data[key(st)]['wall_s']:.1f} s, E_x {data[key(st)]['E_x']}, E_y {data[key(st)]['E_y']}",
+              flush=True)
+    for r in a.reference:
+        n, seed, *ke = r.split(":")
+        ax, _ = reference_specs(int(n), int(seed), float(ke[0]) if ke else DEFAULT_KE)
+        k = key(ax, threads())
+        if k in data and not a.force:
+            continue
+        if k in data:
+            k = key(ax, threads(), commit())
+            if k in data:
+                continue
+        print(time.strftime("%H:%M:%S"), "reference", ax["discretization"], ax["solver"], flush=True)
+        data[k] = run_reference(int(n), int(seed), float(ke[0]) if ke else DEFAULT_KE)
+        save(data)
+        q = data[k]
+        print(f"  wall {q['wall_s']:.1f} s (static {q['static_wall_s']:.1f} s), steps {q['steps']}, E_x {q['E_x']}, "
+              f"Σ_init {q['sigma_init']}, Σ_max {q['sigma_max']}", flush=True)
     for s in todo:
         k = key(s, threads())
         if k in data:

@@ -154,12 +154,14 @@ def run_one(s: dict[str, Any], cache: Cache | None = None, log: Callable[[str], 
 
 def fracture_spec(rho: float, k: float, phi: float, n: int, seed: int, e_ratio: float, s_ratio: float,
                   strength_over_modulus: float, layers: int, ke_tol: float, e_t: float = E_T,
-                  n_init: int | None = None) -> dict[str, Any]:
+                  n_init: int | None = None, damping: float | None = None) -> dict[str, Any]:
     s_t = strength_over_modulus * e_t
     out = spec(rho, k, phi, n, seed, e_t=e_t, e_i=e_ratio * e_t, s_t=s_t, s_i=s_ratio * s_t, mode="full",
                layers=layers, directions=("axial",), ke_tol=ke_tol)
     if n_init is not None:
         out["solver"]["init_broken_bonds"] = int(n_init)
+    if damping is not None:  # None: the pinned DAMPING of the cached rows
+        out["solver"]["damping"] = float(damping)
     return out
 
 
@@ -237,7 +239,8 @@ def alumina_spec(a: argparse.Namespace, s_i: float, seed: int = 1) -> dict[str, 
     som = a.strength_over_modulus  # alumina Σ_t/E_t = 0.013 in the paper; the ratios are kept
     return fracture_spec(al["aspect_ratio"], al["overlap_ratio"], al["tablet_fraction"], a.n_alumina, seed,
                          al["E_i"] / al["E_t"], s_i / al["S_t"], som, a.layers_alumina, a.ke_tol, e_t=al["E_t"],
-                         n_init=scaled_n_init(a.n_alumina, a.init_per_20000) if a.init_per_20000 else None)
+                         n_init=scaled_n_init(a.n_alumina, a.init_per_20000) if a.init_per_20000 else None,
+                         damping=a.damping)
 
 
 def part_alumina(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
@@ -500,27 +503,43 @@ def fracture_rows(cache: Cache) -> list[dict[str, Any]]:
                     "W": r["dissipated_energy"] / (st * st / et), "broken": r["broken_bonds"],
                     "steps": r["steps"], "wall": r["wall_s"], "Si_abs_paper": _si(s) * ALUMINA["S_t"],
                     "som": st / et, "ke": s["solver"]["kinetic_energy_tolerance"],
+                    "damp": s["solver"].get("damping", DAMPING),
                     "N": s["solver"].get("init_broken_bonds", 50), "cap": s["loading"]["max_strain"],
                     "seed": s["discretization"]["seed"], "reason": (r.get("reason") or {}).get("axial") or "n/a",
                     "n_req": s["discretization"]["particles"]})
     return out
 
 
+def fig15_set(rows: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], tuple[float, float, int]]:
+    """The alumina rows of the Fig. 15 study that the plot shows: the (Σ_t/E_t, damping, n) group with the
+    most runs (the groups are different experiments and are not mixed in one curve)."""
+    al = [r for r in rows if r["rho"] == 14.0 and r["phi"] == 0.9]
+    if not al:
+        return [], (0.0, 0.0, 0)
+    groups: dict[tuple[float, float, int], list[dict[str, Any]]] = {}
+    for r in al:
+        groups.setdefault((r["som"], r["damp"], r["n_req"]), []).append(r)
+    best = max(groups, key=lambda g: (len(groups[g]), -g[0]))
+    return groups[best], best
+
+
 def fig15_summary(rows: list[dict[str, Any]], values: tuple[float, ...]) -> str:
     """Mean ± std over seeds per Σ_i of the Fig. 15 study, with the regime of each seed."""
-    lines = ["| Σ_i (paper units) | Σ_i/Σ_t | seeds | Σ_max/Σ_t (mean ± std) | W/(Σ_t²/E_t) (mean ± std) | "
-             "regimes (per seed) |", "|---|---|---|---|---|---|"]
+    lines = ["| Σ_i (paper units) | Σ_i/Σ_t | Σ_t/E_t | damping | n | seeds | Σ_max/Σ_t (mean ± std) | "
+             "W/(Σ_t²/E_t) (mean ± std) | regimes (per seed) |", "|" + "---|" * 9]
     got = False
     for v in values:
-        g = [r for r in rows if r["rho"] == 14.0 and r["phi"] == 0.9 and abs(r["Si_abs_paper"] - v) / v < 1e-6]
-        if not g:
-            continue
-        got = True
-        g.sort(key=lambda r: r["seed"])
-        mx = np.array([r["max"] for r in g])
-        w = np.array([r["W"] for r in g])
-        lines.append(f"| {v / 1e6:.0f} MPa | {g[0]['Si']:.4f} | {len(g)} | {mx.mean():.3f}{_sd(mx)} | "
-                     f"{w.mean():.3g}{_sd(w)} | {', '.join(str(r['regime']) for r in g)} |")
+        g_all = [r for r in rows if r["rho"] == 14.0 and r["phi"] == 0.9 and abs(r["Si_abs_paper"] - v) / v < 1e-6]
+        # one line per strength scaling, damping and resolution: they are different experiments
+        for som, damp, n in sorted({(r["som"], r["damp"], r["n_req"]) for r in g_all}):
+            g = sorted([r for r in g_all if (r["som"], r["damp"], r["n_req"]) == (som, damp, n)],
+                       key=lambda r: r["seed"])
+            got = True
+            mx = np.array([r["max"] for r in g])
+            w = np.array([r["W"] for r in g])
+            lines.append(f"| {v / 1e6:.0f} MPa | {g[0]['Si']:.4f} | {som:.3g} | {damp:g} | {n} | {len(g)} | "
+                         f"{mx.mean():.3f}{_sd(mx)} | {w.mean():.3g}{_sd(w)} | "
+                         f"{', '.join(str(r['regime']) for r in g)} |")
     return ("\n".join(lines) + "\n") if got else "_not run_\n"
 
 
@@ -545,18 +564,20 @@ def fracture_table(rows: list[dict[str, Any]]) -> str:
 
 
 def alumina_table(rows: list[dict[str, Any]], values: tuple[float, ...], expect: dict[float, int]) -> str:
-    rs = sorted([r for r in rows if r["rho"] == 14.0 and r["phi"] == 0.9], key=lambda r: (r["Si"], r["N"], r["seed"]))
+    rs = sorted([r for r in rows if r["rho"] == 14.0 and r["phi"] == 0.9],
+                key=lambda r: (r["Si"], -r["som"], r["damp"], r["n_req"], r["N"], r["seed"]))
     rs = [r for r in rs if any(abs(r["Si_abs_paper"] - v) / v < 1e-6 for v in values)]
     if not rs:
         return "_not run_\n"
-    lines = ["| Σ_i (paper units) | Σ_i/Σ_t | seed | n | t_i [d] | N | Σ_init/Σ_t | Σ_max/Σ_t | W/(Σ_t²/E_t) | "
-             "regime | paper | broken (int/tab/mixed) | KE tol | end | wall [s] |", "|" + "---|" * 15]
+    lines = ["| Σ_i (paper units) | Σ_i/Σ_t | Σ_t/E_t | damping | seed | n | t_i [d] | N | Σ_init/Σ_t | Σ_max/Σ_t | "
+             "W/(Σ_t²/E_t) | regime | paper | broken (int/tab/mixed) | KE tol | end | wall [s] |", "|" + "---|" * 17]
     for r in rs:
         want = next((v for k, v in expect.items() if abs(r["Si_abs_paper"] - k) / k < 1e-6), None)
         b = r["broken"]
         init = "n/a" if r["init"] is None else f"{r['init']:.3f}"
         cap = "" if r["cap"] is None else f" (max_strain {r['cap']:g})"
-        lines.append(f"| {r['Si_abs_paper'] / 1e6:.0f} MPa | {r['Si']:.4f} | {r['seed']} | {r['n']} | {r['ti']:.2f} | "
+        lines.append(f"| {r['Si_abs_paper'] / 1e6:.0f} MPa | {r['Si']:.4f} | {r['som']:.3g} | {r['damp']:g} | "
+                     f"{r['seed']} | {r['n']} | {r['ti']:.2f} | "
                      f"{r['N']} | "
                      f"{init} | "
                      f"{r['max']:.3f} | {r['W']:.3g} | {r['regime']} | "
@@ -591,21 +612,24 @@ def fracture_svg(rows: list[dict[str, Any]]) -> str:
                        "symbol": "star", "label": "DEM Σ_max (all E_i)"})
     pa = _panel(70, 40, 480, 320, (0.0, 5.5), (0.0, 0.6), "Σ/Σ_t, ρ = 10, φ = 0.87, Σ_i/Σ_t = 1/6", "ρ0",
                 "Σ/Σ_t", series)
-    al = sorted([r for r in rows if r["rho"] == 14.0 and r["phi"] == 0.9], key=lambda r: r["Si"])
+    al, (som, damp, n_req) = fig15_set(rows)
     if al:
-        sig = [r["Si"] for r in al]
+        sig = sorted({r["Si"] for r in al})
+        mean_max = [float(np.mean([r["max"] for r in al if r["Si"] == v])) for v in sig]
+        mean_w = [float(np.mean([r["W"] for r in al if r["Si"] == v])) for v in sig]
         regc = {1: "#1f77b4", 2: "#2ca02c", 3: "#d62728"}
-        s2 = [{"kind": "line", "x": sig, "y": [r["max"] for r in al], "color": "#444", "label": "Σ_max/Σ_t"}]
+        s2 = [{"kind": "line", "x": sig, "y": mean_max, "color": "#444", "label": "Σ_max/Σ_t (mean of seeds)"}]
         for g in (1, 2, 3):
             pts = [r for r in al if r["regime"] == g]
             if pts:
                 s2.append({"x": [r["Si"] for r in pts], "y": [r["max"] for r in pts], "color": regc[g],
                            "label": f"regime {g}"})
-        wmax = max(r["W"] for r in al) or 1.0
-        s2.append({"kind": "line", "x": sig, "y": [0.6 * r["W"] / wmax for r in al], "color": "#ff7f0e",
-                   "dash": True, "label": f"W (scaled: 0.6 = {wmax:.3g} Σ_t²/E_t)"})
+        wmax = max(mean_w) or 1.0
+        s2.append({"kind": "line", "x": sig, "y": [0.6 * w / wmax for w in mean_w], "color": "#ff7f0e",
+                   "dash": True, "label": f"W mean (scaled: 0.6 = {wmax:.3g} Σ_t²/E_t)"})
         pb = _panel(660, 40, 480, 320, (min(sig) * 0.8, max(sig) * 1.25), (0.0, 0.6),
-                    "Alumina (Sec. 5, Fig. 15): Σ_max and W vs Σ_i", "Σ_i/Σ_t (log)", "Σ_max/Σ_t", s2, logx=True)
+                    f"Alumina (Fig. 15), n = {n_req}, Σ_t/E_t = {som:.3g}, damping {damp:g}", "Σ_i/Σ_t (log)",
+                    "Σ_max/Σ_t", s2, logx=True)
     else:
         pb = ""
     return ('<svg xmlns="http://www.w3.org/2000/svg" width="1200" height="410" font-family="sans-serif">\n'
@@ -744,6 +768,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--strength-over-modulus", type=float, default=2e-4,
                     help="Σ_t/E_t of the explicit fracture runs")
     ap.add_argument("--ke-tol", type=float, default=1e-7, help="kinetic_energy_tolerance of the explicit runs")
+    ap.add_argument("--damping", type=float, default=None,
+                    help=f"solver.damping of the alumina and Fig. 15 runs (default: {DAMPING}, as cached)")
     a = ap.parse_args(argv)
     cache = Cache(Path(a.cache))
 

@@ -108,8 +108,13 @@ def test_checkpoint_resume_is_bit_identical():
         np.testing.assert_array_equal(arr, resumed.curves["axial"][key], err_msg=key)
 
 
-def test_small_rve_end_to_end():
-    res = engine.run(rve_spec())
+@pytest.fixture(scope="module")
+def small_rve_run():
+    return engine.run(rve_spec())
+
+
+def test_small_rve_end_to_end(small_rve_run):
+    res = small_rve_run
     s = res.summary
     assert SUMMARY_KEYS <= set(s)
     assert s["regime"] in (1, 2, 3)
@@ -131,6 +136,22 @@ def test_small_rve_end_to_end():
     r2 = 1 - np.sum((sx - slope * e) ** 2) / np.sum((sx - sx.mean()) ** 2)
     assert slope > 0 and r2 > 0.98
     assert set(s["broken_bonds"]) == {"interface", "tablet", "mixed"}
+
+
+def test_each_direction_starts_from_the_intact_sample(small_rve_run):
+    """An axial run alone gives the axial curve of the axial + transverse run exactly (each direction
+    loads its own copy of the intact sample): the speed-vs-error reference rows rely on it
+    (bench/speed_vs_error.py, axial to failure + static moduli). Exact: the same kernels on the
+    same inputs are deterministic for a given thread count."""
+    spec = rve_spec()
+    spec["loading"]["directions"] = ["axial"]
+    alone = engine.run(spec)
+    both = small_rve_run.curves["axial"]
+    assert set(alone.curves) == {"axial"}
+    for k in ("strain", "stress", "broken_interface", "broken_tablet", "broken_mixed"):
+        assert np.array_equal(alone.curves["axial"][k], both[k]), k
+    for k in ("sigma_init", "sigma_max", "strain_at_max", "dissipated_energy", "regime"):
+        assert alone.summary[k] == small_rve_run.summary[k], k
 
 
 def test_moduli_mode_uses_the_static_solve():
