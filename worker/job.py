@@ -165,9 +165,11 @@ class Progress:
     worker took the job, this one must stop without writing anything).
     """
 
-    def __init__(self, r: Redis, job_id: str, token: str, attempt: int, cancelled: type[BaseException]) -> None:
+    def __init__(self, r: Redis, job_id: str, token: str, attempt: int, cancelled: type[BaseException],
+                 deadline: float | None = None) -> None:
         self.r, self.job_id, self.token, self.attempt = r, job_id, token, attempt
         self.cancelled = cancelled
+        self.deadline = deadline
         self.calls = 0
         self._lock_checked = time.monotonic()
 
@@ -183,11 +185,17 @@ class Progress:
         if self.r.call("exists", cancel_key(self.job_id)):
             raise self.cancelled(f"job {self.job_id} cancelled")
         now = time.monotonic()
+        if self.deadline is not None and now > self.deadline:
+            raise WallTimeLimitExceeded(f"job {self.job_id}: wall time limit exceeded")
         if now - self._lock_checked > 5.0:
             self._lock_checked = now
             owner = self.r.call("get", lock_key(self.job_id))
             if owner is not None and owner.decode() != self.token:
                 raise LockLost(f"job {self.job_id}: another worker holds the lock")
+
+
+class WallTimeLimitExceeded(Exception):
+    """Raised in the progress callback once the job's wall time limit has passed."""
 
 
 class JobCancelled(Exception):
@@ -270,8 +278,14 @@ def spec_sha256(spec: Any) -> str:
 
 
 def execute(job_id: str, worker: str | None = None, data: Path | None = None,
-            url: str | None = None) -> dict[str, Any]:
+            url: str | None = None, deadline: float | None = None) -> dict[str, Any]:
     """Run one job to its terminal outcome (see the module docstring); returns the outcome dict.
+
+    `deadline` (time.monotonic() value): the job's wall time limit; past it the progress callback
+    raises `WallTimeLimitExceeded` (the caller ends the job `failed`). Celery's soft time limit
+    raises the same kind of error asynchronously, from a signal handler, and Python drops an
+    exception raised while a weakref callback or finaliser runs (seen in CI: the job went on to
+    succeed), so the limit is also checked here, where nothing can swallow it.
 
     Returns `{"status": "duplicate"}` (and writes nothing) when another live worker runs the job.
     Raises on infrastructure errors (the caller retries); the checkpoint survives for the retry.
@@ -308,7 +322,7 @@ def execute(job_id: str, worker: str | None = None, data: Path | None = None,
                           error=f"the job was started {attempt - 1} times without finishing "
                                 "(its worker died each time); giving up")
         spec = json.loads(paths["spec"].read_text(encoding="utf-8"))  # OSError: infrastructure
-        return _run(job_id, spec, paths, r, token, attempt, cfg, url, data)
+        return _run(job_id, spec, paths, r, token, attempt, cfg, url, data, deadline)
     finally:
         release_lock_quietly(r, job_id, token)
 
@@ -321,13 +335,13 @@ def release_lock_quietly(r: Redis, job_id: str, token: str) -> None:
 
 
 def _run(job_id: str, spec: Any, paths: dict[str, Path], r: Redis, token: str, attempt: int,
-         cfg: dict[str, float], url: str, data: Path | None) -> dict[str, Any]:
+         cfg: dict[str, float], url: str, data: Path | None, deadline: float | None = None) -> dict[str, Any]:
     import engine  # here, not at import: the prefork parent must never import Numba
 
     errors = engine_errors()
     ckpt = HDF5Checkpoint(paths["checkpoint"], interval_s=cfg["checkpoint_interval_s"],
                           spec_sha256=spec_sha256(spec))
-    progress = Progress(r, job_id, token, attempt, errors.Cancelled)
+    progress = Progress(r, job_id, token, attempt, errors.Cancelled, deadline=deadline)
     progress.publish({"status": "running", "step": 0, "fraction": 0.0, "broken_bonds": 0,
                       "strain": 0.0, "eta_s": None, "direction": None})
     t0 = time.monotonic()

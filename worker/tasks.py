@@ -17,6 +17,7 @@ from __future__ import annotations
 import logging
 import os
 import random
+import time
 from typing import Any
 
 from celery import Task
@@ -37,15 +38,24 @@ def backoff_s(retries: int) -> float:
     return min(cap, base * 2.0**retries) * random.uniform(0.75, 1.25)
 
 
+def soft_limit_s(task: Task) -> float | None:
+    """The job's wall time limit [s]: the message's soft time limit, else the worker's default."""
+    tl = task.request.timelimit
+    soft = tl[1] if tl else None
+    return soft if soft else task.app.conf.task_soft_time_limit
+
+
 @app.task(bind=True, name=TASK_NAME, max_retries=MAX_RETRIES, acks_late=True, reject_on_worker_lost=True)
 def run_job(self: Task, job_id: str) -> dict[str, Any]:
     """Run job `job_id` (its spec is `D/jobs/<id>/spec.json`) to a terminal outcome."""
+    limit = soft_limit_s(self)
+    deadline = None if limit is None else time.monotonic() + float(limit)
     try:
-        return _brief(job_id, job.execute(job_id, worker=self.request.hostname))
+        return _brief(job_id, job.execute(job_id, worker=self.request.hostname, deadline=deadline))
     except job.BadJobId as exc:
         log.error("rejected message: %s", exc)  # never a path, never retried
         return {"status": "rejected", "error": str(exc)}
-    except SoftTimeLimitExceeded:
+    except (SoftTimeLimitExceeded, job.WallTimeLimitExceeded):
         limit = self.request.timelimit[1] if self.request.timelimit else None
         return _brief(job_id, job.finish(job_id, "failed", attempt=_attempt(job_id),
                                          error=f"wall time limit exceeded ({limit or 'default'} s)"))

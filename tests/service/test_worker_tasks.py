@@ -302,6 +302,21 @@ def test_kill9_pool_child_resumes_from_checkpoint_exactly(worker, celery_app, da
         assert np.array_equal(got[k], ref[k], equal_nan=True), k
 
 
+def test_progress_callback_enforces_the_wall_time_deadline() -> None:
+    """The job's wall time limit is also checked in the progress callback, where no finaliser or
+    weakref callback can swallow it (Celery's soft limit arrives as a signal; in one CI run it fired
+    inside a weakref callback, Python dropped the exception and the job went on to succeed)."""
+    from worker import job
+
+    r = job.Redis(URL)
+    ok = job.Progress(r, "deadline-test", "t", 1, job.JobCancelled, deadline=time.monotonic() + 60.0)
+    ok({"step": 1, "fraction": 0.1})  # before the deadline: nothing raised
+    late = job.Progress(r, "deadline-test", "t", 1, job.JobCancelled, deadline=time.monotonic() - 1e-3)
+    with pytest.raises(job.WallTimeLimitExceeded, match="wall time limit exceeded"):
+        late({"step": 2, "fraction": 0.2})
+    redis.Redis.from_url(URL).delete(job.progress_key("deadline-test"))
+
+
 @needs_engine
 def test_wall_time_limit_fails_the_job_with_the_reason(worker, celery_app, data: Path) -> None:
     job_id = new_job(data, bulk_spec(800, seed=14))
