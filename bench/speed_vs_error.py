@@ -60,7 +60,8 @@ REFERENCE_NAME = "speed vs error: alumina reference"
 DIRECTION_AXIS = {"axial": 0, "transverse": 1}  # Voigt column of the loaded axis in the curves' stress
 
 
-def reference_specs(n: int, seed: int, ke: float = DEFAULT_KE) -> tuple[dict[str, Any], dict[str, Any]]:
+def reference_specs(n: int, seed: int, ke: float = DEFAULT_KE, n_init: int | None = None
+                    ) -> tuple[dict[str, Any], dict[str, Any]]:
     """The two runs of a reference row at n particles: the axial direction alone to complete failure
     (Σ_init, Σ_max, regime: the same numbers as the axial half of a full run of the same spec, since each
     direction starts from the intact sample) and the static route for E_x, E_y (Eqs 22-23 from the
@@ -69,6 +70,8 @@ def reference_specs(n: int, seed: int, ke: float = DEFAULT_KE) -> tuple[dict[str
     axial = alumina_spec(n, ke, DEFAULT_DT, seed)
     axial["name"] = REFERENCE_NAME
     axial["loading"]["directions"] = ["axial"]
+    if n_init is not None:  # Σ_init read at another broken-bond count (e.g. the same bond fraction)
+        axial["solver"]["init_broken_bonds"] = int(n_init)
     static = alumina_spec(n, ke, DEFAULT_DT, seed)
     static["name"] = REFERENCE_NAME + " (static moduli)"
     static["solver"] = {"mode": "moduli"}
@@ -99,11 +102,11 @@ def static_moduli(data: dict[str, Any], n: int, seed: int) -> dict[str, float] |
     return None
 
 
-def run_reference(n: int, seed: int, ke: float = DEFAULT_KE) -> dict[str, Any]:
+def run_reference(n: int, seed: int, ke: float = DEFAULT_KE, n_init: int | None = None) -> dict[str, Any]:
     """One reference row: the axial run to failure plus the static moduli (`reference_specs`)."""
     import engine
 
-    axial, static = reference_specs(n, seed, ke)
+    axial, static = reference_specs(n, seed, ke, n_init)
     row = run(axial)
     t0 = time.perf_counter()
     st = engine.run(copy.deepcopy(static)).summary
@@ -231,6 +234,12 @@ def alumina_rows(data: dict[str, Any]) -> list[dict[str, Any]]:
 
 def is_reference_route(r: dict[str, Any]) -> bool:
     return r["spec"]["name"] == REFERENCE_NAME
+
+
+def route_label(r: dict[str, Any]) -> str:
+    """`full` or `axial + static`, with the Σ_init count N where it is not the default 50."""
+    n_init = r["spec"]["solver"].get("init_broken_bonds")
+    return ("axial + static" if is_reference_route(r) else "full") + ("" if n_init is None else f", N = {n_init}")
 
 
 #: The engine commit of the current explicit route (the Eq 8 controller cuts the increment once per
@@ -381,7 +390,7 @@ def alumina_table(data: dict[str, Any]) -> tuple[str, list[dict[str, Any]]]:
                                                                 s["discretization"]["seed"])
         route_gap = "" if sm_ is None else f"{_pct(_rel(r['E_x'], sm_['E_x']))}, {_pct(_rel(r['E_y'], sm_['E_y']))}"
         lines.append(
-            f"| {s['discretization']['particles']} | {'axial + static' if is_reference_route(r) else 'full'} | "
+            f"| {s['discretization']['particles']} | {route_label(r)} | "
             f"{s['solver']['kinetic_energy_tolerance']:g} | "
             f"{s['solver']['time_step_factor']:g} | {s['solver'].get('damping', 0.05):g} | "
             f"{s['discretization']['seed']} | {r.get('threads') or 1} | {r.get('commit') or '≤25be3a3'} | "
@@ -511,7 +520,7 @@ def main() -> int:
     ap.add_argument("--static", nargs="*", default=[],
                     help="static-route moduli of alumina packings as N:SEED (the moduli reference)")
     ap.add_argument("--reference", nargs="*", default=[],
-                    help="alumina reference rows as N:SEED[:KE_TOL] (axial to failure + static moduli)")
+                    help="alumina reference rows as N:SEED[:KE_TOL[:N_INIT]] (axial to failure + static moduli)")
     ap.add_argument("--render", action="store_true")
     ap.add_argument("--force", action="store_true", help="re-run cached runs (re-timing)")
     a = ap.parse_args()
@@ -535,8 +544,10 @@ def main() -> int:
         print(f"  wall {data[key(st)]['wall_s']:.1f} s, E_x {data[key(st)]['E_x']}, E_y {data[key(st)]['E_y']}",
               flush=True)
     for r in a.reference:
-        n, seed, *ke = r.split(":")
-        ax, _ = reference_specs(int(n), int(seed), float(ke[0]) if ke else DEFAULT_KE)
+        n, seed, *opt = r.split(":")
+        ke = float(opt[0]) if opt else DEFAULT_KE
+        n_init = int(opt[1]) if len(opt) > 1 else None
+        ax, _ = reference_specs(int(n), int(seed), ke, n_init)
         k = key(ax, threads())
         if k in data and not a.force:
             continue
@@ -545,7 +556,7 @@ def main() -> int:
             if k in data:
                 continue
         print(time.strftime("%H:%M:%S"), "reference", ax["discretization"], ax["solver"], flush=True)
-        data[k] = run_reference(int(n), int(seed), float(ke[0]) if ke else DEFAULT_KE)
+        data[k] = run_reference(int(n), int(seed), ke, n_init)
         save(data)
         q = data[k]
         print(f"  wall {q['wall_s']:.1f} s (static {q['static_wall_s']:.1f} s), steps {q['steps']}, E_x {q['E_x']}, "
