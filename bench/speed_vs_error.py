@@ -65,8 +65,9 @@ def reference_specs(n: int, seed: int, ke: float = DEFAULT_KE, n_init: int | Non
     """The two runs of a reference row at n particles: the axial direction alone to complete failure
     (Σ_init, Σ_max, regime: the same numbers as the axial half of a full run of the same spec, since each
     direction starts from the intact sample) and the static route for E_x, E_y (Eqs 22-23 from the
-    linear solve of the intact network; the explicit route agrees with it within 1 %, issue 5). The
-    transverse run to failure, 60-65 % of a full run's steps, is what this leaves out."""
+    linear solve of the intact network: the zero-tolerance limit of the explicit elastic part, which
+    at KE 1e-6 is up to 3 % stiffer on large cells). The transverse run to failure, 60-70 % of a
+    full run's steps, is what this leaves out."""
     axial = alumina_spec(n, ke, DEFAULT_DT, seed)
     axial["name"] = REFERENCE_NAME
     axial["loading"]["directions"] = ["axial"]
@@ -88,7 +89,8 @@ def run_static(n: int, seed: int) -> dict[str, Any]:
     st = engine.run(copy.deepcopy(static)).summary
     return {"spec": static, "E_x": st.get("E_x"), "E_y": st.get("E_y"), "static_solver": st.get("static_solver"),
             "particles": st.get("particles"), "wall_s": time.perf_counter() - t0, "threads": threads(),
-            "commit": commit()}
+            "commit": commit(), "E_x_analytic": st["analytic"].get("E_x_barthelat"),
+            "E_y_analytic": st["analytic"].get("E_y_bertoldi")}
 
 
 def static_moduli(data: dict[str, Any], n: int, seed: int) -> dict[str, float] | None:
@@ -104,18 +106,13 @@ def static_moduli(data: dict[str, Any], n: int, seed: int) -> dict[str, float] |
 
 def run_reference(n: int, seed: int, ke: float = DEFAULT_KE, n_init: int | None = None) -> dict[str, Any]:
     """One reference row: the axial run to failure plus the static moduli (`reference_specs`)."""
-    import engine
-
-    axial, static = reference_specs(n, seed, ke, n_init)
+    axial, _ = reference_specs(n, seed, ke, n_init)
     row = run(axial)
-    t0 = time.perf_counter()
-    st = engine.run(copy.deepcopy(static)).summary
-    row.update({"E_x": st.get("E_x"), "E_y": st.get("E_y"), "route": "axial + static",
-                "static_wall_s": time.perf_counter() - t0, "static_solver": st.get("static_solver"),
-                "E_x_analytic": st["analytic"].get("E_x_barthelat"),
-                "E_y_analytic": st["analytic"].get("E_y_bertoldi")})
-    row["analytic"].update({"E_x_barthelat": st["analytic"].get("E_x_barthelat"),
-                            "E_y_bertoldi": st["analytic"].get("E_y_bertoldi")})
+    st = run_static(n, seed)
+    row.update({"E_x": st["E_x"], "E_y": st["E_y"], "route": "axial + static", "static_wall_s": st["wall_s"],
+                "static_solver": st["static_solver"], "E_x_analytic": st["E_x_analytic"],
+                "E_y_analytic": st["E_y_analytic"]})
+    row["analytic"].update({"E_x_barthelat": st["E_x_analytic"], "E_y_bertoldi": st["E_y_analytic"]})
     row["wall_s"] += row["static_wall_s"]
     return row
 
@@ -267,8 +264,8 @@ def reference_of(rows: list[dict[str, Any]]) -> tuple[dict[str, Any], list[dict[
     """The largest n, then the tightest tolerance and smallest dt factor; and its seed replicas.
 
     One row per seed, from either route: a full run and a reference row (axial to failure + static
-    moduli) of the same n, seed and solver settings have the same Σ_init, Σ_max (the same axial run)
-    and E_x, E_y within the routes' 1 %; the reference row wins where a seed has both."""
+    moduli) of the same n, seed and solver settings have the same Σ_init, Σ_max (the same axial run);
+    their E_x, E_y differ by the explicit route's bias; the reference row wins where a seed has both."""
     def rank(r):
         s = r["spec"]["solver"]
         return (r["spec"]["discretization"]["particles"], -s["kinetic_energy_tolerance"], -s["time_step_factor"],
