@@ -662,12 +662,12 @@ function pageJobs(params) {
     const key = JSON.stringify([rows, count]);
     if (key === last) return true;
     last = key;
-    clear(tbody);
     if (rows.length === 0) {
-      tbody.append(h("tr", {}, h("td", { colspan: "7", class: "muted", text: state.status || state.q
+      fill(tbody, h("tr", {}, h("td", { colspan: "7", class: "muted", text: state.status || state.q
         ? "No job matches the filter." : "No jobs yet: start one from New simulation." })));
+    } else {
+      patchRows(tbody, rows.map((job) => jobRow(job, refresh)));
     }
-    for (const job of rows) tbody.append(jobRow(job, refresh));
     const end = Math.min(state.offset + rows.length, count);
     pagerText.textContent = count ? `${state.offset + 1}–${end} of ${count}` : "";
     prev.disabled = state.offset === 0;
@@ -678,22 +678,52 @@ function pageJobs(params) {
   return () => { stop(); clearTimeout(typing); };
 }
 
+/**
+ * Bring the rows of tbody to `fresh` (rows with data-id) without replacing what did not change.
+ * A row whose job changed gets its cells swapped, except a cell marked `data-keep` that is still
+ * marked so: the Cancel button stays the same element while its job runs. Replacing the whole
+ * table on every poll would swap the button between a user's mouse-down and mouse-up, and the
+ * browser then fires no click: the cancel would be silently lost (seen in CI).
+ */
+function patchRows(tbody, fresh) {
+  const old = new Map([...tbody.querySelectorAll(":scope > tr[data-id]")].map((tr) => [tr.dataset.id, tr]));
+  const wanted = new Set(fresh.map((tr) => tr.dataset.id));
+  for (const tr of [...tbody.children]) if (!wanted.has(tr.dataset.id)) tr.remove();
+  fresh.forEach((tr, i) => {
+    let row = old.get(tr.dataset.id);
+    if (!row) row = tr;
+    else if (row.dataset.key !== tr.dataset.key) {
+      Object.assign(row.dataset, tr.dataset);
+      [...tr.cells].forEach((cell, j) => {
+        const mine = row.cells[j];
+        if (mine && mine.dataset.keep && mine.dataset.keep === cell.dataset.keep) return;
+        if (mine) mine.replaceWith(cell); else row.append(cell);
+      });
+    }
+    if (tbody.children[i] !== row) tbody.insertBefore(row, tbody.children[i] || null);
+  });
+}
+
 function jobRow(job, refresh) {
   const active = !TERMINAL.has(job.status);
+  const asked = Boolean(job.cancel_requested);
   const cancel = active ? h("button", { type: "button", class: "danger small", "data-action": "cancel",
+    disabled: asked, title: asked ? "cancel requested: the worker stops at its next progress report" : null,
     onclick: async (e) => {
-      e.target.disabled = true;
-      try { await api(`jobs/${encodeURIComponent(job.id)}`, { method: "DELETE" }); } catch (err) { alert(err.message); }
+      const btn = e.currentTarget;
+      btn.disabled = true;
+      try { await api(`jobs/${encodeURIComponent(job.id)}`, { method: "DELETE" }); }
+      catch (err) { btn.disabled = false; alert(err.message); }
       refresh();
-    }, text: "Cancel" }) : null;
-  return h("tr", { dataset: { id: job.id, status: job.status } },
+    }, text: asked ? "Cancelling…" : "Cancel" }) : null;
+  return h("tr", { dataset: { id: job.id, status: job.status, key: JSON.stringify(job) } },
     h("td", { "data-label": "Name" }, h("a", { href: `#/jobs/${encodeURIComponent(job.id)}`, text: job.name || job.id })),
     h("td", { "data-label": "Status" }, badge(job.status)),
     h("td", { "data-label": "Progress" }, progressBar(job)),
     h("td", { "data-label": "Owner", text: ownerOf(job) }),
     h("td", { "data-label": "Created", title: job.created || "", text: fmtTime(job.created) }),
     h("td", { "data-label": "Wall time", class: "num", text: fmtDuration(job.wall_time_s ?? job.summary?.wall_time_s) }),
-    h("td", { "data-label": "" }, cancel));
+    h("td", { "data-label": "", dataset: { keep: active ? `cancel:${asked}` : "" } }, cancel));
 }
 
 // ---- job page -----------------------------------------------------------------------------------
@@ -823,14 +853,22 @@ function pageJob(id) {
     if (mapOpen && job?.status === "succeeded") load(map.div, `jobs/${enc}/plots/${JOB_PLOTS.map}`, ui("map"));
   });
 
+  let headKey = "";
   function renderHead() {
+    // Only when it changes: re-rendering on every poll would swap the Cancel button under the
+    // user's mouse (no click fires when mouse-down and mouse-up land on different elements).
+    const key = JSON.stringify([job.name, job.status, ownerOf(job), job.created, job.cancel_requested]);
+    if (key === headKey) return;
+    headKey = key;
     fill(head, h("h1", { class: "grow" }, job.name || id, " ", badge(job.status)),
       h("span", { class: "small muted", text: `owner ${ownerOf(job)} · created ${fmtTime(job.created)}` }),
       h("a", { class: "button secondary small", href: `#/submit?from=${enc}`, text: "Edit and resubmit" }),
-      TERMINAL.has(job.status) ? null : h("button", { type: "button", class: "danger small", id: "cancel-job", text: "Cancel",
+      TERMINAL.has(job.status) ? null : h("button", { type: "button", class: "danger small", id: "cancel-job",
+        text: job.cancel_requested ? "Cancelling…" : "Cancel", disabled: Boolean(job.cancel_requested),
         onclick: async (e) => {
-          e.target.disabled = true;
-          try { await api(`jobs/${enc}`, { method: "DELETE" }); } catch (err) { alert(err.message); }
+          const btn = e.currentTarget;
+          btn.disabled = true;
+          try { await api(`jobs/${enc}`, { method: "DELETE" }); } catch (err) { btn.disabled = false; alert(err.message); }
         } }));
   }
 

@@ -252,8 +252,22 @@ def test_jobs_table_filter_paging_cancel(page: Page, service, console) -> None:
     login(page, service)
     page.fill("#filter-name", "to cancel")
     expect(page.locator("#jobs-body tr[data-id]")).to_have_count(2)
-    for job_id in ids:
-        page.locator(f"#jobs-body tr[data-id='{job_id}'] [data-action=cancel]").click()
+    # The first job is cancelled by a press held while its row updates (its progress moves): the
+    # table refreshes every poll, and a button replaced between mouse-down and mouse-up gets no
+    # click, so the cancel was silently lost (a CI failure: the job ran on and succeeded). The
+    # Cancel button must stay the same element while its job runs.
+    first = page.locator(f"#jobs-body tr[data-id='{ids[0]}']")
+    expect(first).to_have_attribute("data-status", "running", timeout=JOB_TIMEOUT_MS)
+    shown = first.locator("td[data-label=Progress]").inner_html()
+    box = first.locator("[data-action=cancel]").bounding_box()
+    assert box is not None
+    page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    page.mouse.down()
+    page.wait_for_function(  # the worker reports progress every second
+        "([id, shown]) => document.querySelector(`#jobs-body tr[data-id='${id}'] td[data-label=Progress]`)?.innerHTML !== shown",
+        arg=[ids[0], shown], timeout=30_000)
+    page.mouse.up()
+    page.locator(f"#jobs-body tr[data-id='{ids[1]}'] [data-action=cancel]").click()
     for job_id in ids:
         expect(page.locator(f"#jobs-body tr[data-id='{job_id}']")).to_have_attribute(
             "data-status", "cancelled", timeout=JOB_TIMEOUT_MS)
