@@ -368,7 +368,9 @@ def _summarize(sd: Mapping[str, Any], scene: Scene, params: Mapping[str, Any], c
         "particles": int(len(scene.radius)),
         "bonds": int(nb),
         "bond_coordination": float(scene.stats.get("Z_b", 2.0 * nb / max(len(scene.radius), 1))),
-        "density": float(scene.stats.get("D", np.nan)),
+        # D: the packing density of the sample (a bulk scene's stats say "D", an RVE's "density",
+        # the D of the packing its cell was carved from)
+        "density": float(scene.stats.get("D", scene.stats.get("density", np.nan))),
         "interface_thickness_diameters": scene.stats.get("interface_thickness_diameters"),
         "steps": steps,
         "wall_time_s": round(time.perf_counter() - wall0, 4),

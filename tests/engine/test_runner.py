@@ -73,6 +73,8 @@ def test_bulk_run_summary_and_hdf5(tmp_path):
     assert SUMMARY_KEYS <= set(s), SUMMARY_KEYS - set(s)
     assert ANALYTIC_KEYS <= set(s["analytic"])
     assert s["regime"] is None  # bulk has no regime
+    # D: the packing is densified affinely to exactly D_final = 0.65 (Fig. 3c); rel 1e-9 is rounding
+    assert s["density"] == pytest.approx(0.65, rel=1e-9)
     # The calibrated engine must return the requested modulus; 600 particles is a coarse sample,
     # so the tolerance (20%) is sized to its seed-to-seed scatter, not to the calibration's 3%.
     assert s["E"] == pytest.approx(1.0e11, rel=0.2)
@@ -118,6 +120,8 @@ def test_small_rve_end_to_end(small_rve_run):
     s = res.summary
     assert SUMMARY_KEYS <= set(s)
     assert s["regime"] in (1, 2, 3)
+    # D of the packing the cell was carved from (exactly 0.65 by construction); was NaN for RVEs
+    assert s["density"] == pytest.approx(0.65, rel=1e-9)
     assert s["E_x"] > s["E_y"] > 0  # Fig. 6: the RVE is stiffer along the tablets
     c = res.curves["axial"]
     broken = c["broken_interface"] + c["broken_tablet"]
