@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from engine import ENGINE_VERSION
+from engine import ENGINE_VERSION, config
 from engine.results_io import write_result
 
 DIRECTION_AXIS = {"axial": "x", "transverse": "y"}
@@ -180,10 +180,15 @@ def _compile_time() -> float:
 
     t0 = time.perf_counter()
     r = 1e-6
-    sim = Simulation(np.array([[2 * r, 2 * r, 2 * r], [4 * r, 2 * r, 2 * r]]), np.array([r, r]),
-                     np.array([6 * r, 4 * r, 4 * r]), np.array([[0, 1]]), np.array([1e11]), np.array([2e10]),
-                     np.array([1e9]))
-    LoadingRun(sim, direction="x", lateral="fixed", max_strain=1e-3).advance(max_steps=3)
+    # both kernel variants: the thread-free copy (small scenes) and the threaded kernel (from
+    # config.SERIAL_BELOW particles). Warming the first only left a cold compile of the threaded
+    # one (~15 s) inside the solve time of the first large run on a machine.
+    for serial_below in (config.SERIAL_BELOW, 0):
+        sim = Simulation(np.array([[2 * r, 2 * r, 2 * r], [4 * r, 2 * r, 2 * r]]), np.array([r, r]),
+                         np.array([6 * r, 4 * r, 4 * r]), np.array([[0, 1]]), np.array([1e11]), np.array([2e10]),
+                         np.array([1e9]))
+        sim.serial_below = serial_below
+        LoadingRun(sim, direction="x", lateral="fixed", max_strain=1e-3).advance(max_steps=3)
     return time.perf_counter() - t0
 
 

@@ -277,6 +277,10 @@ class Simulation:
                 tot += new - arr
                 arr[:] = new
 
+    #: Below this particle count the thread-free copy of the kernel runs (same results); None:
+    #: config.SERIAL_BELOW. The compile warm-up sets 0 to run the threaded kernel on two particles.
+    serial_below: int | None = None
+
     def _advance(self, nsteps: int) -> int:
         """Run up to nsteps; returns the kernel code of the last call (DONE or MAX_STRAIN)."""
         p, b, c = self.particles, self.bonds, self.contacts
@@ -284,7 +288,8 @@ class Simulation:
         code = K.DONE
         while left > 0:
             c = self.contacts
-            kernel = K.run_steps_serial if self.n < config.SERIAL_BELOW else K.run_steps
+            below = config.SERIAL_BELOW if self.serial_below is None else self.serial_below
+            kernel = K.run_steps_serial if self.n < below else K.run_steps
             code, done = kernel(
                 left, self.dt, p.position, p.velocity, p.omega, p.mass, p.inertia, p.radius, p.fixed, p.force,
                 p.torque, p.damp_force, p.damp_torque, p.ext_force, p.ext_torque, p.rotation, p.drot,

@@ -168,3 +168,18 @@ def test_moduli_mode_uses_the_static_solve():
     # ν scatters by ~0.01 at this n, so 0.03.
     assert s["E"] == pytest.approx(1.0e11, rel=0.10)
     assert s["nu"] == pytest.approx(0.2, abs=0.03)
+
+
+def test_compile_warm_up_covers_both_kernel_variants():
+    """`timings.compile` must hold the whole compile: the warm-up loads (or compiles) the threaded
+    kernel as well as the thread-free copy small scenes use. Warming the copy only left a ~15 s cold
+    compile of the threaded kernel inside the first large run's solve time. A fresh interpreter, so
+    that no other test has compiled either variant already."""
+    import subprocess
+    import sys
+
+    code = ("from engine import runner; from engine import integrate as K; runner._compile_time(); "
+            "print(len(K.run_steps.signatures), len(K.run_steps_serial.signatures))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=600)
+    threaded, serial = (int(v) for v in out.stdout.split())
+    assert threaded >= 1 and serial >= 1, out.stdout
