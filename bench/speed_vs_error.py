@@ -147,10 +147,13 @@ def run(spec: dict[str, Any]) -> dict[str, Any]:
 
     last_print = [0.0]
 
+    timeline: list[list[Any]] = []  # one entry per progress report (about 1 s apart): where the time goes
+
     def progress(p: dict[str, Any]) -> None:
         d = p.get("direction")
         now = time.perf_counter() - t0
         start.setdefault(d, now)
+        timeline.append([round(now, 3), d, p.get("step"), p.get("strain"), p.get("stress"), p.get("broken_bonds")])
         if p.get("broken_bonds", 0) > 0 and d not in first_break:
             first_break[d] = now
         if now - last_print[0] >= 60.0:  # a line a minute on stderr, so that a long run can be watched
@@ -182,6 +185,8 @@ def run(spec: dict[str, Any]) -> dict[str, Any]:
                           # the loaded axis' stress, so that Σ_init can be re-read at another N later
                           "stress": np.asarray(c["stress"])[:, DIRECTION_AXIS[d]].tolist()}
                       for d, c in res.curves.items()}}
+    row["timeline"] = timeline
+    row["timeline_end_s"] = wall
     if sm.get("timings", {}).get("solve") and steps:
         row["particle_steps_per_s"] = sm["particles"] * steps / float(tm["solve"])
     return row
@@ -260,12 +265,30 @@ def engine_age(row: dict[str, Any]) -> int:
     return _ENGINE_LOG.index(c) if c in _ENGINE_LOG else len(_ENGINE_LOG) + 1
 
 
+#: The reference is the largest n run with at least this many seeds (its seed spread is part of the
+#: reference); a larger n with fewer seeds is a convergence check against it, not the reference: one
+#: seed of Σ_max carries a ~6 % seed scatter at 20,000 and at 40,000 particles.
+REFERENCE_MIN_SEEDS = 3
+
+
 def reference_of(rows: list[dict[str, Any]]) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """The largest n, then the tightest tolerance and smallest dt factor; and its seed replicas.
+    """The largest n with `REFERENCE_MIN_SEEDS` seeds (else the largest n), then the tightest
+    tolerance and smallest dt factor; and its seed replicas.
 
     One row per seed, from either route: a full run and a reference row (axial to failure + static
     moduli) of the same n, seed and solver settings have the same Σ_init, Σ_max (the same axial run);
     their E_x, E_y differ by the explicit route's bias; the reference row wins where a seed has both."""
+    by_n: dict[int, list[dict[str, Any]]] = {}
+    for r in rows:
+        by_n.setdefault(r["spec"]["discretization"]["particles"], []).append(r)
+    for n in sorted(by_n, reverse=True):
+        ref, reps = _reference_at(by_n[n])
+        if len(reps) >= REFERENCE_MIN_SEEDS:
+            return ref, reps
+    return _reference_at(by_n[max(by_n)])
+
+
+def _reference_at(rows: list[dict[str, Any]]) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     def rank(r):
         s = r["spec"]["solver"]
         return (r["spec"]["discretization"]["particles"], -s["kinetic_energy_tolerance"], -s["time_step_factor"],
@@ -416,8 +439,71 @@ def alumina_table(data: dict[str, Any]) -> tuple[str, list[dict[str, Any]]]:
             + (f"seed spread (std/mean): {sp}" if sp else "one seed: no spread measured")
             + "). E_x, E_y of the reference: " + ("the static route of the same packings (mean over the seeds)"
                                                   if moduli_static else "the rows' own (explicit) values")
-            + ". Reference values: " + ", ".join(f"{q} = {v:.4g}" for q, v in refv.items()) + ".\n\n")
+            + ". Reference values: " + ", ".join(f"{q} = {v:.4g}" for q, v in refv.items()) + ".")
+    n_ref = ref["spec"]["discretization"]["particles"]
+    larger = sorted({r["spec"]["discretization"]["particles"] for r in rows} - set(range(n_ref + 1)))
+    if larger:
+        head += (" Larger cells run with fewer than " f"{REFERENCE_MIN_SEEDS} seeds ("
+                 + ", ".join(f"{n:,}" for n in larger) + "): their rows are the convergence check against this"
+                 " reference, not the reference (one seed's Σ_max carries the seed scatter above).")
+    head += "\n\n"
     return head + "\n".join(lines) + "\n", out
+
+
+#: Post-peak stages of `time_profile`: the loaded stress falls below these fractions of its peak.
+PROFILE_STAGES = (0.5, 0.2)
+
+
+def time_profile(r: dict[str, Any]) -> str:
+    """Where the wall time of a full run goes, from its progress timeline (a report about every
+    second): before the first progress report (packing, calibration, compile, scene build), then per
+    direction the elastic part (to the first broken bond), the hardening part (to the peak stress),
+    and the post-peak stages (peak to 50 % of the peak, 50 % to 20 %, 20 % to the end: the tail where
+    frictional pull-out goes on at low stress). Times are those of the reports that open each stage
+    (±1 s)."""
+    tl = r.get("timeline") or []
+    if not tl:
+        return ""
+    end = float(r.get("timeline_end_s") or tl[-1][0])
+    rows: list[tuple[str, float, int]] = [("setup (packing, calibration, compile, scene)", tl[0][0], 0)]
+    for d in dict.fromkeys(e[1] for e in tl):
+        ev = [e for e in tl if e[1] == d and e[4] is not None]
+        if not ev:
+            continue
+        t = np.array([e[0] for e in ev])
+        step = np.array([e[2] for e in ev])
+        stress = np.array([e[4] for e in ev])
+        broken = np.array([e[5] for e in ev])
+        nxt = [e[0] for e in tl if e[0] > t[-1]]
+        t_end = nxt[0] if nxt else end
+        ip = int(np.argmax(stress))
+        marks = [(f"{d}: elastic (to the first broken bond)", int(np.argmax(broken > 0)) if (broken > 0).any() else ip),
+                 (f"{d}: hardening (to the peak stress)", ip)]
+        lo = ip
+        for f in PROFILE_STAGES:
+            below = np.nonzero(stress[ip:] < f * stress[ip])[0]
+            j = ip + int(below[0]) if len(below) else len(t) - 1
+            marks.append((f"{d}: peak to {100 * f:.0f} % of the peak" if lo == ip
+                          else f"{d}: to {100 * f:.0f} % of the peak", j))
+            lo = j
+        marks.append((f"{d}: to the end ({r['spec']['loading'].get('max_strain') and 'max strain' or 'failure complete'})",
+                      len(t) - 1))
+        t_prev, s_prev = t[0], 0
+        for name, j in marks:
+            t_here = t_end if name.startswith(f"{d}: to the end") else t[j]
+            s_here = int(r["steps_by_direction"].get(d) or step[-1]) if name.startswith(f"{d}: to the end") else int(step[j])
+            rows.append((name, float(t_here - t_prev), s_here - s_prev))
+            t_prev, s_prev = t_here, s_here
+    total = end
+    lines = ["| stage | wall [s] | share | steps | ms/step |", "|---|---|---|---|---|"]
+    for name, w, n in rows:
+        lines.append(f"| {name} | {w:.1f} | {100 * w / total:.1f} % | {n} | {'' if n <= 0 else f'{1e3 * w / n:.2f}'} |")
+    lines.append(f"| total | {total:.1f} | | {int(r['steps'])} | |")
+    s_ = r["spec"]
+    return (f"Where the time goes: n = {s_['discretization']['particles']}, seed {s_['discretization']['seed']}, "
+            f"KE tolerance {s_['solver']['kinetic_energy_tolerance']:g}, {r.get('threads') or 1} thread(s), "
+            f"engine {r.get('commit')}, load average {r.get('load_average', float('nan')):.2f} at the end\n\n"
+            + "\n".join(lines) + "\n")
 
 
 def fig8_table(data: dict[str, Any]) -> str:
@@ -575,6 +661,10 @@ def main() -> int:
         md, pts = alumina_table(data)
         print("## Alumina (Σ_i = 530 MPa), axial + transverse to failure\n")
         print(md)
+        for r in sorted((q for q in alumina_rows(data) if q.get("timeline")),
+                        key=lambda q: q["spec"]["discretization"]["particles"]):
+            print("## Time profile\n")
+            print(time_profile(r))
         print("## Fig. 8 point (ρ = 20, ρ0 = 5, φ = 0.75, E_i/E_t = 0.1), static route\n")
         print(fig8_table(data))
         svg = pareto_svg(pts)
