@@ -96,6 +96,12 @@ class LoadingRun:
             self._maybe_progress(force=True)
         return self.finished
 
+    def record_last(self) -> None:
+        """Record the current state if the curve does not end on it (a run stopped by a step budget
+        between records), so that every run that took a step has at least one curve point."""
+        if self.sim.step_count > 0 and (not self._curve["step"] or self._curve["step"][-1] != self.sim.step_count):
+            self._record()
+
     def _check_finished(self, code: int) -> None:
         sim = self.sim
         c = sim.ctrl

@@ -14,17 +14,18 @@ XX, YY = 0, 1
 
 
 def elastic_slopes(strain: np.ndarray, stress: np.ndarray, broken: np.ndarray, load_col: int,
-                   fraction_of_peak: float = 0.3) -> np.ndarray:
-    """dΣ/dε (6,) [Pa] of the linear part of one loading curve.
+                   fraction_of_peak: float = 0.3) -> np.ndarray | None:
+    """dΣ/dε (6,) [Pa] of the linear part of one loading curve; None if the curve has no point
+    at a nonzero strain (a run stopped by a tiny max_strain or max_steps before its first record).
 
     The linear part is every point before the first broken bond and below `fraction_of_peak`
     of the peak loading stress; the slope is a least-squares line through the origin (the cell
-    starts stress-free), so one noisy point does not dominate.
+    starts stress-free), so one noisy point does not dominate, and a single point still gives it.
     """
     strain = np.asarray(strain, float)
     stress = np.asarray(stress, float)
-    if strain.size < 2:
-        raise ValueError("a loading curve needs at least two points to give a slope")
+    if not np.any(strain != 0):
+        return None
     peak = np.max(np.abs(stress[:, load_col]))
     intact = np.asarray(broken) == 0
     small = np.abs(stress[:, load_col]) <= fraction_of_peak * peak

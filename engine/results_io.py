@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+import time
 from collections.abc import Mapping
 from datetime import UTC, datetime
 from pathlib import Path
@@ -30,7 +31,11 @@ def write_result(path: str | os.PathLike[str], *, spec: Mapping[str, Any], summa
                  curves: Mapping[str, Mapping[str, np.ndarray]], particles: Mapping[str, np.ndarray],
                  bonds: Mapping[str, np.ndarray], status: str, engine_version: str, created: str | None = None,
                  extra_groups: Mapping[str, Mapping[str, np.ndarray]] | None = None) -> Path:
-    """Write one result file atomically and return its path."""
+    """Write one result file atomically and return its path.
+
+    A summary holding `timings` gets `timings.io` (the seconds spent writing, up to the summary
+    attribute, written last) in the file as well as in the caller's dict."""
+    t0 = time.perf_counter()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -38,7 +43,6 @@ def write_result(path: str | os.PathLike[str], *, spec: Mapping[str, Any], summa
     try:
         with h5py.File(tmp, "w") as f:
             f.attrs["spec"] = json.dumps(spec, sort_keys=True)
-            f.attrs["summary"] = json.dumps(summary, sort_keys=True)
             f.attrs["status"] = status
             f.attrs["engine_version"] = engine_version
             f.attrs["created"] = created or _now()
@@ -51,6 +55,9 @@ def write_result(path: str | os.PathLike[str], *, spec: Mapping[str, Any], summa
                 g = f.require_group(group)
                 for key, arr in arrays.items():
                     g.create_dataset(key, data=np.asarray(arr), compression="gzip", compression_opts=1)
+            if isinstance(summary, dict) and isinstance(summary.get("timings"), dict):
+                summary["timings"]["io"] = round(time.perf_counter() - t0, 4)
+            f.attrs["summary"] = json.dumps(summary, sort_keys=True)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

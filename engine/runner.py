@@ -51,12 +51,11 @@ class RunResult:
     extra: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
 
     def write_hdf5(self, path: Any) -> Any:
-        t0 = time.perf_counter()
-        out = write_result(path, spec=self.spec, summary=self.summary, curves=self.curves,
-                           particles=self.particles, bonds=self.bonds, status="succeeded",
-                           engine_version=ENGINE_VERSION, created=self.created or None, extra_groups=self.extra)
-        self.summary.setdefault("timings", {})["io"] = round(time.perf_counter() - t0, 4)
-        return out
+        """Write the result file; `summary.timings.io` (in the file and here) is the write time."""
+        self.summary.setdefault("timings", {})
+        return write_result(path, spec=self.spec, summary=self.summary, curves=self.curves,
+                            particles=self.particles, bonds=self.bonds, status="succeeded",
+                            engine_version=ENGINE_VERSION, created=self.created or None, extra_groups=self.extra)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -252,7 +251,7 @@ def run(spec: Any, progress: Callable[[dict], None] | None = None, checkpoint: A
         net = BondNetwork(scene.position, scene.radius, scene.box, scene.pairs, sn, st,
                           columns=(0, 1, 2) if is_bulk else (0, 1), solver="auto")
         ex_s, ey_s = rve_moduli(net.C)
-        static = {"E_x": ex_s, "E_y": ey_s, "residual": net.residual, "solver": net.solver}
+        static = {"E_x": ex_s, "E_y": ey_s, "residual": net.residual, "solver": net.solver, "C": net.C}
         if is_bulk:
             static["E"], static["nu"] = youngs_modulus_and_poisson(net.C)
     else:
@@ -289,13 +288,42 @@ def run(spec: Any, progress: Callable[[dict], None] | None = None, checkpoint: A
                     state.update(_flatten(direction, lr.get_state()))
                     checkpoint.save(state)
                     t_save = time.perf_counter()
+            if max_steps is not None:
+                lr.record_last()  # solver.max_steps may stop a run between two records
             done.append(direction)
     timings["solve"] = time.perf_counter() - t_solve
     curves = {d: {k: np.asarray(v) for k, v in lr.curve.items()} for d, lr in runs.items()}
 
     summary = _summarize(sd, scene, params, curves, runs, static, timings, wall0, resumed)
+    if static is not None:  # after the summary: the line is no loading run (no Σ_max, no fracture)
+        curves = static_curves(static["C"], directions, sd["loading"].get("max_strain"))
+        summary["curves_route"] = "static"
     particles, bonds = _particle_and_bond_arrays(scene, runs, directions)
     return RunResult(spec=sd, summary=summary, curves=curves, particles=particles, bonds=bonds, created=created)
+
+
+#: Strain of the static route's elastic line when the spec sets no max_strain (0.1 %: elastic for
+#: the tablets and interfaces of the paper, whose strengths are 0.1-1 % of their moduli or more)
+STATIC_CURVE_STRAIN = 1e-3
+
+
+def static_curves(C: np.ndarray, directions: list[str], max_strain: float | None) -> dict[str, dict[str, np.ndarray]]:
+    """`/curves/<direction>` of a moduli-only run: the exact linear response of the intact network
+    (two points, strain 0 and max_strain or STATIC_CURVE_STRAIN; stress = C[:, col] ε, the same
+    lateral constraint as the loading runs: the other normal strains held at 0), so that every
+    loaded direction has its curve group (DESIGN) and the plots show the elastic line."""
+    eps = float(max_strain) if max_strain else STATIC_CURVE_STRAIN
+    out = {}
+    for d in directions:
+        col = DIRECTION_COL[d]
+        stress = np.zeros((2, 6))
+        stress[1] = np.asarray(C, float)[:, col] * eps
+        z = np.zeros(2)
+        zi = np.zeros(2, np.int64)
+        out[d] = {"step": zi.copy(), "strain": np.array([0.0, eps]), "stress": stress,
+                  "lateral_strain": np.zeros((2, 2)), "broken_interface": zi.copy(), "broken_tablet": zi.copy(),
+                  "broken_mixed": zi.copy(), "kinetic_energy": z.copy(), "ke_normalized": z.copy()}
+    return out
 
 
 def _principal_direction(runs: Mapping[str, Any], directions: list[str]) -> str:
@@ -318,7 +346,9 @@ def _summarize(sd: Mapping[str, Any], scene: Scene, params: Mapping[str, Any], c
     slopes: dict[str, np.ndarray] = {}
     for direction, c in curves.items():
         broken = c["broken_interface"] + c["broken_tablet"] + c.get("broken_mixed", 0 * c["broken_tablet"])
-        slopes[direction] = elastic_slopes(c["strain"], c["stress"], broken, DIRECTION_COL[direction])
+        slope = elastic_slopes(c["strain"], c["stress"], broken, DIRECTION_COL[direction])
+        if slope is not None:
+            slopes[direction] = slope
     if "axial" in slopes and "transverse" in slopes:
         s["E_x"], s["E_y"] = plane_strain_moduli(slopes["axial"], slopes["transverse"])
     if static is not None:
@@ -329,7 +359,10 @@ def _summarize(sd: Mapping[str, Any], scene: Scene, params: Mapping[str, Any], c
             s["E_x"], s["E_y"] = s["E_x_static"], s["E_y_static"]
         if "E" in static:
             s["E"], s["nu"] = float(static["E"]), float(static["nu"])
-    if is_bulk and "axial" in curves:
+    if is_bulk:  # E and ν from the axial test (null without one)
+        s.setdefault("E", None)
+        s.setdefault("nu", None)
+    if is_bulk and "axial" in slopes:
         c = curves["axial"]
         s["E"] = float(slopes["axial"][0])
         if "lateral_strain" in c and len(c["strain"]) > 1:
@@ -346,7 +379,8 @@ def _summarize(sd: Mapping[str, Any], scene: Scene, params: Mapping[str, Any], c
         per_direction[direction] = {
             "sigma_init": fm.sigma_init, "strain_at_init": fm.strain_at_init, "sigma_max": fm.sigma_max,
             "strain_at_max": fm.strain_at_max, "dissipated_energy": fm.dissipated_energy,
-            "residual_stress": fm.residual_stress, "slope": [float(v) for v in slopes[direction]],
+            "residual_stress": fm.residual_stress,
+            "slope": [float(v) for v in slopes[direction]] if direction in slopes else None,
             "broken_bonds": {"interface": int(c["broken_interface"][-1]), "tablet": int(c["broken_tablet"][-1]),
                              "mixed": int(c["broken_mixed"][-1]) if "broken_mixed" in c else 0},
             "steps": int(runs[direction].steps),

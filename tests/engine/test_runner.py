@@ -85,7 +85,11 @@ def test_bulk_run_summary_and_hdf5(tmp_path):
     with h5py.File(out) as f:
         for key in ("spec", "summary", "status", "engine_version", "created", "finished"):
             assert key in f.attrs
-        assert json.loads(f.attrs["summary"])["particles"] == s["particles"]
+        stored = json.loads(f.attrs["summary"])
+        assert stored["particles"] == s["particles"]
+        # DESIGN: timings holds packing, compile, solve and io, in the file's summary too
+        assert {"packing", "compile", "solve", "io"} <= set(stored["timings"])
+        assert stored["timings"]["io"] == s["timings"]["io"] >= 0
         g = f["curves/axial"]
         for key in ("strain", "stress", "broken_interface", "broken_tablet", "kinetic_energy"):
             assert key in g
@@ -183,3 +187,31 @@ def test_compile_warm_up_covers_both_kernel_variants():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=600)
     threaded, serial = (int(v) for v in out.stdout.split())
     assert threaded >= 1 and serial >= 1, out.stdout
+
+
+@pytest.mark.parametrize("loading, solver", [({"max_strain": 1e-5}, {}), ({"max_strain": None}, {"max_steps": 1})])
+def test_a_run_stopped_before_its_second_record_still_gives_a_summary(loading, solver):
+    """The smallest valid max_strain and max_steps: the run stops after a few steps (one curve
+    record, or none before the final one). It used to raise ValueError after the run ("a loading
+    curve needs at least two points"), which the worker took for an infrastructure fault and
+    retried; now the curve holds the last state and E comes from the one point (a line through the
+    origin: the cell starts stress-free)."""
+    spec = bulk_spec(400)
+    spec["loading"].update(loading)
+    spec["solver"] = solver
+    s = engine.run(spec).summary
+    assert 0 < s["steps"] <= 50
+    c = s["directions"]["axial"]
+    assert c["steps"] == s["steps"] and np.isfinite(c["sigma_max"]) and c["sigma_max"] > 0
+    assert s["E"] is not None and s["E"] > 0
+    if "max_strain" in loading and loading["max_strain"]:
+        # 36 steps of 2e-6 at most: far inside the elastic range, E within the 600-particle scatter
+        assert s["E"] == pytest.approx(1.0e11, rel=0.2)
+
+
+def test_bulk_without_an_axial_test_reports_null_E_and_nu():
+    spec = bulk_spec(400)
+    spec["loading"] = {"directions": ["transverse"], "max_strain": 1e-4}
+    s = engine.run(spec).summary
+    assert s["E"] is None and s["nu"] is None  # keys present (DESIGN: E and nu from the axial test)
+    assert s["directions"]["transverse"]["sigma_max"] > 0
