@@ -216,6 +216,28 @@ def engine_errors() -> Any:
                            Cancelled=getattr(errors, "Cancelled", JobCancelled))
 
 
+#: Exception types that, raised from engine code, are defects rather than infrastructure faults.
+#: Not OSError or MemoryError (disk, memory: a retry may succeed), not Celery's time-limit signal.
+PROGRAMMING_ERRORS = (ArithmeticError, LookupError, ValueError, TypeError, AttributeError, AssertionError,
+                      NameError)
+
+
+def raised_by_engine_code(exc: BaseException) -> bool:
+    """Whether the innermost frame of this repository's code in exc's traceback is in `engine/`
+    (numpy's own frames below it do not count; a frame in `worker/`, e.g. the checkpoint store or
+    the progress callback, makes it not the engine's)."""
+    root = Path(__file__).resolve().parents[1]
+    engine_dir, worker_dir = root / "engine", root / "worker"
+    last = None
+    tb = exc.__traceback__
+    while tb is not None:
+        f = Path(tb.tb_frame.f_code.co_filename).resolve()
+        if f.is_relative_to(engine_dir) or f.is_relative_to(worker_dir):
+            last = f
+        tb = tb.tb_next
+    return last is not None and last.is_relative_to(engine_dir)
+
+
 class LockLost(RuntimeError):
     """Another worker took over this job (its lock is no longer ours)."""
 
@@ -359,6 +381,14 @@ def _run(job_id: str, spec: Any, paths: dict[str, Path], r: Redis, token: str, a
         except LockLost as exc:
             log.warning("%s: stopping this copy", exc)
             return {"status": "duplicate"}
+        except PROGRAMMING_ERRORS as exc:
+            if not raised_by_engine_code(exc):
+                raise  # infrastructure (disk, Redis, checkpoint file): the task retries it
+            # a defect of the engine on an accepted spec: deterministic, so a retry would only
+            # repeat it; the job fails at once with the reason instead of 5 retries as "infrastructure"
+            log.exception("job %s: internal engine error", job_id)
+            status, summary = "failed", None
+            error = f"internal engine error ({type(exc).__name__}: {exc}); the spec was valid: please report it"
         else:
             result_path = paths["result"]
             result_path.parent.mkdir(parents=True, exist_ok=True)

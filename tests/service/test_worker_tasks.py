@@ -324,3 +324,26 @@ def test_wall_time_limit_fails_the_job_with_the_reason(worker, celery_app, data:
     out = outcome(data, job_id, 120)
     assert out["status"] == "failed" and "wall time limit exceeded" in out["error"], out
     assert not (data / "results" / f"{job_id}.h5").exists()
+
+
+def test_engine_defects_are_told_from_infrastructure_faults():
+    """A programming error raised in engine code on an accepted spec fails the job at once (a
+    retry repeats it); the same exception type raised in worker code (checkpoint store, progress
+    callback) stays an infrastructure fault that the task retries. Real tracebacks, no mocks."""
+    from engine.metrics import fracture_metrics
+    from worker import job
+
+    try:
+        fracture_metrics(np.array([]), np.array([]), np.array([]))  # numpy raises inside engine code
+    except ValueError as exc:
+        assert isinstance(exc, job.PROGRAMMING_ERRORS) and job.raised_by_engine_code(exc)
+    else:
+        raise AssertionError("fracture_metrics of an empty curve should raise")
+    try:
+        job.job_paths("../not-an-id")  # raised by worker code
+    except Exception as exc:  # noqa: BLE001 - whatever it raises, it is not the engine's
+        assert not job.raised_by_engine_code(exc)
+    try:
+        raise KeyError("here")
+    except KeyError as exc:
+        assert not job.raised_by_engine_code(exc)
