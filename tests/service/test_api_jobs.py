@@ -43,14 +43,14 @@ def test_submit_returns_202_with_id_and_writes_spec_file(api: Api) -> None:
 def test_identical_spec_is_not_computed_twice(api: Api) -> None:
     first = api.req("POST", "/jobs", json=bulk(seed=5))
     again = api.req("POST", "/jobs", json={**bulk(seed=5), "friction": 0.5})  # same once defaults filled
-    assert (first.status_code, again.status_code) == (202, 200)
+    assert (first.status_code, again.status_code) == (202, 202)  # DESIGN: POST /jobs answers 202
     assert again.json()["id"] == first.json()["id"] and again.json()["deduplicated"] is True
     job_id = first.json()["id"]
     dispatch(api)
     write_outcome(api.settings, job_id)
     assert api.req("GET", f"/jobs/{job_id}").json()["status"] == "succeeded"
     third = api.req("POST", "/jobs", json=bulk(seed=5))  # the stored result, at once
-    assert third.status_code == 200 and third.json()["id"] == job_id
+    assert third.status_code == 202 and third.json()["deduplicated"] is True and third.json()["id"] == job_id
     assert third.json()["status"] == "succeeded" and third.json()["summary"]["sigma_max"] == 3.0e8
     # another user's identical spec is that user's own job
     assert api.req("POST", "/jobs", "bob", json=bulk(seed=5)).status_code == 202
@@ -192,7 +192,8 @@ def test_per_user_limits(tmp_path, flushed_redis) -> None:  # noqa: ANN001
         assert r.status_code == 429
         assert r.json()["detail"][0]["msg"] == ("2 unfinished job(s) + 1 new would exceed this user's limit "
                                                 "of 2 queued or running jobs")
-        assert a.req("POST", "/jobs", json=small).status_code == 200  # a duplicate needs no room
+        dup = a.req("POST", "/jobs", json=small)  # a duplicate needs no room
+        assert dup.status_code == 202 and dup.json()["deduplicated"] is True
         assert j1["wall_time_limit_s"] == 120.0
         # a per-user override beats the service default
         from backend.models import User

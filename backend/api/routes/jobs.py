@@ -47,17 +47,14 @@ def live_progress(r: redis.Redis, job: Job) -> dict[str, Any] | None:
 
 @router.post("", status_code=status.HTTP_202_ACCEPTED, response_model=JobSubmitted,
              openapi_extra=SPEC_BODY,
-             responses={200: {"model": JobSubmitted, "description": "an identical job of yours already "
-                                                                    "exists: it is returned, nothing is computed"},
-                        **ERRORS, **INPUT_ERRORS,
+             responses={**ERRORS, **INPUT_ERRORS,
                         429: {"model": Message, "description": "too many unfinished jobs for this user"}})
-def submit(session: SessionDep, settings: SettingsDep, user: CurrentUser, response: Response,
+def submit(session: SessionDep, settings: SettingsDep, user: CurrentUser,
            spec: Annotated[dict[str, Any], Body(description="a spec (DESIGN.md)")]) -> JobSubmitted:
-    """Submit one spec: 202 with the new job's id, or 200 with your identical job (same spec, same
-    engine version) so that nothing is computed twice."""
+    """Submit one spec: 202 with the job's id: a new job, or your identical one (same spec, same
+    engine version; `deduplicated: true`) so that nothing is computed twice. Always 202, as the
+    contract says: a script that submits the same spec twice gets an accepted job both times."""
     job, deduplicated = submit_job(session, settings, user, spec)
-    if deduplicated:
-        response.status_code = status.HTTP_200_OK
     return job_public(job, API_PREFIX, cls=JobSubmitted, deduplicated=deduplicated)
 
 
