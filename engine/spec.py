@@ -123,7 +123,7 @@ class Bulk(_Model):
 
     type: Literal["bulk"] = "bulk"
     box_aspect: list[float] = Field(
-        default_factory=lambda: [10.0, 1.0, 1.0], min_length=3, max_length=3,
+        default=[10.0, 1.0, 1.0], min_length=3, max_length=3,
         description="Box side ratios [x, y, z]; each in [0.01, 100], largest/smallest ≤ 1000. "
                     "Allowed: 3 numbers in [0.01, 100].",
         json_schema_extra={"allowed": "3 numbers in [0.01, 100], max/min <= 1000"})
@@ -181,7 +181,7 @@ class Loading(_Model):
     """Tensile loading (Sec. 3.2): `axial` = ε_xx along the tablets, `transverse` = ε_yy."""
 
     directions: list[Direction] = Field(
-        default_factory=lambda: ["axial", "transverse"], min_length=1, max_length=2,
+        default=["axial", "transverse"], min_length=1, max_length=2,
         description="Loaded directions, each once. Allowed: a non-empty list of 'axial', 'transverse'.",
         json_schema_extra={"allowed": "non-empty list of distinct 'axial', 'transverse'"})
     max_strain: float | None = _f(None, 0.0, 1.0, lo_open=True,

@@ -21,6 +21,15 @@ HANDLERS = {
 }
 
 
+def _common(s: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The configuration flags, accepted after the subcommand too (`nacrelab user add x --data D`);
+    SUPPRESS keeps a global flag given before the subcommand from being reset to None."""
+    s.add_argument("--data", default=argparse.SUPPRESS, help="data directory (same as the global --data)")
+    s.add_argument("--redis-url", default=argparse.SUPPRESS, help="Redis URL (same as the global flag)")
+    s.add_argument("--database-url", default=argparse.SUPPRESS, help="SQLAlchemy URL (same as the global flag)")
+    return s
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="nacrelab",
@@ -31,18 +40,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--database-url", default=None, help="SQLAlchemy URL (default: $DATABASE_URL)")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
-    s = sub.add_parser("simulate", help="run one job in this process, no service needed")
+    s = _common(sub.add_parser("simulate", help="run one job in this process, no service needed"))
     s.add_argument("spec", help="spec JSON file (SI units)")
     s.add_argument("-o", "--output", required=True, help="HDF5 result file to write")
     s.add_argument("--json", action="store_true", help="print the result summary as JSON")
 
-    s = sub.add_parser("serve", help="the whole service on this machine: API, worker, Redis, dashboard")
+    s = _common(sub.add_parser("serve", help="the whole service on this machine: API, worker, Redis, dashboard"))
     s.add_argument("--host", default="127.0.0.1")
     s.add_argument("--port", type=int, default=8000)
     s.add_argument("--workers", type=int, default=1, help="number of worker processes to start")
-    s.add_argument("--data", default=argparse.SUPPRESS, help="data directory (same as the global --data)")
 
-    s = sub.add_parser("worker", help="one Celery worker")
+    s = _common(sub.add_parser("worker", help="one Celery worker"))
     s.add_argument("--threads", type=int, default=None, help="NUMBA_NUM_THREADS for this worker")
     s.add_argument("--queues", default=None, help="comma-separated queues to consume")
     s.add_argument("--name", default=None, help="Celery node name (default: nacrelab-<pid>@<host>)")
@@ -50,11 +58,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("user", help="manage users")
     us = s.add_subparsers(dest="user_command", required=True)
-    a = us.add_parser("add", help="create a user and print its token")
+    a = _common(us.add_parser("add", help="create a user and print its token"))
     a.add_argument("name")
     a.add_argument("--admin", action="store_true")
 
-    s = sub.add_parser("submit", help="submit a spec to a running service ($NACRELAB_URL, $NACRELAB_TOKEN)")
+    s = _common(sub.add_parser("submit", help="submit a spec to a running service ($NACRELAB_URL, $NACRELAB_TOKEN)"))
     s.add_argument("spec")
     s.add_argument("--wait", action="store_true", help="show a progress bar until the job ends")
     s.add_argument("--url", default=None, help="service URL (default: $NACRELAB_URL or http://127.0.0.1:8000)")

@@ -50,17 +50,55 @@ def main(args: argparse.Namespace) -> int:
     except SpecError as exc:
         return _fail(f"invalid spec {path}:\n{exc}")
 
+    out = Path(args.output)
+    problem = _output_problem(out)
+    if problem:  # before the run, not after it: a finished run must never be lost to a bad path
+        return _fail(f"-o {out}: {problem}")
+
     import engine
     from engine.errors import SetupError, SimulationError
 
     try:
         result = engine.run(spec, progress=_progress_printer(not args.json and sys.stderr.isatty()))
-    except (SetupError, SpecError, ValueError) as exc:
+    except (SetupError, SpecError) as exc:
         return _fail(f"cannot set up the simulation: {exc}")
+    except (ArithmeticError, LookupError, ValueError) as exc:  # a defect, not the user's input
+        return _fail(f"internal engine error ({type(exc).__name__}: {exc}); the spec was valid: please report it")
     except SimulationError as exc:
         return _fail(f"simulation failed: {exc}")
-    result.write_hdf5(args.output)
+    try:
+        result.write_hdf5(out)
+        written = True
+    except OSError as exc:  # the disk filled up or the folder went away during the run
+        print(f"nacrelab simulate: could not write {out}: {exc}; the summary follows on stdout",
+              file=sys.stderr)
+        written = False
     if not args.json and sys.stderr.isatty():
         print(file=sys.stderr)
-    print(json.dumps(result.summary, indent=2 if args.json else None, sort_keys=True))
-    return 0
+    print(json.dumps(_finite(result.summary), indent=2 if args.json else None, sort_keys=True, allow_nan=False))
+    return 0 if written else 1
+
+
+def _output_problem(out: Path) -> str | None:
+    """Why the result file cannot be written at `out` (None when it can): checked before the run."""
+    if out.is_dir():
+        return "is a directory; give a file name such as OUT.h5"
+    parent = out.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        return f"cannot create the folder {parent}: {exc.strerror or exc}"
+    if not os.access(parent, os.W_OK | os.X_OK):
+        return f"the folder {parent} is not writable"
+    return None
+
+
+def _finite(v):
+    """The summary as strict JSON: NaN and infinities become null."""
+    if isinstance(v, dict):
+        return {k: _finite(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_finite(x) for x in v]
+    if isinstance(v, float) and (v != v or v in (float("inf"), float("-inf"))):
+        return None
+    return v

@@ -177,7 +177,9 @@ def main(args: argparse.Namespace) -> int:
         created = client.request("POST", "/studies" if study else "/jobs", json=spec)
         ident = created.get("id")
         kind = "study" if study else "job"
-        print(f"{kind} {ident}: {created.get('status', 'accepted')}", flush=True)
+        # with --json, stdout is the JSON document alone (this line goes to stderr)
+        print(f"{kind} {ident}: {created.get('status', 'accepted')}", flush=True,
+              file=sys.stderr if getattr(args, "json", False) else sys.stdout)
         if not args.wait:
             if getattr(args, "json", False):
                 print(json.dumps(created, indent=1))

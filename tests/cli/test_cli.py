@@ -40,6 +40,12 @@ def test_simulate_writes_hdf5_and_prints_the_summary(tmp_path):
     with h5py.File(out) as f:
         assert json.loads(f.attrs["summary"])["particles"] == 400
         assert "bonds/pairs" in f and "particles/position" in f
+        # moduli-only: the curve group of the loaded direction holds the static elastic line
+        strain, stress = f["curves/axial/strain"][()], f["curves/axial/stress"][()]
+    assert strain.tolist() == [0.0, 1e-3] and stress.shape == (2, 6) and not stress[0].any()
+    # the slope is C11 (lateral strains held at 0), which bounds E (free lateral faces) from above
+    assert stress[1, 0] / strain[1] >= summary["E"] > 0
+    assert summary["sigma_max"] is None and summary["curves_route"] == "static"  # no loading run
 
 
 def test_simulate_bad_spec_names_the_field_and_range(tmp_path):
@@ -49,3 +55,32 @@ def test_simulate_bad_spec_names_the_field_and_range(tmp_path):
     assert r.returncode == 2
     assert "tablet.poisson_ratio" in r.stderr and "0.45" in r.stderr and "[0, 0.3]" in r.stderr
     assert "Traceback" not in r.stderr
+
+
+def test_a_bad_output_path_is_refused_before_the_run(tmp_path):
+    """-o pointing at a folder, or under a path that cannot be created, fails at once with a message
+    naming -o (it used to fail with a traceback after the whole run, losing the summary)."""
+    spec = {"name": "cli bulk", "geometry": {"type": "bulk", "box_aspect": [3, 1, 1]},
+            "tablet": {"young_modulus": 1.0e11, "poisson_ratio": 0.2, "strength": 1.0e9},
+            "loading": {"directions": ["axial"]}, "discretization": {"particles": 400, "seed": 4},
+            "solver": {"mode": "moduli"}}
+    (tmp_path / "s.json").write_text(json.dumps(spec))
+    (tmp_path / "blocker").write_text("a file where a folder should be")
+    for out in (tmp_path, tmp_path / "blocker" / "o.h5"):
+        r = subprocess.run([str(BIN), "simulate", str(tmp_path / "s.json"), "-o", str(out)],
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 2, r.stderr
+        assert f"-o {out}" in r.stderr and "Traceback" not in r.stderr
+        assert r.stdout == ""  # refused before the run: no summary was computed
+
+
+def test_configuration_flags_work_before_and_after_the_subcommand():
+    """DESIGN: configuration flags are the same for every subcommand."""
+    from nacrelab.cli import build_parser
+
+    p = build_parser()
+    assert p.parse_args(["--data", "D", "user", "add", "al"]).data == "D"
+    assert p.parse_args(["user", "add", "al", "--data", "D"]).data == "D"
+    assert p.parse_args(["worker", "--redis-url", "redis://h:1/0"]).redis_url == "redis://h:1/0"
+    assert p.parse_args(["--database-url", "sqlite://", "submit", "s.json"]).database_url == "sqlite://"
+    assert p.parse_args(["simulate", "s.json", "-o", "o.h5"]).data is None  # unset: the environment decides
