@@ -486,12 +486,13 @@ def time_profile(r: dict[str, Any]) -> str:
             marks.append((f"{d}: peak to {100 * f:.0f} % of the peak" if lo == ip
                           else f"{d}: to {100 * f:.0f} % of the peak", j))
             lo = j
-        marks.append((f"{d}: to the end ({r['spec']['loading'].get('max_strain') and 'max strain' or 'failure complete'})",
-                      len(t) - 1))
+        why = "max strain" if r["spec"]["loading"].get("max_strain") else "failure complete"
+        last = f"{d}: to the end ({why}; with the direction's post-processing)"
+        marks.append((last, len(t) - 1))
         t_prev, s_prev = t[0], 0
         for name, j in marks:
-            t_here = t_end if name.startswith(f"{d}: to the end") else t[j]
-            s_here = int(r["steps_by_direction"].get(d) or step[-1]) if name.startswith(f"{d}: to the end") else int(step[j])
+            t_here = t_end if name == last else t[j]
+            s_here = int(r["steps_by_direction"].get(d) or step[-1]) if name == last else int(step[j])
             rows.append((name, float(t_here - t_prev), s_here - s_prev))
             t_prev, s_prev = t_here, s_here
     total = end

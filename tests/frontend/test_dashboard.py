@@ -264,7 +264,8 @@ def test_jobs_table_filter_paging_cancel(page: Page, service, console) -> None:
     page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
     page.mouse.down()
     page.wait_for_function(  # the worker reports progress every second
-        "([id, shown]) => document.querySelector(`#jobs-body tr[data-id='${id}'] td[data-label=Progress]`)?.innerHTML !== shown",
+        "([id, shown]) => document.querySelector("
+        "`#jobs-body tr[data-id='${id}'] td[data-label=Progress]`)?.innerHTML !== shown",
         arg=[ids[0], shown], timeout=30_000)
     page.mouse.up()
     page.locator(f"#jobs-body tr[data-id='{ids[1]}'] [data-action=cancel]").click()
