@@ -8,6 +8,11 @@ from __future__ import annotations
 
 from typing import Any
 
+# Sets NUMBA_CACHE_DIR (and the threading layer) before any engine module imports Numba: Numba reads
+# its configuration once, at its own import, and the kernel modules import numba before they can
+# import this (isort order). Without it the cache went to engine/__pycache__, not the data directory.
+from engine import _numba_env  # noqa: F401  (no Numba import: environment variables only)
+
 __version__ = "0.1.0"
 ENGINE_VERSION = __version__
 
