@@ -354,6 +354,23 @@ def _seed_spread_at(rows: list[dict[str, Any]], ref: dict[str, Any], n: int) -> 
                  + ", ".join(str(k) for k in sorted(by_tol[tol])))
 
 
+def sigma_at_broken(r: dict[str, Any], n_broken: int) -> float | None:
+    """The axial stress when n_broken bonds have broken, from a row's stored axial curve (linear
+    interpolation between records, as `engine.metrics.fracture_metrics` reads Σ_init); None for rows
+    stored without the stress curve or with fewer breaks."""
+    c = (r.get("curves") or {}).get("axial") or {}
+    if "stress" not in c:
+        return None
+    s, nb = np.asarray(c["stress"], float), np.asarray(c["broken"], float)
+    if len(nb) == 0 or nb[-1] < n_broken:
+        return None
+    k = int(np.argmax(nb >= n_broken))
+    if k == 0:
+        return float(s[0])
+    w = (n_broken - nb[k - 1]) / max(nb[k] - nb[k - 1], 1e-300)
+    return float(s[k - 1] + w * (s[k] - s[k - 1]))
+
+
 def alumina_table(data: dict[str, Any]) -> tuple[str, list[dict[str, Any]]]:
     rows = alumina_rows(data)
     if not rows:
@@ -375,9 +392,12 @@ def alumina_table(data: dict[str, Any]) -> tuple[str, list[dict[str, Any]]]:
     lines = ["| n | route | KE tol | dt factor | damping | seed | threads | commit | particles | bonds | steps | "
              "wall [s] | particle-steps/s | "
              "packing [s] | compile [s] | elastic [s] | fracture [s] | E_x err | E_y err | Σ_init err | Σ_max err | "
-             "max err | max err vs same n | E_x, E_y explicit vs static | E_x vs Eq 24 | E_y vs Eq 27 | "
+             "max err | max err vs same n | Σ_init err at the reference's bond fraction (N) | "
+             "E_x, E_y explicit vs static | E_x vs Eq 24 | E_y vs Eq 27 | "
              "Σ_init vs Eq 30 | regime | energy balance |",
-             "|" + "---|" * 29]
+             "|" + "---|" * 30]
+    # Σ_init read at the broken-bond fraction of the reference's own N (50 of its bonds by default)
+    ref_fraction = float(np.mean([(q["spec"]["solver"].get("init_broken_bonds") or 50) / q["bonds"] for q in reps]))
     current = [r for r in rows if engine_age(r) <= engine_age({"commit": CONTROLLER_SINCE})]
 
     def same_n_ref(r):
@@ -409,6 +429,10 @@ def alumina_table(data: dict[str, Any]) -> tuple[str, list[dict[str, Any]]]:
         sm_ = None if is_reference_route(r) else static_moduli(data, s["discretization"]["particles"],
                                                                 s["discretization"]["seed"])
         route_gap = "" if sm_ is None else f"{_pct(_rel(r['E_x'], sm_['E_x']))}, {_pct(_rel(r['E_y'], sm_['E_y']))}"
+        n_frac = max(1, round(ref_fraction * r["bonds"]))
+        s_frac = sigma_at_broken(r, n_frac)
+        frac_txt = "" if s_frac is None else ("ref" if is_ref and n_frac == (s["solver"].get("init_broken_bonds") or 50)
+                                              else f"{_pct(_rel(s_frac, refv['sigma_init']))} ({n_frac})")
         lines.append(
             f"| {s['discretization']['particles']} | {route_label(r)} | "
             f"{s['solver']['kinetic_energy_tolerance']:g} | "
@@ -418,7 +442,7 @@ def alumina_table(data: dict[str, Any]) -> tuple[str, list[dict[str, Any]]]:
             f"{r['steps']} | {r['wall_s']:.1f} | {r.get('particle_steps_per_s', 0) / 1e6:.2f} M | "
             f"{tm.get('packing', 0):.1f} | {tm.get('compile', 0):.2f} | {r['elastic_s']:.1f} | {r['fracture_s']:.1f} | "
             + " | ".join("ref" if is_ref else _pct(errs[q]) for q in QUANTITIES)
-            + f" | {'ref' if is_ref else _pct(mx)} | {loc_txt} | {route_gap} | "
+            + f" | {'ref' if is_ref else _pct(mx)} | {loc_txt} | {frac_txt} | {route_gap} | "
             f"{_pct(_rel(r['E_x'], an['E_x_barthelat']))} | "
             f"{_pct(_rel(r['E_y'], an['E_y_bertoldi']))} | {_pct(_rel(r['sigma_init'], an['sigma_init_shear_lag']))} | "
             f"{r['regime']} | {r['energy_balance_error']:.2e} |")
