@@ -265,10 +265,10 @@ def engine_age(row: dict[str, Any]) -> int:
     return _ENGINE_LOG.index(c) if c in _ENGINE_LOG else len(_ENGINE_LOG) + 1
 
 
-#: The reference is the largest n run with at least this many seeds (its seed spread is part of the
-#: reference); a larger n with fewer seeds is a convergence check against it, not the reference: one
-#: seed of Σ_max carries a ~6 % seed scatter at 20,000 and at 40,000 particles.
-REFERENCE_MIN_SEEDS = 3
+#: The reference is the largest n run with at least this many seeds (a seed spread is part of the
+#: reference, and one seed of Σ_max carries a ~6 % seed scatter); a larger n with a single seed is a
+#: convergence check against it, not the reference.
+REFERENCE_MIN_SEEDS = 2
 
 
 def reference_of(rows: list[dict[str, Any]]) -> tuple[dict[str, Any], list[dict[str, Any]]]:
