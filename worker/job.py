@@ -384,6 +384,11 @@ def _run(job_id: str, spec: Any, paths: dict[str, Path], r: Redis, token: str, a
         except PROGRAMMING_ERRORS as exc:
             if not raised_by_engine_code(exc):
                 raise  # infrastructure (disk, Redis, checkpoint file): the task retries it
+            if ckpt.loaded:  # the saved state (e.g. of an older engine) may be what fails: retry afresh
+                log.warning("job %s: engine error on a resumed run (%s); checkpoint discarded, retrying",
+                            job_id, exc)
+                ckpt.discard()
+                raise
             # a defect of the engine on an accepted spec: deterministic, so a retry would only
             # repeat it; the job fails at once with the reason instead of 5 retries as "infrastructure"
             log.exception("job %s: internal engine error", job_id)

@@ -347,3 +347,21 @@ def test_engine_defects_are_told_from_infrastructure_faults():
         raise KeyError("here")
     except KeyError as exc:
         assert not job.raised_by_engine_code(exc)
+
+
+def test_a_checkpoint_the_engine_cannot_resume_is_discarded_and_the_job_reruns(worker, celery_app,
+                                                                               data: Path) -> None:
+    """A readable checkpoint of the right spec whose state the engine cannot use (e.g. written by an
+    older engine) must not fail the job: the attempt that loaded it discards it and the retry runs
+    afresh to success."""
+    from worker.job import spec_sha256
+
+    spec = bulk_spec()
+    job_id = new_job(data, spec)
+    ck = HDF5Checkpoint(data / "jobs" / job_id / "checkpoint.h5", spec_sha256=spec_sha256(spec))
+    ck.save({"runner.done": "", "runner.current": "axial", "axial::run.direction": "x"})  # keys missing
+    enqueue_job(job_id, celery_app=celery_app)
+    out = outcome(data, job_id, 180)
+    assert out["status"] == "succeeded", out
+    assert out["attempt"] == 2  # the first delivery hit the bad state, the retry started afresh
+    assert f"job {job_id}: engine error on a resumed run" in worker.output()
