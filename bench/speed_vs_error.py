@@ -355,20 +355,15 @@ def _seed_spread_at(rows: list[dict[str, Any]], ref: dict[str, Any], n: int) -> 
 
 
 def sigma_at_broken(r: dict[str, Any], n_broken: int) -> float | None:
-    """The axial stress when n_broken bonds have broken, from a row's stored axial curve (linear
-    interpolation between records, as `engine.metrics.fracture_metrics` reads Σ_init); None for rows
-    stored without the stress curve or with fewer breaks."""
+    """The axial stress when n_broken bonds have broken, read from a row's stored axial curve the
+    way the engine reads Σ_init (`engine.metrics.fracture_metrics`); None for rows stored without
+    the stress curve or with fewer breaks."""
+    from engine.metrics import fracture_metrics
+
     c = (r.get("curves") or {}).get("axial") or {}
-    if "stress" not in c:
+    if "stress" not in c or not c["broken"]:
         return None
-    s, nb = np.asarray(c["stress"], float), np.asarray(c["broken"], float)
-    if len(nb) == 0 or nb[-1] < n_broken:
-        return None
-    k = int(np.argmax(nb >= n_broken))
-    if k == 0:
-        return float(s[0])
-    w = (n_broken - nb[k - 1]) / max(nb[k] - nb[k - 1], 1e-300)
-    return float(s[k - 1] + w * (s[k] - s[k - 1]))
+    return fracture_metrics(c["strain"], c["stress"], c["broken"], n_init=n_broken).sigma_init
 
 
 def alumina_table(data: dict[str, Any]) -> tuple[str, list[dict[str, Any]]]:

@@ -75,7 +75,9 @@ def main(args: argparse.Namespace) -> int:
         written = False
     if not args.json and sys.stderr.isatty():
         print(file=sys.stderr)
-    print(json.dumps(_finite(result.summary), indent=2 if args.json else None, sort_keys=True, allow_nan=False))
+    from worker.job import jsonable  # the worker's outcome JSON: NaN and infinities become null
+
+    print(json.dumps(jsonable(result.summary), indent=2 if args.json else None, sort_keys=True, allow_nan=False))
     return 0 if written else 1
 
 
@@ -92,13 +94,3 @@ def _output_problem(out: Path) -> str | None:
         return f"the folder {parent} is not writable"
     return None
 
-
-def _finite(v):
-    """The summary as strict JSON: NaN and infinities become null."""
-    if isinstance(v, dict):
-        return {k: _finite(x) for k, x in v.items()}
-    if isinstance(v, list | tuple):
-        return [_finite(x) for x in v]
-    if isinstance(v, float) and (v != v or v in (float("inf"), float("-inf"))):
-        return None
-    return v
