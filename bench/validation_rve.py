@@ -94,6 +94,10 @@ def spec(rho: float, k: float, phi: float, n: int, seed: int = 1, e_t: float = E
 # runs (cached)
 
 
+#: set by --refresh-regime (see run_one)
+REFRESH_REGIME = False
+
+
 class Cache:
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
@@ -119,7 +123,8 @@ class Cache:
 
 SUMMARY_KEYS = ("E_x", "E_y", "E_x_static", "E_y_static", "sigma_init", "sigma_max", "strain_at_max",
                 "dissipated_energy", "residual_stress", "regime", "broken_bonds", "particles", "bonds",
-                "interface_thickness_diameters", "steps", "wall_time_s", "timings", "bond_coordination")
+                "interface_thickness_diameters", "steps", "wall_time_s", "timings", "bond_coordination",
+                "tablets_cut")
 ANALYTIC_KEYS = ("E_x_barthelat_normalized", "E_x_barthelat_printed_normalized", "E_x_begley_normalized",
                  "E_y_bertoldi_normalized", "E_y_bertoldi_printed_normalized", "E_y_laminate_normalized",
                  "sigma_init_shear_lag_normalized", "sigma_init_shear_lag_printed_normalized",
@@ -129,7 +134,9 @@ ANALYTIC_KEYS = ("E_x_barthelat_normalized", "E_x_barthelat_printed_normalized",
 def run_one(s: dict[str, Any], cache: Cache | None = None, log: Callable[[str], None] = print) -> dict[str, Any]:
     """engine.run(s) reduced to the numbers the validation needs (cached by spec)."""
     if cache is not None and (hit := cache.get(s)) is not None:
-        return hit
+        # --refresh-regime: rerun the fracture rows cached before the tablet-cut regime rule
+        if not (REFRESH_REGIME and hit.get("regime") is not None and "tablets_cut" not in hit):
+            return hit
     import engine
 
     t0 = time.perf_counter()
@@ -141,6 +148,7 @@ def run_one(s: dict[str, Any], cache: Cache | None = None, log: Callable[[str], 
                                                                                  "table_n")}
     row["spec"] = s
     row["reason"] = {d: v.get("end_reason") for d, v in sm.get("directions", {}).items()}
+    row["tablet_span_share"] = {d: v.get("tablet_span_share") for d, v in sm.get("directions", {}).items()}
     row["wall_s"] = time.perf_counter() - t0
     if cache is not None:
         cache.put(s, row)
@@ -506,8 +514,15 @@ def fracture_rows(cache: Cache) -> list[dict[str, Any]]:
                     "damp": s["solver"].get("damping", DAMPING),
                     "N": s["solver"].get("init_broken_bonds", 50), "cap": s["loading"]["max_strain"],
                     "seed": s["discretization"]["seed"], "reason": (r.get("reason") or {}).get("axial") or "n/a",
-                    "n_req": s["discretization"]["particles"]})
+                    "n_req": s["discretization"]["particles"],
+                    "span": (r.get("tablet_span_share") or {}).get("axial")})
     return out
+
+
+def _span(r: dict[str, Any]) -> str:
+    """Span share per tablet row at the end of the run (1 whole, 0 cut through); '–' for rows run before
+    the tablet-cut rule (their regime is the older count rule's)."""
+    return "–" if not r.get("span") else "/".join(f"{v:.2f}" for v in r["span"])
 
 
 def fig15_set(rows: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], tuple[float, float, int]]:
@@ -549,8 +564,8 @@ def fracture_table(rows: list[dict[str, Any]]) -> str:
     if not rs:
         return "_not run_\n"
     lines = ["| E_i/E_t | ρ0 | seed | n | t_i [d] | N | Σ_init/Σ_t DEM | Eq 30 cons. | err | ≤ 25 % | Eq 29 cons. | "
-             "Σ_max/Σ_t DEM | vs 0.4 | regime | broken (int/tab/mixed) | KE tol | steps | wall [s] |",
-             "|" + "---|" * 18]
+             "Σ_max/Σ_t DEM | vs 0.4 | regime | tablets whole (span share) | broken (int/tab/mixed) | KE tol | "
+             "steps | wall [s] |", "|" + "---|" * 19]
     for r in rs:
         e = _rel(r["init"], r["init_a"])
         b = r["broken"]
@@ -558,7 +573,7 @@ def fracture_table(rows: list[dict[str, Any]]) -> str:
         lines.append(f"| {r['Ei']:g} | {r['rho0']:g} | {r['seed']} | {r['n']} | {r['ti']:.2f} | {r['N']} | {init} | "
                      f"{r['init_a']:.3f} | "
                      f"{_pct(e)} | {_ok(None if e is None else abs(e) <= TOL_INIT)} | {r['init_u']:.3f} | "
-                     f"{r['max']:.3f} | {_pct(_rel(r['max'], PLATEAU))} | {r['regime']} | "
+                     f"{r['max']:.3f} | {_pct(_rel(r['max'], PLATEAU))} | {r['regime']} | {_span(r)} | "
                      f"{b['interface']}/{b['tablet']}/{b['mixed']} | {r['ke']:g} | {r['steps']} | {r['wall']:.0f} |")
     return "\n".join(lines) + "\n"
 
@@ -570,7 +585,8 @@ def alumina_table(rows: list[dict[str, Any]], values: tuple[float, ...], expect:
     if not rs:
         return "_not run_\n"
     lines = ["| Σ_i (paper units) | Σ_i/Σ_t | Σ_t/E_t | damping | seed | n | t_i [d] | N | Σ_init/Σ_t | Σ_max/Σ_t | "
-             "W/(Σ_t²/E_t) | regime | paper | broken (int/tab/mixed) | KE tol | end | wall [s] |", "|" + "---|" * 17]
+             "W/(Σ_t²/E_t) | regime | paper | tablets whole (span share) | broken (int/tab/mixed) | KE tol | end | "
+             "wall [s] |", "|" + "---|" * 18]
     for r in rs:
         want = next((v for k, v in expect.items() if abs(r["Si_abs_paper"] - k) / k < 1e-6), None)
         b = r["broken"]
@@ -581,7 +597,7 @@ def alumina_table(rows: list[dict[str, Any]], values: tuple[float, ...], expect:
                      f"{r['N']} | "
                      f"{init} | "
                      f"{r['max']:.3f} | {r['W']:.3g} | {r['regime']} | "
-                     f"{'' if want is None else want} | {b['interface']}/{b['tablet']}/{b['mixed']} | "
+                     f"{'' if want is None else want} | {_span(r)} | {b['interface']}/{b['tablet']}/{b['mixed']} | "
                      f"{r['ke']:g}{cap} | {r['reason']} | {r['wall']:.0f} |")
     return "\n".join(lines) + "\n"
 
@@ -700,8 +716,10 @@ def render(cache: Cache, a: argparse.Namespace, bulk: dict[str, Any] | None, not
         "axial quantities). Strengths are scaled (module docstring of the bench): Σ_t/E_t as in the "
         "`som` column below, every strength ratio kept; results normalised by Σ_t, dissipated energy W by "
         "Σ_t²/E_t. Σ_init is the axial stress at 50 broken bonds. Regime rule: `engine.metrics.failure_regime` "
-        "(3 if at least half of the first 50 broken bonds are tablet bonds; else 2 if the broken tablet bonds "
-        "number at least half of the tablet bonds across one tablet cross-section; else 1).",
+        "(3 if at least half of the first 50 broken bonds are tablet bonds; else 2 if a tablet has been cut "
+        "through: fewer than half of the particles on its end-gap faces are still joined from one face to the "
+        "other by intact tablet bonds (`tablet_span_share`); else 1). The `cut` column gives the span share "
+        "of each tablet row at the end of the run (1 whole, 0 cut through).",
         "",
         "### ρ = 10, φ = 0.87, Σ_i/Σ_t = 1/6: Σ_init vs consistent Eq 30, Σ_max vs the 0.4 Σ_t plateau",
         "",
@@ -770,7 +788,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--ke-tol", type=float, default=1e-7, help="kinetic_energy_tolerance of the explicit runs")
     ap.add_argument("--damping", type=float, default=None,
                     help=f"solver.damping of the alumina and Fig. 15 runs (default: {DAMPING}, as cached)")
+    ap.add_argument("--refresh-regime", action="store_true",
+                    help="rerun the cached fracture rows that predate the tablet-cut regime rule")
     a = ap.parse_args(argv)
+    global REFRESH_REGIME
+    REFRESH_REGIME = a.refresh_regime
     cache = Cache(Path(a.cache))
 
     def log(m: str) -> None:

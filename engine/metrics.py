@@ -103,23 +103,66 @@ def fracture_metrics(strain: np.ndarray, stress_loaded: np.ndarray, broken_total
     return FractureMetrics(sigma_init, strain_init, sigma_max, strain_at_max, dissipated, residual, end)
 
 
-def failure_regime(first_broken_phases: np.ndarray, broken_tablet: int, tablet_cross_section_bonds: float,
-                   tablet_share_for_regime_3: float = 0.5, crossed_fraction_for_regime_2: float = 0.5) -> int:
-    """The failure regime of Sec. 5 from broken bonds by phase.
+def tablet_span_share(tablet_row: np.ndarray, gap_offset: np.ndarray, pairs: np.ndarray, intact_tablet: np.ndarray,
+                      face_depth: float, rows: int = 2) -> list[float]:
+    """How much of each tablet still holds together end to end, from the intact tablet bonds (Sec. 5).
+
+    A tablet of the RVE (Fig. 5) is one row of tablet particles cut by its end gap; through the
+    periodic cell it runs from the gap's right face around to its left face. A crack that
+    "propagates in the tablet" (regimes 2 and 3) cuts it through: no chain of intact tablet-tablet
+    bonds joins the two faces any more. For each row this returns the share of its face particles
+    (those within `face_depth` of the gap, on either side) that lie in a connected cluster of intact
+    tablet bonds touching both faces: 1 for an intact tablet, 0 for one cut through, in between when
+    a few particles of a face have been plucked off.
+
+    tablet_row (n,) int: 0, 1, ... per tablet particle, -1 for interface particles. gap_offset (n,)
+    [m]: the particle's x offset from its row's gap centre (minimum image), positive on the gap's
+    right face. pairs (nb, 2) int; intact_tablet (nb,) bool: intact tablet-tablet bonds. face_depth
+    [m]: half the gap width plus the depth counted as the face.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    row = np.asarray(tablet_row)
+    dx = np.asarray(gap_offset, float)
+    i, j = np.asarray(pairs)[:, 0], np.asarray(pairs)[:, 1]
+    n = len(row)
+    shares = []
+    for r in range(rows):
+        member = row == r
+        edge = np.asarray(intact_tablet, bool) & member[i] & member[j]
+        graph = coo_matrix((np.ones(int(edge.sum())), (i[edge], j[edge])), shape=(n, n))
+        _, label = connected_components(graph, directed=False)
+        right = member & (dx > 0.0) & (dx < face_depth)
+        left = member & (dx <= 0.0) & (dx > -face_depth)
+        if not right.any() or not left.any():
+            shares.append(float("nan"))
+            continue
+        spanning = np.intersect1d(label[right], label[left])
+        joined = np.isin(label[right], spanning).sum() + np.isin(label[left], spanning).sum()
+        shares.append(float(joined / (right.sum() + left.sum())))
+    return shares
+
+
+def failure_regime(first_broken_phases: np.ndarray, tablets_cut: int, tablet_share_for_regime_3: float = 0.5) -> int:
+    """The failure regime of Sec. 5 from where the first bonds broke and whether a tablet was cut.
 
     Rule (documented in docs/validation.md):
     - regime 3 (tablet initiation): at least `tablet_share_for_regime_3` of the first broken bonds
       (the `n_init` that define Σ_init) are tablet-tablet bonds;
     - otherwise initiation is in the interface (interface and mixed bonds), and
-      - regime 2 (interface initiation, propagation through tablets) if the broken tablet bonds
-        number at least `crossed_fraction_for_regime_2` of the tablet bonds that cross one tablet's
-        cross-section (the crack has cut through at least half a tablet);
-      - regime 1 (interface initiation and propagation) otherwise.
+      - regime 2 (interface initiation, propagation through a tablet) if at least one tablet has
+        been cut through (`tablet_span_share` below 1/2: `TABLET_CUT_SHARE`);
+      - regime 1 (interface initiation and propagation, tablets whole) otherwise.
     Phases: 0 tablet, 1 interface, 2 mixed.
     """
     phases = np.asarray(first_broken_phases)
     if phases.size and np.mean(phases == 0) >= tablet_share_for_regime_3:
         return 3
-    if broken_tablet >= crossed_fraction_for_regime_2 * tablet_cross_section_bonds:
-        return 2
-    return 1
+    return 2 if tablets_cut > 0 else 1
+
+
+#: a tablet counts as cut through when fewer than half of its gap-face particles stay joined across it
+TABLET_CUT_SHARE = 0.5
+#: the depth of a gap face, in mean particle diameters beyond the gap's half width
+TABLET_FACE_DEPTH_DIAMETERS = 1.5

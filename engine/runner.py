@@ -35,7 +35,11 @@ class Scene:
     particle_phase: np.ndarray
     bond_phase: np.ndarray
     stats: dict[str, Any]
-    tablet_cross_section_bonds: float = float("nan")
+    # RVE only (the regime rule's tablet-cut test, engine.metrics.tablet_span_share): tablet row per
+    # particle (-1 interface), x offset from the row's end-gap centre [m], face depth [m]
+    tablet_row: np.ndarray | None = None
+    gap_offset: np.ndarray | None = None
+    face_depth: float = float("nan")
 
 
 @dataclass
@@ -73,37 +77,16 @@ def build_scene(spec: Mapping[str, Any]) -> Scene:
         n, nb = len(p.radius), len(p.pairs)
         return Scene(p.position, p.radius, p.box, p.pairs, np.zeros(n, np.int8), np.zeros(nb, np.int8),
                      dict(p.stats))
-    from engine.rve import build_rve
+    from engine.metrics import TABLET_FACE_DEPTH_DIAMETERS
+    from engine.rve import build_rve, tablet_row_and_gap
 
     r = build_rve(geo, int(disc["particles"]), seed=int(disc["seed"]), kappa=float(disc["interaction_range"]),
                   dispersion=float(disc["radius_dispersion"]))
-    bond_phase = np.asarray(r.bond_phase, np.int8)
-    return Scene(r.position, r.radius, r.box, r.pairs, np.asarray(r.particle_phase, np.int8), bond_phase,
-                 dict(r.stats), tablet_cross_section_bonds(r.position, r.box, r.pairs, bond_phase))
-
-
-def tablet_cross_section_bonds(position: np.ndarray, box: np.ndarray, pairs: np.ndarray,
-                               bond_phase: np.ndarray, planes: int = 16) -> float:
-    """Tablet-tablet bonds that cross one tablet's cross-section (a plane x = const), for the regime rule.
-
-    Counted on `planes` evenly spaced planes through the periodic cell (minimum-image branch
-    vectors); a plane cuts both tablet rows except where it passes through an end gap, so the
-    median count over planes, halved, is the number of bonds a crack must break to cut one tablet.
-    """
-    tab = pairs[bond_phase == 0]
-    if len(tab) == 0:
-        return 0.0
-    xi, xj = position[tab[:, 0], 0], position[tab[:, 1], 0]
-    dx = xj - xi
-    dx -= box[0] * np.round(dx / box[0])
-    counts = []
-    for c in (np.arange(planes) + 0.5) * box[0] / planes:
-        # the bond's segment [xi, xi + dx] crosses x = c (mod L) when c lies between its ends
-        a = np.minimum(xi, xi + dx)
-        b = np.maximum(xi, xi + dx)
-        shift = np.floor((c - a) / box[0]) * box[0]
-        counts.append(int(np.sum(a + shift + box[0] * 0 <= c) - np.sum(b + shift < c)))
-    return float(np.median(counts)) / 2.0
+    row, _, dx = tablet_row_and_gap(r.position, r.radius, r.geometry)
+    phase = np.asarray(r.particle_phase, np.int8)
+    face = 0.5 * r.geometry["gap_width"] + TABLET_FACE_DEPTH_DIAMETERS * r.geometry["mean_diameter"]
+    return Scene(r.position, r.radius, r.box, r.pairs, phase, np.asarray(r.bond_phase, np.int8), dict(r.stats),
+                 tablet_row=np.where(phase == 0, row, -1).astype(np.int8), gap_offset=dx, face_depth=face)
 
 
 def phase_bond_parameters(spec: Mapping[str, Any]) -> dict[str, dict[str, float]]:
@@ -330,11 +313,18 @@ def _principal_direction(runs: Mapping[str, Any], directions: list[str]) -> str:
     return "axial" if "axial" in directions else directions[0]
 
 
+def _span_share(scene: Scene, run: Any) -> list[float]:
+    from engine.metrics import tablet_span_share
+
+    intact = np.isnan(np.asarray(run.broken_at_strain, float)) & (scene.bond_phase == 0)
+    return tablet_span_share(scene.tablet_row, scene.gap_offset, scene.pairs, intact, scene.face_depth)
+
+
 def _summarize(sd: Mapping[str, Any], scene: Scene, params: Mapping[str, Any], curves: Mapping[str, Any],
                runs: Mapping[str, Any], static: Any, timings: dict[str, float], wall0: float,
                resumed: bool) -> dict[str, Any]:
     from engine.analytic import analytic_for_spec
-    from engine.metrics import elastic_slopes, failure_regime, fracture_metrics, plane_strain_moduli
+    from engine.metrics import TABLET_CUT_SHARE, elastic_slopes, failure_regime, fracture_metrics, plane_strain_moduli
 
     is_bulk = sd["geometry"]["type"] == "bulk"
     n_init = int(sd["solver"].get("init_broken_bonds", 50))
@@ -384,6 +374,8 @@ def _summarize(sd: Mapping[str, Any], scene: Scene, params: Mapping[str, Any], c
             "broken_bonds": {"interface": int(c["broken_interface"][-1]), "tablet": int(c["broken_tablet"][-1]),
                              "mixed": int(c["broken_mixed"][-1]) if "broken_mixed" in c else 0},
             "steps": int(runs[direction].steps),
+            # per tablet row: share of its gap-face particles still joined end to end (1 whole, 0 cut)
+            "tablet_span_share": None if scene.tablet_row is None else _span_share(scene, runs[direction]),
             "end_reason": str(runs[direction].reason),  # "failure complete", "crack arrested", "max_strain"
         }
     main = _principal_direction(runs, list(curves)) if curves else None
@@ -397,8 +389,8 @@ def _summarize(sd: Mapping[str, Any], scene: Scene, params: Mapping[str, Any], c
             at = np.asarray(lr.broken_at_strain, float)
             n_first = min(n_init, int(np.sum(~np.isnan(at))))
             order = np.argsort(np.where(np.isnan(at), np.inf, at), kind="stable")[:n_first]
-            s["regime"] = failure_regime(scene.bond_phase[order], d["broken_bonds"]["tablet"],
-                                         scene.tablet_cross_section_bonds)
+            s["tablets_cut"] = int(sum(v < TABLET_CUT_SHARE for v in d["tablet_span_share"]))
+            s["regime"] = failure_regime(scene.bond_phase[order], s["tablets_cut"])
     steps = int(sum(int(r.steps) for r in runs.values()))
     nb = len(scene.pairs)
     timings = {k: round(float(v), 4) for k, v in timings.items()}

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import engine
+from engine.metrics import TABLET_CUT_SHARE
 
 SUMMARY_KEYS = {
     "E_x", "E_y", "sigma_init", "sigma_max", "strain_at_max", "dissipated_energy", "regime", "broken_bonds",
@@ -124,6 +125,12 @@ def test_small_rve_end_to_end(small_rve_run):
     s = res.summary
     assert SUMMARY_KEYS <= set(s)
     assert s["regime"] in (1, 2, 3)
+    # the regime rule's tablet-cut test: one span share per tablet row, 1 whole, 0 cut through
+    spans = s["directions"]["axial"]["tablet_span_share"]
+    assert len(spans) == 2 and all(0.0 <= v <= 1.0 for v in spans)
+    assert s["tablets_cut"] == sum(v < TABLET_CUT_SHARE for v in spans)
+    if s["regime"] != 3:  # interface initiation: regime 2 exactly when a tablet was cut
+        assert (s["regime"] == 2) == (s["tablets_cut"] > 0)
     # D of the packing the cell was carved from (exactly 0.65 by construction); was NaN for RVEs
     assert s["density"] == pytest.approx(0.65, rel=1e-9)
     assert s["E_x"] > s["E_y"] > 0  # Fig. 6: the RVE is stiffer along the tablets
