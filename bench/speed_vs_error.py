@@ -465,6 +465,9 @@ def alumina_table(data: dict[str, Any]) -> tuple[str, list[dict[str, Any]]]:
         head += (" Larger cells run with fewer than " f"{REFERENCE_MIN_SEEDS} seeds ("
                  + ", ".join(f"{n:,}" for n in larger) + "): their rows are the convergence check against this"
                  " reference, not the reference (one seed's Σ_max carries the seed scatter above).")
+    head += (" The regime column is the rule of each row's own engine: rows cached before ced25a3 (all of them"
+             " so far) used the earlier count rule (broken tablet bonds ≥ half a tablet cross-section), later"
+             " ones the tablet-cut rule (docs/validation.md).")
     head += "\n\n"
     return head + "\n".join(lines) + "\n", out
 

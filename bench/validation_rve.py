@@ -25,10 +25,17 @@ Parts:
 Strength scaling of the explicit runs (`--strength-over-modulus`, default 2e-4): the bond law is
 linear up to the Rankine criterion (Eq 7), which is homogeneous of degree one in the forces, and
 friction is Coulomb (μN), so at small strain multiplying every strength by one factor s multiplies
-every stress of the curve by s and every strain by s. Σ_init/Σ_t, Σ_max/Σ_t and the regime do not
-change; the number of time steps to failure falls (the strain to failure is smaller). The runs
-set Σ_t = (strength_over_modulus) E_t and keep every strength ratio of the case; results are
-reported normalised by Σ_t (and dissipated energy by Σ_t²/E_t), as in the paper.
+every stress of the curve by s and every strain by s, *as long as the displacements stay small
+against a particle*. Σ_init/Σ_t (and the elastic part) do not change; the number of time steps to
+failure falls. The runs set Σ_t = (strength_over_modulus) E_t and keep every strength ratio of the
+case; results are reported normalised by Σ_t (and dissipated energy by Σ_t²/E_t), as in the paper.
+**What the scaling does change: what happens after an interface has cracked.** The cracked
+interface then slides. At the paper's strengths (alumina Σ_t/E_t = 0.013) the imposed displacement
+over one cell length at the peak, ε_max L, is 1.6 (9,500 particles) to 2.1 (20,000) particle
+diameters, enough for particles to ride over one another; at Σ_t/E_t = 2e-4 it is 0.03 diameters,
+and the rough crack stays interlocked until a tablet is cut. The regime (and so Fig. 15) is
+therefore measured at the paper's own strengths (`--strength-over-modulus 0.01325`); the scaled
+rows are kept as a separate group.
 """
 
 from __future__ import annotations
@@ -58,6 +65,7 @@ E_T = 1.0e11  # [Pa] tablet modulus of the generic cases (only ratios matter)
 #: Damping of every validation run: 0.05, the spec default when this cache was measured (the default
 #: is 0.7 since; docs/benchmarks.md shows Σ_max within 1.6 % between the two on the alumina RVE).
 DAMPING = 0.05
+DEFAULT_FRICTION = 0.5  # the spec default μ (engine.spec.Spec.friction) of the rows whose spec sets none
 NU = 0.2
 
 # Acceptance criteria of issue 5
@@ -162,7 +170,8 @@ def run_one(s: dict[str, Any], cache: Cache | None = None, log: Callable[[str], 
 
 def fracture_spec(rho: float, k: float, phi: float, n: int, seed: int, e_ratio: float, s_ratio: float,
                   strength_over_modulus: float, layers: int, ke_tol: float, e_t: float = E_T,
-                  n_init: int | None = None, damping: float | None = None) -> dict[str, Any]:
+                  n_init: int | None = None, damping: float | None = None,
+                  friction: float | None = None) -> dict[str, Any]:
     s_t = strength_over_modulus * e_t
     out = spec(rho, k, phi, n, seed, e_t=e_t, e_i=e_ratio * e_t, s_t=s_t, s_i=s_ratio * s_t, mode="full",
                layers=layers, directions=("axial",), ke_tol=ke_tol)
@@ -170,6 +179,8 @@ def fracture_spec(rho: float, k: float, phi: float, n: int, seed: int, e_ratio: 
         out["solver"]["init_broken_bonds"] = int(n_init)
     if damping is not None:  # None: the pinned DAMPING of the cached rows
         out["solver"]["damping"] = float(damping)
+    if friction is not None:  # None: the spec default μ (the cached rows' spec has no friction key)
+        out["friction"] = float(friction)
     return out
 
 
@@ -233,7 +244,7 @@ def part_fracture_convergence(a: argparse.Namespace, cache: Cache, log: Callable
 
 def part_fracture(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
     for e_ratio in a.fracture_ei:
-        for rho0, seed in [(r0, sd) for sd in range(1, a.seeds_fracture + 1) for r0 in FRACTURE_RHO0]:
+        for rho0, seed in [(r0, sd) for sd in range(a.first_seed, a.seeds_fracture + 1) for r0 in FRACTURE_RHO0]:
             s = fracture_spec(10.0, rho0 / 10.0, 0.87, a.n_fracture, seed, e_ratio, 1.0 / 6.0,
                               a.strength_over_modulus, a.layers_fracture, a.ke_tol,
                               n_init=scaled_n_init(a.n_fracture, a.init_per_20000) if a.init_per_20000 else None)
@@ -248,17 +259,17 @@ def alumina_spec(a: argparse.Namespace, s_i: float, seed: int = 1) -> dict[str, 
     return fracture_spec(al["aspect_ratio"], al["overlap_ratio"], al["tablet_fraction"], a.n_alumina, seed,
                          al["E_i"] / al["E_t"], s_i / al["S_t"], som, a.layers_alumina, a.ke_tol, e_t=al["E_t"],
                          n_init=scaled_n_init(a.n_alumina, a.init_per_20000) if a.init_per_20000 else None,
-                         damping=a.damping)
+                         damping=a.damping, friction=a.friction)
 
 
 def part_alumina(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
-    for seed in range(1, a.seeds_fracture + 1):
-        for s_i in ALUMINA_SI:
+    for seed in range(a.first_seed, a.seeds_fracture + 1):
+        for s_i in a.alumina_si:
             run_one(alumina_spec(a, s_i, seed), cache, log)
 
 
 def part_fig15(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
-    for s_i, seed in [(v, sd) for sd in range(1, a.seeds_fracture + 1) for v in FIG15_SI]:
+    for s_i, seed in [(v, sd) for sd in range(a.first_seed, a.seeds_fracture + 1) for v in FIG15_SI]:
         s = alumina_spec(a, s_i, seed)
         if cache.get(s) is None and a.fig15_max_strain:
             # regime 1 keeps a residual (friction) stress, so "failure complete" may never come: cap the
@@ -515,7 +526,8 @@ def fracture_rows(cache: Cache) -> list[dict[str, Any]]:
                     "N": s["solver"].get("init_broken_bonds", 50), "cap": s["loading"]["max_strain"],
                     "seed": s["discretization"]["seed"], "reason": (r.get("reason") or {}).get("axial") or "n/a",
                     "n_req": s["discretization"]["particles"],
-                    "span": (r.get("tablet_span_share") or {}).get("axial")})
+                    "span": (r.get("tablet_span_share") or {}).get("axial"),
+                    "mu": s.get("friction", DEFAULT_FRICTION)})
     return out
 
 
@@ -533,26 +545,26 @@ def fig15_set(rows: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], tuple[f
         return [], (0.0, 0.0, 0)
     groups: dict[tuple[float, float, int], list[dict[str, Any]]] = {}
     for r in al:
-        groups.setdefault((r["som"], r["damp"], r["n_req"]), []).append(r)
-    best = max(groups, key=lambda g: (len(groups[g]), -g[0]))
-    return groups[best], best
+        groups.setdefault((r["som"], r["damp"], r["n_req"], r["mu"]), []).append(r)
+    best = max(groups, key=lambda g: (len(groups[g]), g[2], -g[0]))
+    return groups[best], best[:3]
 
 
 def fig15_summary(rows: list[dict[str, Any]], values: tuple[float, ...]) -> str:
     """Mean ± std over seeds per Σ_i of the Fig. 15 study, with the regime of each seed."""
-    lines = ["| Σ_i (paper units) | Σ_i/Σ_t | Σ_t/E_t | damping | n | seeds | Σ_max/Σ_t (mean ± std) | "
-             "W/(Σ_t²/E_t) (mean ± std) | regimes (per seed) |", "|" + "---|" * 9]
+    lines = ["| Σ_i (paper units) | Σ_i/Σ_t | Σ_t/E_t | damping | μ | n | seeds | Σ_max/Σ_t (mean ± std) | "
+             "W/(Σ_t²/E_t) (mean ± std) | regimes (per seed) |", "|" + "---|" * 10]
     got = False
     for v in values:
         g_all = [r for r in rows if r["rho"] == 14.0 and r["phi"] == 0.9 and abs(r["Si_abs_paper"] - v) / v < 1e-6]
         # one line per strength scaling, damping and resolution: they are different experiments
-        for som, damp, n in sorted({(r["som"], r["damp"], r["n_req"]) for r in g_all}):
-            g = sorted([r for r in g_all if (r["som"], r["damp"], r["n_req"]) == (som, damp, n)],
+        for som, damp, n, mu in sorted({(r["som"], r["damp"], r["n_req"], r["mu"]) for r in g_all}):
+            g = sorted([r for r in g_all if (r["som"], r["damp"], r["n_req"], r["mu"]) == (som, damp, n, mu)],
                        key=lambda r: r["seed"])
             got = True
             mx = np.array([r["max"] for r in g])
             w = np.array([r["W"] for r in g])
-            lines.append(f"| {v / 1e6:.0f} MPa | {g[0]['Si']:.4f} | {som:.3g} | {damp:g} | {n} | {len(g)} | "
+            lines.append(f"| {v / 1e6:.0f} MPa | {g[0]['Si']:.4f} | {som:.3g} | {damp:g} | {mu:g} | {n} | {len(g)} | "
                          f"{mx.mean():.3f}{_sd(mx)} | {w.mean():.3g}{_sd(w)} | "
                          f"{', '.join(str(r['regime']) for r in g)} |")
     return ("\n".join(lines) + "\n") if got else "_not run_\n"
@@ -560,7 +572,7 @@ def fig15_summary(rows: list[dict[str, Any]], values: tuple[float, ...]) -> str:
 
 def fracture_table(rows: list[dict[str, Any]]) -> str:
     rs = [r for r in rows if r["rho"] == 10.0 and abs(r["Si"] - 1 / 6) < 1e-9]
-    rs.sort(key=lambda r: (r["Ei"], r["rho0"], -r["ke"], r["N"], r["seed"]))
+    rs.sort(key=lambda r: (r["n_req"], r["Ei"], r["rho0"], -r["ke"], r["N"], r["seed"]))
     if not rs:
         return "_not run_\n"
     lines = ["| E_i/E_t | ρ0 | seed | n | t_i [d] | N | Σ_init/Σ_t DEM | Eq 30 cons. | err | ≤ 25 % | Eq 29 cons. | "
@@ -580,19 +592,20 @@ def fracture_table(rows: list[dict[str, Any]]) -> str:
 
 def alumina_table(rows: list[dict[str, Any]], values: tuple[float, ...], expect: dict[float, int]) -> str:
     rs = sorted([r for r in rows if r["rho"] == 14.0 and r["phi"] == 0.9],
-                key=lambda r: (r["Si"], -r["som"], r["damp"], r["n_req"], r["N"], r["seed"]))
+                key=lambda r: (r["Si"], -r["som"], r["damp"], -r["mu"], r["n_req"], r["N"], r["seed"]))
     rs = [r for r in rs if any(abs(r["Si_abs_paper"] - v) / v < 1e-6 for v in values)]
     if not rs:
         return "_not run_\n"
-    lines = ["| Σ_i (paper units) | Σ_i/Σ_t | Σ_t/E_t | damping | seed | n | t_i [d] | N | Σ_init/Σ_t | Σ_max/Σ_t | "
-             "W/(Σ_t²/E_t) | regime | paper | tablets whole (span share) | broken (int/tab/mixed) | KE tol | end | "
-             "wall [s] |", "|" + "---|" * 18]
+    lines = ["| Σ_i (paper units) | Σ_i/Σ_t | Σ_t/E_t | damping | μ | seed | n | t_i [d] | N | Σ_init/Σ_t | "
+             "Σ_max/Σ_t | W/(Σ_t²/E_t) | regime | paper | tablets whole (span share) | broken (int/tab/mixed) | KE tol "
+             "| end | wall [s] |", "|" + "---|" * 19]
     for r in rs:
         want = next((v for k, v in expect.items() if abs(r["Si_abs_paper"] - k) / k < 1e-6), None)
         b = r["broken"]
         init = "n/a" if r["init"] is None else f"{r['init']:.3f}"
         cap = "" if r["cap"] is None else f" (max_strain {r['cap']:g})"
         lines.append(f"| {r['Si_abs_paper'] / 1e6:.0f} MPa | {r['Si']:.4f} | {r['som']:.3g} | {r['damp']:g} | "
+                     f"{r['mu']:g} | "
                      f"{r['seed']} | {r['n']} | {r['ti']:.2f} | "
                      f"{r['N']} | "
                      f"{init} | "
@@ -607,6 +620,8 @@ def fracture_svg(rows: list[dict[str, Any]]) -> str:
 
     cols = {1e-3: "#1f77b4", 0.1: "#2ca02c", 1.0: "#d62728"}
     rs = [r for r in rows if r["rho"] == 10.0 and abs(r["Si"] - 1 / 6) < 1e-9]
+    n_plot = max((r["n_req"] for r in rs), default=0)  # the finest resolution run (the issue's: 20,000)
+    rs = [r for r in rs if r["n_req"] == n_plot]
     from engine import analytic as an
 
     series: list[dict[str, Any]] = []
@@ -626,7 +641,7 @@ def fracture_svg(rows: list[dict[str, Any]]) -> str:
     if rs:
         series.append({"x": [r["rho0"] for r in rs], "y": [r["max"] for r in rs], "color": "#9467bd",
                        "symbol": "star", "label": "DEM Σ_max (all E_i)"})
-    pa = _panel(70, 40, 480, 320, (0.0, 5.5), (0.0, 0.6), "Σ/Σ_t, ρ = 10, φ = 0.87, Σ_i/Σ_t = 1/6", "ρ0",
+    pa = _panel(70, 40, 480, 320, (0.0, 5.5), (0.0, 0.6), f"Σ/Σ_t, ρ = 10, φ = 0.87, Σ_i/Σ_t = 1/6, n = {n_plot}", "ρ0",
                 "Σ/Σ_t", series)
     al, (som, damp, n_req) = fig15_set(rows)
     if al:
@@ -772,6 +787,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--phi-convergence", type=float, default=0.75)
     ap.add_argument("--seeds-convergence", type=int, default=3)
     ap.add_argument("--seeds-fracture", type=int, default=3, help="seeds of the fracture, alumina and Fig. 15 runs")
+    ap.add_argument("--first-seed", type=int, default=1,
+                    help="first seed of the fracture, alumina and Fig. 15 runs (seeds first..--seeds-fracture: "
+                         "lets two processes share a study)")
     ap.add_argument("--n-fracture", type=int, default=20000)
     ap.add_argument("--layers-fracture", type=int, default=4)
     ap.add_argument("--fracture-ei", type=lambda s: [float(x) for x in s.split(",")], default=list(FRACTURE_EI),
@@ -782,12 +800,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fig15-max-strain", type=float, default=0.0,
                     help="max_strain of the Fig. 15 runs not yet cached (0: none, load to failure)")
     ap.add_argument("--n-alumina", type=int, default=20000)
+    ap.add_argument("--alumina-si", type=lambda s: [float(x) for x in s.split(",")], default=list(ALUMINA_SI),
+                    help="Σ_i [Pa] of the alumina part (default: 200 MPa, 1.3 GPa, 4 GPa)")
     ap.add_argument("--layers-alumina", type=int, default=4)
     ap.add_argument("--strength-over-modulus", type=float, default=2e-4,
                     help="Σ_t/E_t of the explicit fracture runs")
     ap.add_argument("--ke-tol", type=float, default=1e-7, help="kinetic_energy_tolerance of the explicit runs")
     ap.add_argument("--damping", type=float, default=None,
                     help=f"solver.damping of the alumina and Fig. 15 runs (default: {DAMPING}, as cached)")
+    ap.add_argument("--friction", type=float, default=None,
+                    help="friction μ of the alumina and Fig. 15 runs (default: the spec default, as cached)")
     ap.add_argument("--refresh-regime", action="store_true",
                     help="rerun the cached fracture rows that predate the tablet-cut regime rule")
     a = ap.parse_args(argv)

@@ -246,8 +246,8 @@ export const REGIME_TEXT = {
   1: "Regime 1: damage starts in the interfaces and stays there. The interfaces break, the tablets stay whole "
     + "and slide apart against friction (pull-out), as in natural nacre: the crack is deflected and the composite "
     + "dissipates energy as it fails.",
-  2: "Regime 2: damage starts in the interfaces, then the crack cuts through the tablets (at least half a "
-    + "tablet's cross-section broken): part pull-out, part tablet fracture.",
+  2: "Regime 2: damage starts in the interfaces, then the crack cuts through a tablet (no chain of intact "
+    + "tablet bonds joins its two ends any more): part pull-out, part tablet fracture.",
   3: "Regime 3: damage starts in the tablets themselves. The interface is strong enough that the tablets break "
     + "first and the crack runs straight across: brittle, like the monolithic ceramic.",
 };

@@ -140,8 +140,13 @@ def test_initiation_follows_eq30_and_peak_near_plateau(e_ratio: float, rho0: flo
 @pytest.mark.parametrize(("s_i", "regime"), [(2.0e8, 1), (1.3e9, 2), (4.0e9, 3)])
 def test_alumina_failure_regimes(s_i: float, regime: int) -> None:
     """Sec. 5 nacre-like alumina (ρ = 14, k = 0.25, φ = 0.9, E_i/E_t = 0.1): regime 1 at 200 MPa,
-    2 near 1.3 GPa, 3 at 4 GPa (Σ_t = 5.3 GPa; strengths scaled by one factor, ratios kept)."""
+    2 near 1.3 GPa, 3 at 4 GPa, at the paper's own strengths (Σ_t = 5.3 GPa, E_t = 400 GPa: failure
+    near 1 % strain) and 3 particle layers (the paper's 4 ± 1; the interface 1.5 diameters at
+    20,000). Not with strengths scaled down: the regime is set by how far the cracked interface
+    slides, in particle diameters, before a tablet is cut (docs/validation.md), which the scaling
+    shrinks by Σ_t/E_t."""
     al = vr.ALUMINA
     s = vr.fracture_spec(al["aspect_ratio"], al["overlap_ratio"], al["tablet_fraction"], N_FULL, 1,
-                         al["E_i"] / al["E_t"], s_i / al["S_t"], 2e-4, 4, 1e-7, e_t=al["E_t"])
+                         al["E_i"] / al["E_t"], s_i / al["S_t"], al["S_t"] / al["E_t"], 3, 1e-6, e_t=al["E_t"],
+                         damping=0.7)
     assert _summary(s)["regime"] == regime
