@@ -171,7 +171,7 @@ def run_one(s: dict[str, Any], cache: Cache | None = None, log: Callable[[str], 
 def fracture_spec(rho: float, k: float, phi: float, n: int, seed: int, e_ratio: float, s_ratio: float,
                   strength_over_modulus: float, layers: int, ke_tol: float, e_t: float = E_T,
                   n_init: int | None = None, damping: float | None = None,
-                  friction: float | None = None) -> dict[str, Any]:
+                  friction: float | None = None, lateral: str | None = None) -> dict[str, Any]:
     s_t = strength_over_modulus * e_t
     out = spec(rho, k, phi, n, seed, e_t=e_t, e_i=e_ratio * e_t, s_t=s_t, s_i=s_ratio * s_t, mode="full",
                layers=layers, directions=("axial",), ke_tol=ke_tol)
@@ -181,6 +181,8 @@ def fracture_spec(rho: float, k: float, phi: float, n: int, seed: int, e_ratio: 
         out["solver"]["damping"] = float(damping)
     if friction is not None:  # None: the spec default μ (the cached rows' spec has no friction key)
         out["friction"] = float(friction)
+    if lateral is not None:  # None: the spec default (ε = 0 across, Sec. 3.2)
+        out["loading"]["lateral"] = lateral
     return out
 
 
@@ -259,7 +261,7 @@ def alumina_spec(a: argparse.Namespace, s_i: float, seed: int = 1) -> dict[str, 
     return fracture_spec(al["aspect_ratio"], al["overlap_ratio"], al["tablet_fraction"], a.n_alumina, seed,
                          al["E_i"] / al["E_t"], s_i / al["S_t"], som, a.layers_alumina, a.ke_tol, e_t=al["E_t"],
                          n_init=scaled_n_init(a.n_alumina, a.init_per_20000) if a.init_per_20000 else None,
-                         damping=a.damping, friction=a.friction)
+                         damping=a.damping, friction=a.friction, lateral=a.lateral)
 
 
 def part_alumina(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
@@ -527,8 +529,14 @@ def fracture_rows(cache: Cache) -> list[dict[str, Any]]:
                     "seed": s["discretization"]["seed"], "reason": (r.get("reason") or {}).get("axial") or "n/a",
                     "n_req": s["discretization"]["particles"],
                     "span": (r.get("tablet_span_share") or {}).get("axial"),
-                    "mu": s.get("friction", DEFAULT_FRICTION)})
+                    "mu": s.get("friction", DEFAULT_FRICTION),
+                    "lateral": s["loading"].get("lateral", "auto")})
     return out
+
+
+def _cond(r: dict[str, Any]) -> str:
+    """The μ column: friction, and the lateral boundary when it is not the Sec. 3.2 one (ε = 0 across)."""
+    return f"{r['mu']:g}" + ("" if r["lateral"] in ("auto", "fixed") else f" (lateral {r['lateral']})")
 
 
 def _span(r: dict[str, Any]) -> str:
@@ -545,8 +553,8 @@ def fig15_set(rows: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], tuple[f
         return [], (0.0, 0.0, 0)
     groups: dict[tuple[float, float, int], list[dict[str, Any]]] = {}
     for r in al:
-        groups.setdefault((r["som"], r["damp"], r["n_req"], r["mu"]), []).append(r)
-    best = max(groups, key=lambda g: (len(groups[g]), g[2], -g[0]))
+        groups.setdefault((r["som"], r["damp"], r["n_req"], _cond(r)), []).append(r)
+    best = max(groups, key=lambda g: (len(groups[g]), g[2], g[0]))  # ties: the finer n, the paper's strengths
     return groups[best], best[:3]
 
 
@@ -558,13 +566,13 @@ def fig15_summary(rows: list[dict[str, Any]], values: tuple[float, ...]) -> str:
     for v in values:
         g_all = [r for r in rows if r["rho"] == 14.0 and r["phi"] == 0.9 and abs(r["Si_abs_paper"] - v) / v < 1e-6]
         # one line per strength scaling, damping and resolution: they are different experiments
-        for som, damp, n, mu in sorted({(r["som"], r["damp"], r["n_req"], r["mu"]) for r in g_all}):
-            g = sorted([r for r in g_all if (r["som"], r["damp"], r["n_req"], r["mu"]) == (som, damp, n, mu)],
+        for som, damp, n, mu in sorted({(r["som"], r["damp"], r["n_req"], _cond(r)) for r in g_all}):
+            g = sorted([r for r in g_all if (r["som"], r["damp"], r["n_req"], _cond(r)) == (som, damp, n, mu)],
                        key=lambda r: r["seed"])
             got = True
             mx = np.array([r["max"] for r in g])
             w = np.array([r["W"] for r in g])
-            lines.append(f"| {v / 1e6:.0f} MPa | {g[0]['Si']:.4f} | {som:.3g} | {damp:g} | {mu:g} | {n} | {len(g)} | "
+            lines.append(f"| {v / 1e6:.0f} MPa | {g[0]['Si']:.4f} | {som:.3g} | {damp:g} | {mu} | {n} | {len(g)} | "
                          f"{mx.mean():.3f}{_sd(mx)} | {w.mean():.3g}{_sd(w)} | "
                          f"{', '.join(str(r['regime']) for r in g)} |")
     return ("\n".join(lines) + "\n") if got else "_not run_\n"
@@ -605,7 +613,7 @@ def alumina_table(rows: list[dict[str, Any]], values: tuple[float, ...], expect:
         init = "n/a" if r["init"] is None else f"{r['init']:.3f}"
         cap = "" if r["cap"] is None else f" (max_strain {r['cap']:g})"
         lines.append(f"| {r['Si_abs_paper'] / 1e6:.0f} MPa | {r['Si']:.4f} | {r['som']:.3g} | {r['damp']:g} | "
-                     f"{r['mu']:g} | "
+                     f"{_cond(r)} | "
                      f"{r['seed']} | {r['n']} | {r['ti']:.2f} | "
                      f"{r['N']} | "
                      f"{init} | "
@@ -810,6 +818,8 @@ def main(argv: list[str] | None = None) -> int:
                     help=f"solver.damping of the alumina and Fig. 15 runs (default: {DAMPING}, as cached)")
     ap.add_argument("--friction", type=float, default=None,
                     help="friction μ of the alumina and Fig. 15 runs (default: the spec default, as cached)")
+    ap.add_argument("--lateral", default=None, choices=("fixed", "free"),
+                    help="loading.lateral of the alumina and Fig. 15 runs (default: the spec's, ε = 0 across)")
     ap.add_argument("--refresh-regime", action="store_true",
                     help="rerun the cached fracture rows that predate the tablet-cut regime rule")
     a = ap.parse_args(argv)

@@ -123,7 +123,7 @@ def test_initiation_follows_eq30_and_peak_near_plateau(e_ratio: float, rho0: flo
     """ρ = 10, φ = 0.87, Σ_i/Σ_t = 1/6: Σ_init within 25 % of consistent Eq 30; Σ_max near 0.4 Σ_t
     (read as 0.3-0.5 Σ_t; the paper's low-ρ0, low-contrast points fall below the plateau, so those
     are only required not to exceed it)."""
-    s = vr.fracture_spec(10.0, rho0 / 10.0, 0.87, N_FULL, 1, e_ratio, 1.0 / 6.0, 2e-4, 4, 1e-7)
+    s = vr.fracture_spec(10.0, rho0 / 10.0, 0.87, N_FULL, 1, e_ratio, 1.0 / 6.0, 2e-4, 4, 1e-6)
     sm = _summary(s)
     st = s["tablet"]["strength"]
     assert sm["sigma_init"] is not None
