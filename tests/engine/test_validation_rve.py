@@ -144,9 +144,14 @@ def test_alumina_failure_regimes(s_i: float, regime: int) -> None:
     near 1 % strain) and 3 particle layers (the paper's 4 ± 1; the interface 1.5 diameters at
     20,000). Not with strengths scaled down: the regime is set by how far the cracked interface
     slides, in particle diameters, before a tablet is cut (docs/validation.md), which the scaling
-    shrinks by Σ_t/E_t."""
+    shrinks by Σ_t/E_t. The regime is read as the majority over 3 seeds (one seed can fall either
+    way near a boundary: at 200 MPa docs/validation.md has 1, 2, 2 for seeds 1-3, so this check
+    fails there today)."""
     al = vr.ALUMINA
-    s = vr.fracture_spec(al["aspect_ratio"], al["overlap_ratio"], al["tablet_fraction"], N_FULL, 1,
-                         al["E_i"] / al["E_t"], s_i / al["S_t"], al["S_t"] / al["E_t"], 3, 1e-6, e_t=al["E_t"],
-                         damping=0.7)
-    assert _summary(s)["regime"] == regime
+    regimes = []
+    for seed in SEEDS:
+        s = vr.fracture_spec(al["aspect_ratio"], al["overlap_ratio"], al["tablet_fraction"], N_FULL, seed,
+                             al["E_i"] / al["E_t"], s_i / al["S_t"], al["S_t"] / al["E_t"], 3, 1e-6,
+                             e_t=al["E_t"], damping=0.7)
+        regimes.append(_summary(s)["regime"])
+    assert max(set(regimes), key=regimes.count) == regime, regimes
