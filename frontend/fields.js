@@ -263,6 +263,7 @@ export const SUMMARY_ROWS = [
   ["strain_at_max", "Strain at Σ_max", "%", 0.01],
   ["dissipated_energy", "Dissipated energy", "MJ/m³", 1e6],
   ["residual_stress", "Residual stress", "MPa", MPA],
+  ["tablets_cut", "Tablets cut through (of 2)", "", 1],
 ];
 
 // [simulated key, analytic key, label, unit, scale]
