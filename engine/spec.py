@@ -189,8 +189,9 @@ class Loading(_Model):
                                       "(stress below a small fraction of its peak) or a safe cap.")
     lateral: Literal["auto", "fixed", "free"] = Field(
         "auto", description="Lateral boundary: 'fixed' (ε = 0 across, Sec. 3.2), 'free' (lateral stress "
-        "zero, calibration tension); 'auto' = fixed for brick_and_mortar, free for bulk. "
-        "Allowed: 'auto', 'fixed', 'free'.", json_schema_extra={"allowed": "'auto', 'fixed', 'free'"})
+        "zero, calibration tension; on an RVE it lets a cracked interface dilate, which changes the failure "
+        "regime at low Σ_i and slows the pull-out: docs/validation.md); 'auto' = fixed for brick_and_mortar, "
+        "free for bulk. Allowed: 'auto', 'fixed', 'free'.", json_schema_extra={"allowed": "'auto', 'fixed', 'free'"})
 
     @field_validator("directions")
     @classmethod
