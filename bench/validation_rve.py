@@ -102,13 +102,10 @@ def spec(rho: float, k: float, phi: float, n: int, seed: int = 1, e_t: float = E
 # runs (cached)
 
 
-#: set by --refresh-regime (see run_one)
-REFRESH_REGIME = False
-
-
 class Cache:
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, refresh_regime: bool = False) -> None:
         self.path = Path(path)
+        self.refresh_regime = refresh_regime  # --refresh-regime: see run_one
         self.data: dict[str, Any] = json.loads(self.path.read_text()) if self.path.exists() else {}
 
     @staticmethod
@@ -143,7 +140,7 @@ def run_one(s: dict[str, Any], cache: Cache | None = None, log: Callable[[str], 
     """engine.run(s) reduced to the numbers the validation needs (cached by spec)."""
     if cache is not None and (hit := cache.get(s)) is not None:
         # --refresh-regime: rerun the fracture rows cached before the tablet-cut regime rule
-        if not (REFRESH_REGIME and hit.get("regime") is not None and "tablets_cut" not in hit):
+        if not (cache.refresh_regime and hit.get("regime") is not None and "tablets_cut" not in hit):
             return hit
     import engine
 
@@ -823,9 +820,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--refresh-regime", action="store_true",
                     help="rerun the cached fracture rows that predate the tablet-cut regime rule")
     a = ap.parse_args(argv)
-    global REFRESH_REGIME
-    REFRESH_REGIME = a.refresh_regime
-    cache = Cache(Path(a.cache))
+    cache = Cache(Path(a.cache), refresh_regime=a.refresh_regime)
 
     def log(m: str) -> None:
         print(time.strftime("%H:%M:%S"), m, flush=True)

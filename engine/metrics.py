@@ -1,7 +1,8 @@
 """Homogenization (Eqs 22-23) and fracture metrics (Secs 4.2, 5) from stress-strain curves.
 
-Pure NumPy, no Numba: the backend may read these definitions too. Stresses in Pa, strains
-dimensionless, energies per unit volume in J/m³. Stress columns are Voigt: xx, yy, zz, yz, xz, xy.
+NumPy (and SciPy's graph search for the tablet-cut test), no Numba: the backend may read these
+definitions too. Stresses in Pa, strains dimensionless, energies per unit volume in J/m³. Stress
+columns are Voigt: xx, yy, zz, yz, xz, xy.
 """
 
 from __future__ import annotations

@@ -82,11 +82,11 @@ def build_scene(spec: Mapping[str, Any]) -> Scene:
 
     r = build_rve(geo, int(disc["particles"]), seed=int(disc["seed"]), kappa=float(disc["interaction_range"]),
                   dispersion=float(disc["radius_dispersion"]))
-    row, _, dx = tablet_row_and_gap(r.position, r.radius, r.geometry)
-    phase = np.asarray(r.particle_phase, np.int8)
+    row, _, dx = tablet_row_and_gap(r.position, r.radius, r.geometry)  # row -1: interface (phase 1)
     face = 0.5 * r.geometry["gap_width"] + TABLET_FACE_DEPTH_DIAMETERS * r.geometry["mean_diameter"]
-    return Scene(r.position, r.radius, r.box, r.pairs, phase, np.asarray(r.bond_phase, np.int8), dict(r.stats),
-                 tablet_row=np.where(phase == 0, row, -1).astype(np.int8), gap_offset=dx, face_depth=face)
+    return Scene(r.position, r.radius, r.box, r.pairs, np.asarray(r.particle_phase, np.int8),
+                 np.asarray(r.bond_phase, np.int8), dict(r.stats), tablet_row=row.astype(np.int8), gap_offset=dx,
+                 face_depth=face)
 
 
 def phase_bond_parameters(spec: Mapping[str, Any]) -> dict[str, dict[str, float]]:
