@@ -43,7 +43,9 @@ def service(tmp_path_factory: pytest.TempPathFactory):
 
 def test_single_job_progress_result_downloads(service: Service) -> None:
     with service.client("alice") as http:
-        r = http.post("/jobs", json=bulk_spec(400, seed=21, name="e2e single"))
+        # 1,500 particles: a solve of several 1-second chunks, so a progress report stands while the job
+        # still runs (at 400 the only report came with the last chunk and a poll could miss it: CI flake)
+        r = http.post("/jobs", json=bulk_spec(1500, seed=21, name="e2e single"))
         assert r.status_code == 202, r.text
         job_id = r.json()["id"]
         seen: set[str] = set()
