@@ -117,6 +117,58 @@ def run_reference(n: int, seed: int, ke: float = DEFAULT_KE, n_init: int | None 
     return row
 
 
+SEQUENTIAL_NAME = "speed vs error: alumina sequential linear"
+
+
+def sequential_spec(n: int, seed: int, max_breaks: int = 100) -> dict[str, Any]:
+    """The alumina RVE's axial direction by the sequential-linear route (`solver.mode =
+    "sequential_linear"`): no time stepping, one linear solve per bond break, `max_breaks` events
+    (Σ_init needs 50); E_x, E_y from the static solve of the same packing."""
+    s = alumina_spec(n, DEFAULT_KE, DEFAULT_DT, seed)
+    s["name"] = SEQUENTIAL_NAME
+    s["loading"]["directions"] = ["axial"]
+    s["solver"] = {"mode": "sequential_linear", "max_breaks": int(max_breaks)}
+    return s
+
+
+def sequential_table(data: dict[str, Any]) -> str:
+    """The sequential-linear rows against the explicit rows of the same packing (n, seed) and the
+    explicit reference (Σ_init; Σ_max is the elastic-brittle peak of the events run: no friction or
+    contact after breakage, so not the explicit route's Σ_max)."""
+    rows = sorted((r for r in data.values() if r["spec"]["name"] == SEQUENTIAL_NAME),
+                  key=lambda r: (r["spec"]["discretization"]["particles"], r["spec"]["discretization"]["seed"]))
+    if not rows:
+        return "_not run_\n"
+    explicit = alumina_rows(data)
+    ref, reps = reference_of(explicit)
+    ref_init = float(np.mean([r["sigma_init"] for r in reps if r["sigma_init"] is not None]))
+    lines = ["| n | seed | threads | particles | bonds | events | CG iterations | wall [s] | s per event | "
+             "Σ_init [MPa] | explicit Σ_init, same packing (KE tol) | sequential vs explicit | "
+             f"vs reference ({ref['spec']['discretization']['particles']}, {len(reps)} seeds, explicit) | "
+             "peak of the events run [MPa] | explicit Σ_max, same packing |", "|" + "---|" * 15]
+    for r in rows:
+        n, seed = r["spec"]["discretization"]["particles"], r["spec"]["discretization"]["seed"]
+        same = sorted((q for q in explicit if q["spec"]["discretization"]["particles"] == n
+                       and q["spec"]["discretization"]["seed"] == seed and q["sigma_init"] is not None
+                       and q["spec"]["solver"].get("time_step_factor") == DEFAULT_DT
+                       and q["spec"]["solver"].get("damping") == DEFAULT_DAMPING),
+                      key=lambda q: (-q["spec"]["solver"]["kinetic_energy_tolerance"], engine_age(q)))
+        by_tol: dict[float, dict[str, Any]] = {}
+        for q in same:  # the newest engine's row per tolerance
+            by_tol[q["spec"]["solver"]["kinetic_energy_tolerance"]] = q
+        ex = "; ".join(f"{q['sigma_init'] / 1e6:.0f} ({t:g})" for t, q in sorted(by_tol.items(), reverse=True))
+        gap = "; ".join(f"{_pct(_rel(r['sigma_init'], q['sigma_init']))} ({t:g})"
+                        for t, q in sorted(by_tol.items(), reverse=True))
+        exmax = "; ".join(f"{q['sigma_max'] / 1e6:.0f} ({t:g})" for t, q in sorted(by_tol.items(), reverse=True))
+        ev = int(r["steps"])
+        solve = float(r["timings"].get("solve", r["wall_s"]))
+        its = (r.get("sequential_linear") or {}).get("cg_iterations", "")
+        lines.append(f"| {n} | {seed} | {r['threads']} | {r['particles']} | {r['bonds']} | {ev} | {its} | "
+                     f"{r['wall_s']:.1f} | {solve / max(ev, 1):.2f} | {r['sigma_init'] / 1e6:.0f} | {ex} | {gap} | "
+                     f"{_pct(_rel(r['sigma_init'], ref_init))} | {r['sigma_max'] / 1e6:.0f} | {exmax} |")
+    return "\n".join(lines) + "\n"
+
+
 def fig8_spec(n: int, seed: int) -> dict[str, Any]:
     return {"name": "speed vs error: fig8", "geometry": {"type": "brick_and_mortar", "aspect_ratio": 20.0,
             "overlap_ratio": 0.25, "tablet_fraction": 0.75, "thickness_layers": 4},
@@ -185,6 +237,8 @@ def run(spec: dict[str, Any]) -> dict[str, Any]:
                           # the loaded axis' stress, so that Σ_init can be re-read at another N later
                           "stress": np.asarray(c["stress"])[:, DIRECTION_AXIS[d]].tolist()}
                       for d, c in res.curves.items()}}
+    if sm.get("sequential_linear"):  # events, CG iterations and residual of the sequential-linear route
+        row["sequential_linear"] = sm["sequential_linear"].get("axial")
     row["timeline"] = timeline
     row["timeline_end_s"] = wall
     if sm.get("timings", {}).get("solve") and steps:
@@ -627,6 +681,8 @@ def main() -> int:
                     help="static-route moduli of alumina packings as N:SEED (the moduli reference)")
     ap.add_argument("--reference", nargs="*", default=[],
                     help="alumina reference rows as N:SEED[:KE_TOL[:N_INIT]] (axial to failure + static moduli)")
+    ap.add_argument("--sequential", nargs="*", default=[],
+                    help="alumina axial runs by the sequential-linear route as N:SEED[:MAX_BREAKS]")
     ap.add_argument("--render", action="store_true")
     ap.add_argument("--force", action="store_true", help="re-run cached runs (re-timing)")
     a = ap.parse_args()
@@ -667,6 +723,17 @@ def main() -> int:
         q = data[k]
         print(f"  wall {q['wall_s']:.1f} s (static {q['static_wall_s']:.1f} s), steps {q['steps']}, E_x {q['E_x']}, "
               f"Σ_init {q['sigma_init']}, Σ_max {q['sigma_max']}", flush=True)
+    for r in a.sequential:
+        n, seed, *mb = (int(v) for v in r.split(":"))
+        sq = sequential_spec(n, seed, *mb)
+        k = key(sq, threads())
+        if k in data and not a.force:
+            continue
+        print(time.strftime("%H:%M:%S"), "sequential linear", sq["discretization"], flush=True)
+        row = run(sq)
+        data[k] = row
+        save(data)
+        print(f"  wall {row['wall_s']:.1f} s, events {row['steps']}, Σ_init {row['sigma_init']}", flush=True)
     for s in todo:
         k = key(s, threads())
         if k in data:
@@ -688,6 +755,8 @@ def main() -> int:
                         key=lambda q: q["spec"]["discretization"]["particles"]):
             print("## Time profile\n")
             print(time_profile(r))
+        print("## Sequential-linear route (alumina, axial, no time stepping)\n")
+        print(sequential_table(data))
         print("## Fig. 8 point (ρ = 20, ρ0 = 5, φ = 0.75, E_i/E_t = 0.1), static route\n")
         print(fig8_table(data))
         svg = pareto_svg(pts)

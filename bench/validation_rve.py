@@ -129,7 +129,7 @@ class Cache:
 SUMMARY_KEYS = ("E_x", "E_y", "E_x_static", "E_y_static", "sigma_init", "sigma_max", "strain_at_max",
                 "dissipated_energy", "residual_stress", "regime", "broken_bonds", "particles", "bonds",
                 "interface_thickness_diameters", "steps", "wall_time_s", "timings", "bond_coordination",
-                "tablets_cut")
+                "tablets_cut", "sequential_linear")
 ANALYTIC_KEYS = ("E_x_barthelat_normalized", "E_x_barthelat_printed_normalized", "E_x_begley_normalized",
                  "E_y_bertoldi_normalized", "E_y_bertoldi_printed_normalized", "E_y_laminate_normalized",
                  "sigma_init_shear_lag_normalized", "sigma_init_shear_lag_printed_normalized",
@@ -252,6 +252,24 @@ def part_fracture(a: argparse.Namespace, cache: Cache, log: Callable[[str], None
             run_one(s, cache, log)
 
 
+def initiation_spec(a: argparse.Namespace, rho0: float, seed: int, e_ratio: float) -> dict[str, Any]:
+    """The (d) ρ = 10 RVE by the sequential-linear route (`solver.mode = "sequential_linear"`):
+    elastic-brittle, no time stepping, `--initiation-breaks` events; the strengths' scale drops out
+    of Σ_init/Σ_t (a linear network), so the pinned 2e-4 is as good as the paper's."""
+    s = fracture_spec(10.0, rho0 / 10.0, 0.87, a.n_initiation, seed, e_ratio, 1.0 / 6.0, 2e-4, a.layers_fracture,
+                      1e-6)
+    s["solver"]["mode"] = "sequential_linear"
+    s["solver"]["max_breaks"] = int(a.initiation_breaks)
+    return s
+
+
+def part_initiation(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
+    for seed in range(a.first_seed, a.seeds_fracture + 1):
+        for e_ratio in a.initiation_ei:
+            for rho0 in FRACTURE_RHO0:
+                run_one(initiation_spec(a, rho0, seed, e_ratio), cache, log)
+
+
 def alumina_spec(a: argparse.Namespace, s_i: float, seed: int = 1) -> dict[str, Any]:
     al = ALUMINA
     som = a.strength_over_modulus  # alumina Σ_t/E_t = 0.013 in the paper; the ratios are kept
@@ -277,7 +295,8 @@ def part_fig15(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) 
         run_one(s, cache, log)
 
 
-PARTS = {"routes": part_routes, "soft": part_soft, "elastic": part_elastic, "fracture": part_fracture,
+PARTS = {"initiation": part_initiation, "routes": part_routes, "soft": part_soft, "elastic": part_elastic,
+         "fracture": part_fracture,
          "alumina": part_alumina, "convergence": part_convergence, "fig15": part_fig15,
          "fracture_convergence": part_fracture_convergence,
          "bulk": lambda a, c, log: bulk_check(a, c, log)}
@@ -595,6 +614,58 @@ def fracture_table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def initiation_rows(cache: Cache) -> list[dict[str, Any]]:
+    out = []
+    for r in _rows_for(cache, lambda s: s["solver"]["mode"] == "sequential_linear"):
+        s = r["spec"]
+        rho, k, phi = _geo(s)
+        st = s["tablet"]["strength"]
+        sl = (r.get("sequential_linear") or {}).get("axial") or {}
+        out.append({"rho0": rho * k, "Ei": _ei(s), "seed": s["discretization"]["seed"], "n": r["particles"],
+                    "n_req": s["discretization"]["particles"], "ti": r["interface_thickness_diameters"],
+                    "layers": s["geometry"]["thickness_layers"],
+                    "init": None if r["sigma_init"] is None else r["sigma_init"] / st,
+                    "first": None if sl.get("first_break_stress") is None else sl["first_break_stress"] / st,
+                    "peak": r["sigma_max"] / st, "init_a": r["analytic"]["sigma_init_shear_lag_normalized"],
+                    "init_u": r["analytic"]["sigma_init_uniform_normalized"], "regime": r["regime"],
+                    "broken": r["broken_bonds"], "events": sl.get("events"), "cg": sl.get("cg_iterations"),
+                    "wall": r["wall_s"]})
+    return out
+
+
+def initiation_table(cache: Cache, fr: list[dict[str, Any]]) -> str:
+    rows = sorted(initiation_rows(cache), key=lambda r: (r["n_req"], r["Ei"], r["rho0"], r["seed"]))
+    if not rows:
+        return "_not run_\n"
+    explicit = {(r["Ei"], r["rho0"], r["seed"], r["n_req"]): r for r in fr
+                if r["rho"] == 10.0 and abs(r["Si"] - 1 / 6) < 1e-9 and r["N"] == 50 and r["ke"] == 1e-6}
+    lines = []
+    for e in sorted({r["Ei"] for r in rows}):
+        for n in sorted({r["n_req"] for r in rows}):
+            sel = [r for r in rows if r["Ei"] == e and r["n_req"] == n and r["init"] is not None]
+            if sel:
+                ok = sum(abs(_rel(r["init"], r["init_a"])) <= TOL_INIT for r in sel)
+                errs = [_rel(r["init"], r["init_a"]) for r in sel]
+                lines.append(f"- E_i/E_t = {e:g}, {n} particles: **{ok} of {len(sel)} within 25 %** of consistent "
+                             f"Eq 30 ({_pct(min(errs))} to {_pct(max(errs))}).")
+    lines += ["", "| E_i/E_t | ρ0 | seed | n | t_i [d] | Σ_init/Σ_t (sequential linear) | Eq 30 cons. | err | ≤ 25 % | "
+              "Eq 29 cons. | first break Σ/Σ_t | peak of the events run | regime | broken (int/tab/mixed) | "
+              "explicit Σ_init (KE 1e-6) | explicit vs sequential | events | CG iterations | wall [s] |",
+              "|" + "---|" * 19]
+    for r in rows:
+        e = _rel(r["init"], r["init_a"])
+        b = r["broken"]
+        ex = explicit.get((r["Ei"], r["rho0"], r["seed"], r["n_req"]))
+        ex_init = None if ex is None else ex["init"]
+        f3 = lambda v: "n/a" if v is None else f"{v:.3f}"  # noqa: E731
+        lines.append(f"| {r['Ei']:g} | {r['rho0']:g} | {r['seed']} | {r['n']} | {r['ti']:.2f} | {f3(r['init'])} | "
+                     f"{r['init_a']:.3f} | {_pct(e)} | {_ok(None if e is None else abs(e) <= TOL_INIT)} | "
+                     f"{r['init_u']:.3f} | {f3(r['first'])} | {r['peak']:.3f} | {r['regime']} | "
+                     f"{b['interface']}/{b['tablet']}/{b['mixed']} | {f3(ex_init)} | "
+                     f"{_pct(_rel(ex_init, r['init']))} | {r['events']} | {r['cg']} | {r['wall']:.0f} |")
+    return "\n".join(lines) + "\n"
+
+
 def alumina_table(rows: list[dict[str, Any]], values: tuple[float, ...], expect: dict[float, int]) -> str:
     rs = sorted([r for r in rows if r["rho"] == 14.0 and r["phi"] == 0.9],
                 key=lambda r: (r["Si"], -r["som"], r["damp"], -r["mu"], r["n_req"], r["N"], r["seed"]))
@@ -744,6 +815,20 @@ def render(cache: Cache, a: argparse.Namespace, bulk: dict[str, Any] | None, not
         "### ρ = 10, φ = 0.87, Σ_i/Σ_t = 1/6: Σ_init vs consistent Eq 30, Σ_max vs the 0.4 Σ_t plateau",
         "",
         fracture_table(fr),
+        "### The same Σ_init by the sequential-linear route (no time stepping)",
+        "",
+        "`solver.mode = \"sequential_linear\"` (`engine/sequential_linear.py`): the intact network is solved "
+        "once, then one bond is broken per event at the strain where it reaches its Rankine strength "
+        "(Eq 7), and the network solved again (AMG-preconditioned CG, warm-started). This is the exact "
+        "quasi-static elastic-brittle answer the explicit route tends to as its Eq 8 tolerance goes to 0 "
+        "(4,000 particles, ρ0 = 2.5, E_i/E_t = 0.1: explicit Σ_init 0.387 Σ_t at KE 1e-6, 0.305 at 1e-8, "
+        "sequential linear 0.301; `tests/engine/test_sequential_linear.py`), without friction or contact "
+        "after breakage, so it reads initiation, not Σ_max. It is scale-free in the strengths (a linear "
+        "network), and it is the only route here that reaches E_i/E_t = 1e-3 (the explicit route needs "
+        "~10⁵ steps per quasi-static state there). Same cells as above: 20,000 particles, 4 layers, "
+        "60 events per run, one thread, `OPENBLAS_NUM_THREADS=1`.",
+        "",
+        initiation_table(cache, fr),
         "### Nacre-like alumina (Sec. 5): regime at Σ_i = 200 MPa, 1.3 GPa, 4 GPa (paper: 1, 2, 3)",
         "",
         alumina_table(fr, ALUMINA_SI, {2.0e8: 1, 1.3e9: 2, 4.0e9: 3}),
@@ -796,6 +881,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="first seed of the fracture, alumina and Fig. 15 runs (seeds first..--seeds-fracture: "
                          "lets two processes share a study)")
     ap.add_argument("--n-fracture", type=int, default=20000)
+    ap.add_argument("--n-initiation", type=int, default=20000)
+    ap.add_argument("--initiation-ei", type=lambda s: [float(x) for x in s.split(",")], default=list(FRACTURE_EI))
+    ap.add_argument("--initiation-breaks", type=int, default=60,
+                    help="sequential-linear break events per run (at least N = 50 of Σ_init)")
     ap.add_argument("--layers-fracture", type=int, default=4)
     ap.add_argument("--fracture-ei", type=lambda s: [float(x) for x in s.split(",")], default=list(FRACTURE_EI),
                     help="E_i/E_t values of the fracture part")

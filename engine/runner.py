@@ -212,6 +212,7 @@ def run(spec: Any, progress: Callable[[dict], None] | None = None, checkpoint: A
 
     directions = list(sd["loading"]["directions"])
     elastic_only = sd["solver"].get("mode") == "moduli"
+    sequential = sd["solver"].get("mode") == "sequential_linear"
     saved = checkpoint.load() if checkpoint is not None else None
     resumed = saved is not None
     interval = float(getattr(checkpoint, "interval_s", 30.0)) if checkpoint is not None else np.inf
@@ -219,11 +220,11 @@ def run(spec: Any, progress: Callable[[dict], None] | None = None, checkpoint: A
     # never changes the trajectory (LoadingRun is step-exact across chunk boundaries)
     chunk_s = min(1.0, max(interval, 0.02))
 
-    timings["compile"] = 0.0 if elastic_only else _compile_time()
+    timings["compile"] = 0.0 if elastic_only or sequential else _compile_time()
     t_solve = time.perf_counter()
     runs: dict[str, Any] = {}
     static = None
-    if elastic_only:
+    if elastic_only or sequential:
         from engine.static_solve import BondNetwork, rve_moduli, youngs_modulus_and_poisson
 
         # the axial and transverse unit strains (columns xx, yy) are all Eqs 22-23 need (bulk: zz too,
@@ -237,6 +238,8 @@ def run(spec: Any, progress: Callable[[dict], None] | None = None, checkpoint: A
         static = {"E_x": ex_s, "E_y": ey_s, "residual": net.residual, "solver": net.solver, "C": net.C}
         if is_bulk:
             static["E"], static["nu"] = youngs_modulus_and_poisson(net.C)
+        if sequential:  # no checkpoint: a restarted run repeats its (deterministic) events
+            runs = _sequential_linear_runs(scene, sn, st, sr, sd, directions, progress)
     else:
         t_start = t_save = time.perf_counter()
         done = [str(d) for d in str(_scalar(saved.get("runner.done", ""))).split(",") if d] if saved else []
@@ -278,11 +281,42 @@ def run(spec: Any, progress: Callable[[dict], None] | None = None, checkpoint: A
     curves = {d: {k: np.asarray(v) for k, v in lr.curve.items()} for d, lr in runs.items()}
 
     summary = _summarize(sd, scene, params, curves, runs, static, timings, wall0, resumed)
-    if static is not None:  # after the summary: the line is no loading run (no Σ_max, no fracture)
+    if elastic_only:  # after the summary: the line is no loading run (no Σ_max, no fracture)
         curves = static_curves(static["C"], directions, sd["loading"].get("max_strain"))
         summary["curves_route"] = "static"
+    if sequential:  # one curve point per bond-break event; the CG cost and error of each direction
+        summary["curves_route"] = "sequential_linear"
+        summary["sequential_linear"] = {
+            d: {"events": int(r.steps), "cg_iterations": int(r.iterations), "residual": float(r.residual),
+                "end_reason": str(r.reason),
+                "first_break_stress": float(curves[d]["stress"][1, DIRECTION_COL[d]]) if r.steps else None}
+            for d, r in runs.items()}
     particles, bonds = _particle_and_bond_arrays(scene, runs, directions)
     return RunResult(spec=sd, summary=summary, curves=curves, particles=particles, bonds=bonds, created=created)
+
+
+def _sequential_linear_runs(scene: Scene, sn: np.ndarray, st: np.ndarray, sr: np.ndarray, sd: Mapping[str, Any],
+                            directions: list[str], progress: Callable[[dict], None] | None) -> dict[str, Any]:
+    """`solver.mode = "sequential_linear"`: one `SequentialLinearRun` per direction, to failure or
+    `solver.max_breaks`; progress is reported every 10 events (ETA from the share of max_breaks)."""
+    from engine.sequential_linear import SequentialLinearRun
+
+    runs: dict[str, Any] = {}
+    t_start = time.perf_counter()
+    max_breaks = int(sd["solver"].get("max_breaks", 1000))
+    for k, direction in enumerate(directions):
+        run = SequentialLinearRun(scene.position, scene.radius, scene.box, scene.pairs, sn, st, sr, scene.bond_phase,
+                                  direction=DIRECTION_AXIS[direction], max_breaks=max_breaks)
+        runs[direction] = run
+        while not run.advance(max_events=10):
+            if progress is not None:
+                c = run.curve
+                frac = (k + run.steps / max_breaks) / len(directions)
+                elapsed = time.perf_counter() - t_start
+                progress({"direction": direction, "step": int(run.steps), "strain": float(c["strain"][-1]),
+                          "stress": float(c["stress"][-1, DIRECTION_COL[direction]]), "broken_bonds": int(run.steps),
+                          "fraction": frac, "eta_s": elapsed * (1 - frac) / frac if frac > 1e-6 else None})
+    return runs
 
 
 #: Strain of the static route's elastic line when the spec sets no max_strain (0.1 %: elastic for
@@ -411,6 +445,8 @@ def _summarize(sd: Mapping[str, Any], scene: Scene, params: Mapping[str, Any], c
         "analytic": analytic_for_spec(sd),
         "calibration": dict(params),
         "friction": float(sd["friction"]),
+        "route": {"full": "explicit", "moduli": "static", "sequential_linear": "sequential_linear"}[
+            sd["solver"].get("mode", "full")],
         "resumed_from_checkpoint": bool(resumed),
         "energy_balance_error": _energy_error(runs),
         "scene": {k: v for k, v in scene.stats.items() if isinstance(v, int | float | str | bool | None)},

@@ -231,10 +231,16 @@ class Solver(_Model):
                                  doc="Particle mass density [kg/m³] (quasi-static: scales time only).")
     init_broken_bonds: int = _f(50, 1, 1_000_000,
                                 doc="N of Σ_init: the axial stress when N bonds have broken (Sec. 4.2).")
-    mode: Literal["full", "moduli"] = Field(
-        "full", description="'full': load to failure; 'moduli': elastic moduli only, by the static solve "
-        "of the intact bond network. Allowed: 'full', 'moduli'.",
-        json_schema_extra={"allowed": "'full', 'moduli'"})
+    mode: Literal["full", "moduli", "sequential_linear"] = Field(
+        "full", description="'full': load to failure (explicit, with friction and contact after breakage); "
+        "'moduli': elastic moduli only, by the static solve of the intact bond network; 'sequential_linear': "
+        "the elastic-brittle part without time stepping, one linear solve per bond break (initiation, "
+        "Σ_init; no friction or contact; stops at failure or max_breaks). Allowed: 'full', 'moduli', "
+        "'sequential_linear'.",
+        json_schema_extra={"allowed": "'full', 'moduli', 'sequential_linear'"})
+    max_breaks: int = _f(1000, 1, 1_000_000,
+                         doc="mode 'sequential_linear': largest number of bond-break events per direction "
+                             "(one linear solve each).")
     max_steps: int | None = _f(None, 1, 10**10, doc="Cap on time steps per direction (null: none).")
     arrest_strain_fraction: float | None = _f(
         1.0, 0.05, 100.0, doc="Crack arrest: after the peak, a direction ends once no bond broke while the "

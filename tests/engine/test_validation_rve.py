@@ -10,6 +10,7 @@ One fast test (unmarked) checks the static route against corrected Eq 27 on a sm
 
 from __future__ import annotations
 
+import argparse
 import importlib.util
 import os
 from pathlib import Path
@@ -119,17 +120,31 @@ def test_axial_modulus_converges_10k_to_40k() -> None:
 @pytest.mark.validation
 @pytest.mark.parametrize("e_ratio", vr.FRACTURE_EI)
 @pytest.mark.parametrize("rho0", vr.FRACTURE_RHO0)
-def test_initiation_follows_eq30_and_peak_near_plateau(e_ratio: float, rho0: float) -> None:
-    """ρ = 10, φ = 0.87, Σ_i/Σ_t = 1/6: Σ_init within 25 % of consistent Eq 30; Σ_max near 0.4 Σ_t
-    (read as 0.3-0.5 Σ_t; the paper's low-ρ0, low-contrast points fall below the plateau, so those
-    are only required not to exceed it)."""
-    s = vr.fracture_spec(10.0, rho0 / 10.0, 0.87, N_FULL, 1, e_ratio, 1.0 / 6.0, 2e-4, 4, 1e-6)
+def test_initiation_follows_eq30(e_ratio: float, rho0: float) -> None:
+    """ρ = 10, φ = 0.87, Σ_i/Σ_t = 1/6: Σ_init (50 broken bonds) within 25 % of consistent Eq 30, by the
+    sequential-linear route: the quasi-static elastic-brittle limit the explicit route reaches only at a
+    tight Eq 8 tolerance (tests/engine/test_sequential_linear.py), and the only route that reaches
+    E_i/E_t = 1e-3 in minutes."""
+    a = argparse.Namespace(n_initiation=N_FULL, layers_fracture=4, initiation_breaks=60)
+    s = vr.initiation_spec(a, rho0, 1, e_ratio)
     sm = _summary(s)
     st = s["tablet"]["strength"]
     assert sm["sigma_init"] is not None
     assert sm["sigma_init"] / st == pytest.approx(sm["analytic"]["sigma_init_shear_lag_normalized"],
                                                   rel=vr.TOL_INIT)
-    peak = sm["sigma_max"] / st
+
+
+@pytest.mark.validation
+@pytest.mark.parametrize("e_ratio", [e for e in vr.FRACTURE_EI if e >= 0.1])
+@pytest.mark.parametrize("rho0", vr.FRACTURE_RHO0)
+def test_peak_near_plateau(e_ratio: float, rho0: float) -> None:
+    """ρ = 10, φ = 0.87, Σ_i/Σ_t = 1/6, explicit to failure: Σ_max near 0.4 Σ_t (read as 0.3-0.5 Σ_t;
+    the paper's low-ρ0, low-contrast points fall below the plateau, so those are only required not to
+    exceed it). E_i/E_t = 1e-3 is left out: its explicit run to failure needs ~10⁵ steps per
+    quasi-static state (hours at 20,000 particles)."""
+    s = vr.fracture_spec(10.0, rho0 / 10.0, 0.87, N_FULL, 1, e_ratio, 1.0 / 6.0, 2e-4, 4, 1e-6)
+    sm = _summary(s)
+    peak = sm["sigma_max"] / s["tablet"]["strength"]
     if rho0 >= 2.5:
         assert 0.3 <= peak <= 0.5
     else:
