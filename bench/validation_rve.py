@@ -246,7 +246,8 @@ def part_fracture(a: argparse.Namespace, cache: Cache, log: Callable[[str], None
         for rho0, seed in [(r0, sd) for sd in range(a.first_seed, a.seeds_fracture + 1) for r0 in FRACTURE_RHO0]:
             s = fracture_spec(10.0, rho0 / 10.0, 0.87, a.n_fracture, seed, e_ratio, 1.0 / 6.0,
                               a.strength_over_modulus, a.layers_fracture, a.ke_tol,
-                              n_init=scaled_n_init(a.n_fracture, a.init_per_20000) if a.init_per_20000 else None)
+                              n_init=scaled_n_init(a.n_fracture, a.init_per_20000) if a.init_per_20000 else None,
+                              damping=a.damping)
             if a.max_steps:
                 s["solver"]["max_steps"] = a.max_steps
             run_one(s, cache, log)
@@ -596,17 +597,18 @@ def fig15_summary(rows: list[dict[str, Any]], values: tuple[float, ...]) -> str:
 
 def fracture_table(rows: list[dict[str, Any]]) -> str:
     rs = [r for r in rows if r["rho"] == 10.0 and abs(r["Si"] - 1 / 6) < 1e-9]
-    rs.sort(key=lambda r: (r["n_req"], r["Ei"], r["rho0"], -r["ke"], r["N"], r["seed"]))
+    rs.sort(key=lambda r: (r["n_req"], r["som"], r["Ei"], r["rho0"], -r["ke"], r["N"], r["seed"]))
     if not rs:
         return "_not run_\n"
-    lines = ["| E_i/E_t | ρ0 | seed | n | t_i [d] | N | Σ_init/Σ_t DEM | Eq 30 cons. | err | ≤ 25 % | Eq 29 cons. | "
-             "Σ_max/Σ_t DEM | vs 0.4 | regime | tablets whole (span share) | broken (int/tab/mixed) | KE tol | "
-             "steps | wall [s] |", "|" + "---|" * 19]
+    lines = ["| E_i/E_t | ρ0 | seed | n | t_i [d] | Σ_t/E_t (damping) | N | Σ_init/Σ_t DEM | Eq 30 cons. | err | "
+             "≤ 25 % | Eq 29 cons. | Σ_max/Σ_t DEM | vs 0.4 | regime | tablets whole (span share) | "
+             "broken (int/tab/mixed) | KE tol | steps | wall [s] |", "|" + "---|" * 20]
     for r in rs:
         e = _rel(r["init"], r["init_a"])
         b = r["broken"]
         init = "n/a" if r["init"] is None else f"{r['init']:.3f}"
-        lines.append(f"| {r['Ei']:g} | {r['rho0']:g} | {r['seed']} | {r['n']} | {r['ti']:.2f} | {r['N']} | {init} | "
+        lines.append(f"| {r['Ei']:g} | {r['rho0']:g} | {r['seed']} | {r['n']} | {r['ti']:.2f} | "
+                     f"{r['som']:.3g} ({r['damp']:g}) | {r['N']} | {init} | "
                      f"{r['init_a']:.3f} | "
                      f"{_pct(e)} | {_ok(None if e is None else abs(e) <= TOL_INIT)} | {r['init_u']:.3f} | "
                      f"{r['max']:.3f} | {_pct(_rel(r['max'], PLATEAU))} | {r['regime']} | {_span(r)} | "
@@ -638,7 +640,11 @@ def initiation_table(cache: Cache, fr: list[dict[str, Any]]) -> str:
     if not rows:
         return "_not run_\n"
     explicit = {(r["Ei"], r["rho0"], r["seed"], r["n_req"]): r for r in fr
-                if r["rho"] == 10.0 and abs(r["Si"] - 1 / 6) < 1e-9 and r["N"] == 50 and r["ke"] == 1e-6}
+                if r["rho"] == 10.0 and abs(r["Si"] - 1 / 6) < 1e-9 and r["N"] == 50 and r["ke"] == 1e-6
+                and abs(r["som"] - 2e-4) < 1e-12}
+    paper = {(r["Ei"], r["rho0"], r["seed"], r["n_req"]): r for r in fr
+             if r["rho"] == 10.0 and abs(r["Si"] - 1 / 6) < 1e-9 and r["N"] == 50 and r["ke"] == 1e-6
+             and abs(r["som"] - 0.01325) < 1e-9}
     lines = []
     for e in sorted({r["Ei"] for r in rows}):
         for n in sorted({r["n_req"] for r in rows}):
@@ -650,19 +656,23 @@ def initiation_table(cache: Cache, fr: list[dict[str, Any]]) -> str:
                              f"Eq 30 ({_pct(min(errs))} to {_pct(max(errs))}).")
     lines += ["", "| E_i/E_t | ρ0 | seed | n | t_i [d] | Σ_init/Σ_t (sequential linear) | Eq 30 cons. | err | ≤ 25 % | "
               "Eq 29 cons. | first break Σ/Σ_t | peak of the events run | regime | broken (int/tab/mixed) | "
-              "explicit Σ_init (KE 1e-6) | explicit vs sequential | events | CG iterations | wall [s] |",
-              "|" + "---|" * 19]
+              "explicit Σ_init (KE 1e-6, Σ_t/E_t = 2e-4) | explicit vs sequential | explicit Σ_init (KE 1e-6, "
+              "Σ_t/E_t = 0.01325) | explicit vs sequential | events | CG iterations | wall [s] |",
+              "|" + "---|" * 21]
     for r in rows:
         e = _rel(r["init"], r["init_a"])
         b = r["broken"]
         ex = explicit.get((r["Ei"], r["rho0"], r["seed"], r["n_req"]))
         ex_init = None if ex is None else ex["init"]
+        pp = paper.get((r["Ei"], r["rho0"], r["seed"], r["n_req"]))
+        pp_init = None if pp is None else pp["init"]
         f3 = lambda v: "n/a" if v is None else f"{v:.3f}"  # noqa: E731
         lines.append(f"| {r['Ei']:g} | {r['rho0']:g} | {r['seed']} | {r['n']} | {r['ti']:.2f} | {f3(r['init'])} | "
                      f"{r['init_a']:.3f} | {_pct(e)} | {_ok(None if e is None else abs(e) <= TOL_INIT)} | "
                      f"{r['init_u']:.3f} | {f3(r['first'])} | {r['peak']:.3f} | {r['regime']} | "
                      f"{b['interface']}/{b['tablet']}/{b['mixed']} | {f3(ex_init)} | "
-                     f"{_pct(_rel(ex_init, r['init']))} | {r['events']} | {r['cg']} | {r['wall']:.0f} |")
+                     f"{_pct(_rel(ex_init, r['init']))} | {f3(pp_init)} | {_pct(_rel(pp_init, r['init']))} | "
+                     f"{r['events']} | {r['cg']} | {r['wall']:.0f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -691,11 +701,13 @@ def alumina_table(rows: list[dict[str, Any]], values: tuple[float, ...], expect:
     return "\n".join(lines) + "\n"
 
 
-def fracture_svg(rows: list[dict[str, Any]]) -> str:
+def fracture_svg(rows: list[dict[str, Any]], init_rows: list[dict[str, Any]] | None = None) -> str:
+    """Left: Σ_init of the sequential-linear route (seed means, filled) and of the explicit runs at
+    Σ_t/E_t = 2e-4 (hollow) against consistent Eq 30, Σ_max of the explicit runs; right: Fig. 15."""
     from engine.calibration import _panel
 
     cols = {1e-3: "#1f77b4", 0.1: "#2ca02c", 1.0: "#d62728"}
-    rs = [r for r in rows if r["rho"] == 10.0 and abs(r["Si"] - 1 / 6) < 1e-9]
+    rs = [r for r in rows if r["rho"] == 10.0 and abs(r["Si"] - 1 / 6) < 1e-9 and abs(r["som"] - 2e-4) < 1e-12]
     n_plot = max((r["n_req"] for r in rs), default=0)  # the finest resolution run (the issue's: 20,000)
     rs = [r for r in rs if r["n_req"] == n_plot]
     from engine import analytic as an
@@ -711,7 +723,13 @@ def fracture_svg(rows: list[dict[str, Any]]) -> str:
                      key=lambda r: r["rho0"])
         if pts:
             series.append({"x": [r["rho0"] for r in pts], "y": [r["init"] for r in pts], "color": col,
-                           "label": f"DEM Σ_init, E_i/E_t = {ei:g}"})
+                           "symbol": "circle-open", "label": f"explicit Σ_init (KE 1e-6), E_i/E_t = {ei:g}"})
+        sl = [r for r in (init_rows or []) if abs(r["Ei"] - ei) < 1e-12 and r["init"] is not None
+              and r["n_req"] == n_plot]
+        if sl:
+            xs = sorted({r["rho0"] for r in sl})
+            series.append({"x": xs, "y": [float(np.mean([r["init"] for r in sl if r["rho0"] == x])) for x in xs],
+                           "color": col, "symbol": "square", "label": f"sequential-linear Σ_init, E_i/E_t = {ei:g}"})
     series.append({"kind": "line", "x": [0.2, 5.5], "y": [PLATEAU, PLATEAU], "color": "#888", "dash": True,
                    "label": "paper plateau 0.4 Σ_t"})
     if rs:
@@ -747,7 +765,7 @@ def render(cache: Cache, a: argparse.Namespace, bulk: dict[str, Any] | None, not
     el_md, el_rows = elastic_table(cache)
     (ROOT / "docs" / "validation_elastic.svg").write_text(elastic_svg(el_rows), encoding="utf-8")
     fr = fracture_rows(cache)
-    (ROOT / "docs" / "validation_fracture.svg").write_text(fracture_svg(fr), encoding="utf-8")
+    (ROOT / "docs" / "validation_fracture.svg").write_text(fracture_svg(fr, initiation_rows(cache)), encoding="utf-8")
     bulk_md = "_not run_"
     if bulk is not None:
         pe = bulk["E_x"] / (E_T / (1 - NU**2))
@@ -901,7 +919,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="Σ_t/E_t of the explicit fracture runs")
     ap.add_argument("--ke-tol", type=float, default=1e-7, help="kinetic_energy_tolerance of the explicit runs")
     ap.add_argument("--damping", type=float, default=None,
-                    help=f"solver.damping of the alumina and Fig. 15 runs (default: {DAMPING}, as cached)")
+                    help=f"solver.damping of the fracture, alumina and Fig. 15 runs (default: {DAMPING}, as cached)")
     ap.add_argument("--friction", type=float, default=None,
                     help="friction μ of the alumina and Fig. 15 runs (default: the spec default, as cached)")
     ap.add_argument("--lateral", default=None, choices=("fixed", "free"),

@@ -485,6 +485,10 @@ def _panel(x0: float, y0: float, w: float, h: float, xr: tuple[float, float], yr
                 if sym == "star":
                     out.append(f'<text x="{X(a):.1f}" y="{Y(b) + 6:.1f}" text-anchor="middle" font-size="18" '
                                f'fill="{col}">&#9733;</text>')
+                elif sym == "square":
+                    out.append(f'<rect x="{X(a) - 4:.1f}" y="{Y(b) - 4:.1f}" width="8" height="8" fill="{col}"/>')
+                elif sym == "circle-open":
+                    out.append(f'<circle cx="{X(a):.1f}" cy="{Y(b):.1f}" r="3.5" fill="none" stroke="{col}"/>')
                 else:
                     out.append(f'<circle cx="{X(a):.1f}" cy="{Y(b):.1f}" r="3.5" fill="{col}"/>')
         lx, anchor = (x0 + 6, "start") if legend_left else (x0 + w - 6, "end")

@@ -126,8 +126,14 @@ def test_matches_the_explicit_route_at_a_tight_tolerance() -> None:
     s = rho10(4000, 2.5, 0.1)
     s["solver"]["kinetic_energy_tolerance"] = 1e-8
     ex = engine.run(copy.deepcopy(s))
+    s["solver"]["kinetic_energy_tolerance"] = 1e-6
+    loose = engine.run(copy.deepcopy(s))
     s["solver"] = {"mode": "sequential_linear", "max_breaks": 200}
     sl = engine.run(copy.deepcopy(s))
+    print(f"\nSigma_init/Sigma_t: explicit 1e-6 {loose.summary['sigma_init'] / 2e7:.3f}, explicit 1e-8 "
+          f"{ex.summary['sigma_init'] / 2e7:.3f}, sequential linear {sl.summary['sigma_init'] / 2e7:.3f}")
+    # a loose tolerance lags behind equilibrium: the bonds see their load late, so Σ_init comes out high
+    assert loose.summary["sigma_init"] > ex.summary["sigma_init"]
     assert sl.summary["sigma_init"] == pytest.approx(ex.summary["sigma_init"], rel=0.03)
     assert sl.summary["sigma_max"] == pytest.approx(ex.summary["sigma_max"], rel=0.03)
     a = np.sort(ex.bonds["broken_at_strain"][~np.isnan(ex.bonds["broken_at_strain"])])[:50]
