@@ -306,7 +306,8 @@ def _sequential_linear_runs(scene: Scene, sn: np.ndarray, st: np.ndarray, sr: np
     max_breaks = int(sd["solver"].get("max_breaks", 1000))
     for k, direction in enumerate(directions):
         run = SequentialLinearRun(scene.position, scene.radius, scene.box, scene.pairs, sn, st, sr, scene.bond_phase,
-                                  direction=DIRECTION_AXIS[direction], max_breaks=max_breaks)
+                                  direction=DIRECTION_AXIS[direction], max_breaks=max_breaks,
+                                  max_strain=sd["loading"].get("max_strain"))
         runs[direction] = run
         while not run.advance(max_events=10):
             if progress is not None:

@@ -54,7 +54,8 @@ class SequentialLinearRun:
     """Event-driven elastic-brittle loading of a periodic bond network along one axis.
 
     Inputs as `engine.simulation.Simulation`: positions, radii [m], box [m], bonded pairs, per-bond
-    σ_N*, σ_T*, strength σ_Rc [Pa]. `advance` breaks bonds one event at a time. Outputs: `curve`
+    σ_N*, σ_T*, strength σ_Rc [Pa]; `max_strain` [-] stops the loading there (None: no cap).
+    `advance` breaks bonds one event at a time. Outputs: `curve`
     (dict of arrays in the layout of the explicit route's curves, one point per event: the state just
     before that break), `broken_at_strain` (nb,) [-] (NaN: intact), `steps` (events), `reason`,
     `residual` (worst relative CG residual), `iterations` (CG iterations, all events).
@@ -70,6 +71,7 @@ class SequentialLinearRun:
     bond_phase: np.ndarray
     direction: str = "x"
     max_breaks: int = 1000
+    max_strain: float | None = None
     tol: float = CG_TOLERANCE
     steps: int = field(init=False, default=0)
     reason: str = field(init=False, default="")
@@ -188,6 +190,13 @@ class SequentialLinearRun:
             b = int(np.argmin(crit))
             if not np.isfinite(crit[b]):
                 self.reason = "no bond can break"
+                break
+            if self.max_strain is not None and crit[b] > self.max_strain >= self._eps:
+                # the imposed strain stops before the next break: the last state is linear up to it
+                e = float(self.max_strain)
+                self._points.append((e, self.stress_per_strain() * e * self._s0, *self._points[-1][2:]))
+                self._eps = e
+                self.reason = "max_strain"
                 break
             self._eps = max(self._eps, float(crit[b]))
             stress = self.stress_per_strain() * self._eps * self._s0

@@ -276,6 +276,19 @@ class Spec(_Model):
         return data
 
     @model_validator(mode="after")
+    def _sequential_lateral(self) -> Spec:
+        # the sequential-linear route holds the lateral strains at 0 (the RVE's Sec. 3.2 loading)
+        lateral = self.loading.lateral
+        if lateral == "auto":
+            lateral = "free" if isinstance(self.geometry, Bulk) else "fixed"
+        if self.solver.mode == "sequential_linear" and lateral != "fixed":
+            raise _FieldError("loading.lateral", self.loading.lateral,
+                              f"loading.lateral = {self.loading.lateral!r} means free lateral faces here; "
+                              "solver.mode = 'sequential_linear' holds the lateral strains at 0: allowed "
+                              "loading.lateral = 'fixed' (or 'auto' on a brick_and_mortar scene)")
+        return self
+
+    @model_validator(mode="after")
     def _scene(self) -> Spec:
         from engine import rve  # light: math only at import time
 

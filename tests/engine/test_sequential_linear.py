@@ -107,6 +107,37 @@ def test_sequential_linear_mode_end_to_end(tmp_path) -> None:
         assert np.count_nonzero(~np.isnan(at)) == sl["events"]
 
 
+def test_max_strain_stops_before_the_next_break(scene) -> None:
+    sc, sn, st, sr = scene
+    first = SequentialLinearRun(sc.position, sc.radius, sc.box, sc.pairs, sn, st, sr, sc.bond_phase, "x",
+                                max_breaks=3)
+    first.advance()
+    e1, e3 = first.curve["strain"][2], first.curve["strain"][-1]  # strains of the 1st and 3rd breaks
+    cap = 0.5 * (e1 + e3) if e3 > e1 else 1.01 * e1
+    run = SequentialLinearRun(sc.position, sc.radius, sc.box, sc.pairs, sn, st, sr, sc.bond_phase, "x",
+                              max_breaks=100, max_strain=cap)
+    run.advance()
+    c = run.curve
+    assert run.reason == "max_strain"
+    assert c["strain"][-1] == cap and np.all(c["strain"][:-1] <= cap)
+    assert 1 <= run.steps < 100 and np.nanmax(run.broken_at_strain) <= cap
+
+
+def test_free_lateral_faces_are_refused() -> None:
+    from engine.spec import SpecError
+
+    s = rve_spec()
+    s["loading"]["lateral"] = "free"
+    with pytest.raises(SpecError, match="loading.lateral"):
+        validate_spec(s)
+    bulk = {"name": "b", "geometry": {"type": "bulk"}, "discretization": {"particles": 500},
+            "solver": {"mode": "sequential_linear"}}
+    with pytest.raises(SpecError, match="loading.lateral = 'auto'"):
+        validate_spec(bulk)
+    bulk["loading"] = {"lateral": "fixed"}
+    validate_spec(bulk)  # a bulk sample with its lateral strains held is fine
+
+
 @pytest.mark.validation
 @pytest.mark.timeout(3600)
 def test_matches_the_explicit_route_at_a_tight_tolerance() -> None:
