@@ -732,9 +732,13 @@ def fracture_svg(rows: list[dict[str, Any]], init_rows: list[dict[str, Any]] | N
                            "color": col, "symbol": "square", "label": f"sequential-linear Σ_init, E_i/E_t = {ei:g}"})
     series.append({"kind": "line", "x": [0.2, 5.5], "y": [PLATEAU, PLATEAU], "color": "#888", "dash": True,
                    "label": "paper plateau 0.4 Σ_t"})
-    if rs:
-        series.append({"x": [r["rho0"] for r in rs], "y": [r["max"] for r in rs], "color": "#9467bd",
-                       "symbol": "star", "label": "DEM Σ_max (all E_i)"})
+    paper = [r for r in rows if r["rho"] == 10.0 and abs(r["Si"] - 1 / 6) < 1e-9 and abs(r["som"] - 0.01325) < 1e-9
+             and r["n_req"] == n_plot]
+    peak_rows, peak_label = (paper, "explicit Σ_max at Σ_t/E_t = 0.013 (E_i/E_t = 0.1, 1)") if paper else (
+        rs, "explicit Σ_max (all E_i)")
+    if peak_rows:
+        series.append({"x": [r["rho0"] for r in peak_rows], "y": [r["max"] for r in peak_rows], "color": "#9467bd",
+                       "symbol": "star", "label": peak_label})
     pa = _panel(70, 40, 480, 320, (0.0, 5.5), (0.0, 0.6), f"Σ/Σ_t, ρ = 10, φ = 0.87, Σ_i/Σ_t = 1/6, n = {n_plot}", "ρ0",
                 "Σ/Σ_t", series)
     al, (som, damp, n_req) = fig15_set(rows)
