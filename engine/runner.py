@@ -311,11 +311,11 @@ def _sequential_linear_runs(scene: Scene, sn: np.ndarray, st: np.ndarray, sr: np
         runs[direction] = run
         while not run.advance(max_events=10):
             if progress is not None:
-                c = run.curve
+                strain, stress = run.last_point
                 frac = (k + run.steps / max_breaks) / len(directions)
                 elapsed = time.perf_counter() - t_start
-                progress({"direction": direction, "step": int(run.steps), "strain": float(c["strain"][-1]),
-                          "stress": float(c["stress"][-1, DIRECTION_COL[direction]]), "broken_bonds": int(run.steps),
+                progress({"direction": direction, "step": int(run.steps), "strain": float(strain),
+                          "stress": float(stress[DIRECTION_COL[direction]]), "broken_bonds": int(run.steps),
                           "fraction": frac, "eta_s": elapsed * (1 - frac) / frac if frac > 1e-6 else None})
     return runs
 

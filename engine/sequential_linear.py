@@ -35,7 +35,14 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from engine.static_solve import _bond_operators, bond_stiffnesses, minimum_image, rankine_stress, rigid_body_modes
+from engine.static_solve import (
+    _bond_operators,
+    amg_hierarchy,
+    bond_stiffnesses,
+    minimum_image,
+    rankine_stress,
+    rigid_body_modes,
+)
 
 _AXIS = {"x": 0, "y": 1, "z": 2}
 #: relative residual of every CG solve (at 4,000 particles 1e-6 and 1e-9 give the same break strains to 6
@@ -113,12 +120,7 @@ class SequentialLinearRun:
         self._Kqe = np.zeros((6 * n, 6))
         np.add.at(self._Kqe, self._dof.ravel(), Kb[:, 6:, 0:6].reshape(-1, 6))
         self._Kee = Kb[:, 0:6, 0:6].sum(axis=0)
-        import pyamg
-
-        ml = pyamg.smoothed_aggregation_solver(A, B=rigid_body_modes(pos / self._r0),
-                                               strength=("symmetric", {"theta": 0.0}),
-                                               smooth=("jacobi", {"omega": 4.0 / 3.0, "degree": 1}),
-                                               max_coarse=2000, coarse_solver="splu", keep=False)
+        ml = amg_hierarchy(A, rigid_body_modes(pos / self._r0), max_coarse=2000, coarse_solver="splu")
         self._M = ml.aspreconditioner(cycle="V")
         self._x = np.zeros(6 * n)
         self._intact = np.ones(nb, bool)
@@ -218,6 +220,11 @@ class SequentialLinearRun:
                 e = self._eps
                 self._points.append((e, self.stress_per_strain() * e * self._s0, *self._points[-1][2:]))
         return self.finished
+
+    @property
+    def last_point(self) -> tuple[float, np.ndarray]:
+        """Strain [-] and Voigt stress [Pa] of the latest event (the unloaded state before any)."""
+        return self._points[-1][0], self._points[-1][1]
 
     @property
     def curve(self) -> dict[str, np.ndarray]:

@@ -164,6 +164,16 @@ AMG_ABOVE = 25000
 AMG_MAX_ITERATIONS = 3000
 
 
+def amg_hierarchy(A: sp.spmatrix, near_null: np.ndarray, **options: Any) -> Any:
+    """Smoothed-aggregation AMG of a bond-network stiffness (pyamg), near-null space = the particles'
+    rigid-body modes; `options` (max_coarse, coarse_solver, ...) go to pyamg as they are."""
+    import pyamg
+
+    return pyamg.smoothed_aggregation_solver(A.tocsr(), B=near_null, strength=("symmetric", {"theta": 0.0}),
+                                             smooth=("jacobi", {"omega": 4.0 / 3.0, "degree": 1}), keep=False,
+                                             **options)
+
+
 def rigid_body_modes(x: np.ndarray) -> np.ndarray:
     """(6n, 6) rigid-body modes of particles at x (n, 3), dofs (w, θ) per particle: 3 translations
     (w = e_a) and 3 rotations (w = e_a × (x − x̄), θ = e_a). The near-null space of the bond network's
@@ -311,11 +321,7 @@ class BondNetwork:
             # CG preconditioned by smoothed-aggregation algebraic multigrid (pyamg) whose near-null
             # space is the 6 rigid-body modes of the particles: ~30 iterations at E_i/E_t = 0.1,
             # ~140 at 1e-3, independent of n; 7x faster than SuperLU at 40,000 particles
-            import pyamg
-
-            ml = pyamg.smoothed_aggregation_solver(A.tocsr(), B=self._near_null, strength=("symmetric", {"theta": 0.0}),
-                                                   smooth=("jacobi", {"omega": 4.0 / 3.0, "degree": 1}),
-                                                   max_coarse=500, keep=False)
+            ml = amg_hierarchy(A, self._near_null, max_coarse=500)
             X = np.zeros_like(rhs)
             for c in range(rhs.shape[1]):
                 if not np.any(rhs[:, c]):
