@@ -267,7 +267,9 @@ def run(spec: Any, progress: Callable[[dict], None] | None = None, checkpoint: A
                               "stress": float(lr.sim.stress_voigt()[lr.axis]),
                               "broken_bonds": int(lr.sim.broken_count), "fraction": frac,
                               "eta_s": elapsed * (1 - frac) / frac if frac > 1e-6 else None})
-                if checkpoint is not None and not finished and now - t_save >= interval:
+                # `save_now`: the caller asks for a save at this chunk boundary (its worker is stopping)
+                if checkpoint is not None and not finished and (
+                        now - t_save >= interval or getattr(checkpoint, "save_now", False)):
                     state: dict[str, Any] = {"runner.done": ",".join(done), "runner.current": direction}
                     for d in done:
                         state.update(_flatten(d, runs[d].get_state()))

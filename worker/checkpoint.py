@@ -158,6 +158,9 @@ class HDF5Checkpoint:
         self.spec_sha256 = spec_sha256
         self.loaded = False  # True once load() returned a state (the run was resumed)
         self.saves = 0
+        #: Set by the job when its worker shuts down: the engine saves at its next chunk boundary
+        #: instead of waiting out `interval_s` (`save` clears it).
+        self.save_now = False
 
     def load(self) -> dict[str, Any] | None:
         if not self.path.exists():
@@ -185,6 +188,7 @@ class HDF5Checkpoint:
         return state
 
     def save(self, state: Mapping[str, Any]) -> None:
+        self.save_now = False
         self.path.parent.mkdir(parents=True, exist_ok=True)
         tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
         try:

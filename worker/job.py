@@ -157,21 +157,49 @@ class Redis:
             return None
 
 
+class WorkerShutdown(SystemExit):  # noqa: N818 (a stop request, like KeyboardInterrupt, not an error)
+    """Raised in the progress callback once this worker's pool child was told to stop (Celery's cold
+    shutdown cancels the running job with billiard's terminate signal). It is billiard's own
+    `sys.exit` on that signal, deferred from the signal handler, where Python can lose it (it drops
+    an exception raised while a finaliser or weakref callback runs: seen in CI, the job ran on to
+    success during the shutdown), to a call where nothing swallows it. The child exits, its message
+    goes back to the queue (`task_reject_on_worker_lost`, or the restore at shutdown), the lock is
+    released and the checkpoint just saved is where the next worker resumes."""
+
+
+#: Set (from a signal handler, `request_shutdown`) when the worker stops; read by `Progress`.
+_SHUTDOWN: dict[str, Any] = {"signum": 0}
+
+
+def request_shutdown(signum: int, frame: Any = None) -> None:  # noqa: ARG001
+    """Ask the running job to stop at the engine's next chunk boundary (a signal handler)."""
+    _SHUTDOWN["signum"] = int(signum) or 1
+
+
+def shutdown_requested() -> int:
+    """The signal number that asked this process to stop (0: none)."""
+    return int(_SHUTDOWN["signum"])
+
+
 class Progress:
     """The engine's progress callback: writes the progress hash and checks the cancel flag.
 
     Raises `engine.errors.Cancelled` when `nacrelab:cancel:<id>` exists, so the engine stops cleanly.
     Also checks, every few seconds, that the job lock is still ours (`LockLost` otherwise: another
-    worker took the job, this one must stop without writing anything).
+    worker took the job, this one must stop without writing anything). Once `request_shutdown` was
+    called it asks the checkpoint for a save at the next chunk boundary, then raises `WorkerShutdown`
+    at the call after it: a stopped worker loses at most one chunk (~1 s) of the run.
     """
 
     def __init__(self, r: Redis, job_id: str, token: str, attempt: int, cancelled: type[BaseException],
-                 deadline: float | None = None) -> None:
+                 deadline: float | None = None, checkpoint: Any = None) -> None:
         self.r, self.job_id, self.token, self.attempt = r, job_id, token, attempt
         self.cancelled = cancelled
         self.deadline = deadline
+        self.checkpoint = checkpoint
         self.calls = 0
         self._lock_checked = time.monotonic()
+        self._shutdown_saves = None  # the checkpoint's save count when the shutdown save was asked for
 
     def publish(self, fields: dict[str, Any]) -> None:
         fields = {**fields, "attempt": self.attempt, "updated": time.time()}
@@ -184,6 +212,8 @@ class Progress:
         self.publish({"status": "running", **{k: info.get(k) for k in keep}})
         if self.r.call("exists", cancel_key(self.job_id)):
             raise self.cancelled(f"job {self.job_id} cancelled")
+        if shutdown_requested():
+            self._stop_for_shutdown()
         now = time.monotonic()
         if self.deadline is not None and now > self.deadline:
             raise WallTimeLimitExceeded(f"job {self.job_id}: wall time limit exceeded")
@@ -192,6 +222,19 @@ class Progress:
             owner = self.r.call("get", lock_key(self.job_id))
             if owner is not None and owner.decode() != self.token:
                 raise LockLost(f"job {self.job_id}: another worker holds the lock")
+
+
+    def _stop_for_shutdown(self) -> None:
+        ckpt = self.checkpoint
+        if ckpt is not None and self._shutdown_saves is None:  # first call: a save at this chunk boundary
+            self._shutdown_saves = getattr(ckpt, "saves", 0)
+            ckpt.save_now = True
+            return
+        if ckpt is not None and getattr(ckpt, "saves", 0) == self._shutdown_saves:  # e.g. a direction ended
+            log.info("job %s: stopping; it resumes from its last periodic checkpoint", self.job_id)
+        self.publish({"status": "queued", "error": "worker stopped: the job goes back to the queue"})
+        log.warning("job %s: worker shutting down, job requeued", self.job_id)
+        raise WorkerShutdown(-(256 - shutdown_requested()))  # billiard's exit code for a signal
 
 
 class WallTimeLimitExceeded(Exception):
@@ -363,7 +406,7 @@ def _run(job_id: str, spec: Any, paths: dict[str, Path], r: Redis, token: str, a
     errors = engine_errors()
     ckpt = HDF5Checkpoint(paths["checkpoint"], interval_s=cfg["checkpoint_interval_s"],
                           spec_sha256=spec_sha256(spec))
-    progress = Progress(r, job_id, token, attempt, errors.Cancelled, deadline=deadline)
+    progress = Progress(r, job_id, token, attempt, errors.Cancelled, deadline=deadline, checkpoint=ckpt)
     progress.publish({"status": "running", "step": 0, "fraction": 0.0, "broken_bonds": 0,
                       "strain": 0.0, "eta_s": None, "direction": None})
     t0 = time.monotonic()

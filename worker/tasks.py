@@ -17,9 +17,12 @@ from __future__ import annotations
 import logging
 import os
 import random
+import signal
+import threading
 import time
 from typing import Any
 
+from billiard.common import EX_SOFTWARE, TERM_SIGNAL
 from celery import Task
 from celery.exceptions import SoftTimeLimitExceeded
 
@@ -45,11 +48,52 @@ def soft_limit_s(task: Task) -> float | None:
     return soft if soft else task.app.conf.task_soft_time_limit
 
 
+class StopAtNextChunk:
+    """During a job, the pool child's terminate signal (billiard's TERM_SIGNAL: SIGQUIT under
+    `REMAP_SIGTERM=SIGQUIT`, what Celery's cold shutdown sends to cancel a running job) only asks the
+    job to stop (`job.request_shutdown`): the engine saves a checkpoint at its next chunk boundary
+    and the progress callback raises `job.WorkerShutdown`, billiard's own exit, where Python cannot
+    drop it. A job that does not reach a chunk boundary within `NACRELAB_SHUTDOWN_GRACE_S` (default
+    30 s; e.g. still packing) is ended by `os._exit` as before, and a second signal ends it at once.
+    Outside a job the child keeps billiard's handler."""
+
+    def __init__(self) -> None:
+        self.signum = TERM_SIGNAL
+        self.previous: Any = None
+
+    def __enter__(self) -> StopAtNextChunk:
+        try:
+            self.previous = signal.signal(self.signum, self._handle)
+        except ValueError:  # not the main thread (a test calling the task inline): nothing to do
+            self.previous = None
+        return self
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if job.shutdown_requested():  # the second signal: stop now
+            os._exit(EX_SOFTWARE)
+        job.request_shutdown(signum, frame)
+        grace = float(os.environ.get("NACRELAB_SHUTDOWN_GRACE_S") or 30.0)
+        watchdog = threading.Timer(grace, os._exit, args=(EX_SOFTWARE,))
+        watchdog.daemon = True
+        watchdog.start()
+
+    def __exit__(self, exc_type: type[BaseException] | None, *_: object) -> None:
+        if self.previous is not None:
+            signal.signal(self.signum, self.previous)
+        if exc_type is None and job.shutdown_requested():  # told to stop, but the job ended first:
+            raise job.WorkerShutdown(-(256 - job.shutdown_requested()))  # exit as billiard would have
+
+
 @app.task(bind=True, name=TASK_NAME, max_retries=MAX_RETRIES, acks_late=True, reject_on_worker_lost=True)
 def run_job(self: Task, job_id: str) -> dict[str, Any]:
     """Run job `job_id` (its spec is `D/jobs/<id>/spec.json`) to a terminal outcome."""
     limit = soft_limit_s(self)
     deadline = None if limit is None else time.monotonic() + float(limit)
+    with StopAtNextChunk():
+        return _run_job(self, job_id, deadline)
+
+
+def _run_job(self: Task, job_id: str, deadline: float | None) -> dict[str, Any]:
     try:
         return _brief(job_id, job.execute(job_id, worker=self.request.hostname, deadline=deadline))
     except job.BadJobId as exc:

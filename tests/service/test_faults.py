@@ -85,18 +85,25 @@ def test_kill9_worker_mid_job_resumes_from_checkpoint_and_equals_uninterrupted(s
 
 
 def test_sigterm_mid_job_requeues_it_and_the_next_worker_resumes(service: Service) -> None:
-    """`docker compose stop` / serve's Ctrl-C: a soft shutdown gives the job a few seconds, then puts
-    its message back; the next worker resumes from the checkpoint (no reaper needed)."""
+    """`docker compose stop` / serve's Ctrl-C: a soft shutdown gives the job a few seconds (2 s here),
+    then stops it and puts its message back; the next worker resumes from the checkpoint (no reaper
+    needed). The job needs ~20 s of loading on this machine, so it cannot end inside the 2 s: the
+    stopped worker must leave no outcome (in CI it once ran the job on to success, because the
+    cancel signal was ignored in the pool child; worker/tasks.py now catches it)."""
     with service.client("carol") as http:
         job_id = submit(http, bulk_spec(2000, seed=35, name="sigterm",
                                      loading={"directions": ["axial", "transverse"], "max_strain": None}))
         ckpt = service.data / "jobs" / job_id / "checkpoint.h5"
+        outcome_path = service.data / "jobs" / job_id / "outcome.json"
         wait_for(ckpt.exists, 600, 0.05, "a first checkpoint")
         w = live_worker(service)
         assert w.proc is not None
         w.proc.send_signal(signal.SIGTERM)
         assert w.proc.wait(timeout=30) == 0
-        assert "Restoring 1 unacknowledged message" in w.output()
+        out = w.output()
+        assert not outcome_path.exists(), out  # stopped mid-job, not run to the end
+        assert "worker shutting down, job requeued" in out or "Restoring 1 unacknowledged message" in out, out
+        assert ckpt.exists()  # kept for the next worker
         service.start_worker()
         job = service.wait_job(http, job_id, 600)
         assert job["status"] == "succeeded", (job, service.logs())

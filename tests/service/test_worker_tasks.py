@@ -105,6 +105,30 @@ def test_the_first_terminal_outcome_stands(tmp_path: Path) -> None:
 # ---- a real worker ----------------------------------------------------------------------------
 
 
+def test_a_shutdown_request_saves_at_the_next_chunk_then_exits(tmp_path: Path) -> None:
+    """The pool child's terminate signal only sets a flag (worker/tasks.py): the next progress call
+    asks the checkpoint for a save at this chunk boundary, the one after raises billiard's exit
+    (SystemExit with -(256 - signum)), never earlier, so the saved state is the newest one."""
+    from worker import job
+
+    ckpt = HDF5Checkpoint(tmp_path / "c.h5", interval_s=1e9)
+    prog = job.Progress(job.Redis(URL), f"shutdown-{uuid.uuid4().hex}", "tok", 1, RuntimeError, checkpoint=ckpt)
+    info = {"direction": "axial", "step": 10, "fraction": 0.1}
+    try:
+        prog(info)
+        assert ckpt.save_now is False  # nothing asked yet
+        job.request_shutdown(signal.SIGQUIT)
+        prog(info)
+        assert ckpt.save_now is True
+        ckpt.save({"x": np.arange(3)})  # what engine.run does at the boundary when save_now is set
+        assert ckpt.save_now is False and ckpt.saves == 1
+        with pytest.raises(job.WorkerShutdown) as stop:
+            prog(info)
+        assert stop.value.code == -(256 - signal.SIGQUIT)
+    finally:
+        job._SHUTDOWN["signum"] = 0
+
+
 @pytest.fixture(scope="module")
 def rdb() -> redis.Redis:
     r = redis.Redis.from_url(URL, decode_responses=True)
@@ -270,7 +294,10 @@ def test_default_threads_divide_the_cores_between_workers(monkeypatch: pytest.Mo
 
 @needs_engine
 def test_cancel_during_a_run(worker, celery_app, data: Path, rdb: redis.Redis) -> None:
-    job_id = new_job(data, bulk_spec(600, seed=12))
+    # ~20 s of loading (both directions to failure) against a cancel read within one ~1 s chunk: the
+    # 600-particle axial job used before (a few seconds) failed here once after tests/service/test_faults.py
+    job_id = new_job(data, bulk_spec(2000, seed=12, loading={"directions": ["axial", "transverse"],
+                                                              "max_strain": None}))
     enqueue_job(job_id, celery_app=celery_app)
     wait_for(lambda: progress(rdb, job_id).get("step", 0) > 0, 600, 0.05, "the run to start")
     rdb.set(f"nacrelab:cancel:{job_id}", "1")
