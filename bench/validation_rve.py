@@ -236,7 +236,7 @@ def fracture_convergence_spec(a: argparse.Namespace, n: int, seed: int) -> dict[
 
 
 def part_fracture_convergence(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
-    for seed in range(1, a.seeds_convergence + 1):
+    for seed in range(a.first_seed, a.seeds_convergence + 1):
         for n in a.n_convergence:
             run_one(fracture_convergence_spec(a, n, seed), cache, log)
 
@@ -502,12 +502,22 @@ def convergence_table(cache: Cache, phi: float) -> str:
 
 
 def fracture_convergence_table(rows: list[dict[str, Any]], phi: float) -> str:
-    rs = [r for r in rows if r["rho"] == 20.0 and r["phi"] == phi and abs(r["Ei"] - 0.1) < 1e-12]
+    """One table per (Σ_t/E_t, KE tolerance) group: different strength scalings are different experiments."""
+    rs = [r for r in rows if r["rho"] == 20.0 and r["phi"] == phi and abs(r["Ei"] - 0.1) < 1e-12 and r["n_req"] >= 5000]
+    out = []
+    for som, ke in sorted({(r["som"], r["ke"]) for r in rs}, key=lambda g: (-g[0], g[1])):
+        table = _fracture_convergence_group([r for r in rs if (r["som"], r["ke"]) == (som, ke)])
+        if table:
+            out.append(f"Σ_t/E_t = {som:.4g}, KE tolerance {ke:g}:\n\n{table}")
+    return "\n".join(out) if out else "_not run_\n"
+
+
+def _fracture_convergence_group(rs: list[dict[str, Any]]) -> str:
     groups: dict[int, list[dict[str, Any]]] = {}
     for r in rs:
         groups.setdefault(r["n_req"], []).append(r)
     if len(groups) < 2:
-        return "_not run_\n"
+        return ""
     n_ref = max(groups)
     ref = float(np.mean([r["max"] for r in groups[n_ref]]))
     lines = ["| n | seeds | t_i [d] | Σ_max/Σ_t (mean ± std) | Σ_max vs largest n | within 7 % | Σ_init/Σ_t | "
@@ -562,10 +572,12 @@ def _span(r: dict[str, Any]) -> str:
     return "–" if not r.get("span") else "/".join(f"{v:.2f}" for v in r["span"])
 
 
-def fig15_set(rows: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], tuple[float, float, int]]:
+def fig15_set(rows: list[dict[str, Any]], lateral_free: bool = False
+              ) -> tuple[list[dict[str, Any]], tuple[float, float, int]]:
     """The alumina rows of the Fig. 15 study that the plot shows: the (Σ_t/E_t, damping, n) group with the
-    most runs (the groups are different experiments and are not mixed in one curve)."""
-    al = [r for r in rows if r["rho"] == 14.0 and r["phi"] == 0.9]
+    most runs (the groups are different experiments and are not mixed in one curve), under the Sec. 3.2
+    lateral boundary (ε = 0 across) or, with `lateral_free`, under free lateral stresses."""
+    al = [r for r in rows if r["rho"] == 14.0 and r["phi"] == 0.9 and (r["lateral"] == "free") == lateral_free]
     if not al:
         return [], (0.0, 0.0, 0)
     groups: dict[tuple[float, float, int], list[dict[str, Any]]] = {}
@@ -741,28 +753,36 @@ def fracture_svg(rows: list[dict[str, Any]], init_rows: list[dict[str, Any]] | N
                        "symbol": "star", "label": peak_label})
     pa = _panel(70, 40, 480, 320, (0.0, 5.5), (0.0, 0.6), f"Σ/Σ_t, ρ = 10, φ = 0.87, Σ_i/Σ_t = 1/6, n = {n_plot}", "ρ0",
                 "Σ/Σ_t", series)
-    al, (som, damp, n_req) = fig15_set(rows)
-    if al:
-        sig = sorted({r["Si"] for r in al})
-        mean_max = [float(np.mean([r["max"] for r in al if r["Si"] == v])) for v in sig]
-        mean_w = [float(np.mean([r["W"] for r in al if r["Si"] == v])) for v in sig]
-        regc = {1: "#1f77b4", 2: "#2ca02c", 3: "#d62728"}
-        s2 = [{"kind": "line", "x": sig, "y": mean_max, "color": "#444", "label": "Σ_max/Σ_t (mean of seeds)"}]
-        for g in (1, 2, 3):
-            pts = [r for r in al if r["regime"] == g]
-            if pts:
-                s2.append({"x": [r["Si"] for r in pts], "y": [r["max"] for r in pts], "color": regc[g],
-                           "label": f"regime {g}"})
-        wmax = max(mean_w) or 1.0
-        s2.append({"kind": "line", "x": sig, "y": [0.6 * w / wmax for w in mean_w], "color": "#ff7f0e",
-                   "dash": True, "label": f"W mean (scaled: 0.6 = {wmax:.3g} Σ_t²/E_t)"})
-        pb = _panel(660, 40, 480, 320, (min(sig) * 0.8, max(sig) * 1.25), (0.0, 0.6),
-                    f"Alumina (Fig. 15), n = {n_req}, Σ_t/E_t = {som:.3g}, damping {damp:g}", "Σ_i/Σ_t (log)",
-                    "Σ_max/Σ_t", s2, logx=True)
-    else:
-        pb = ""
-    return ('<svg xmlns="http://www.w3.org/2000/svg" width="1200" height="410" font-family="sans-serif">\n'
-            '<rect width="1200" height="410" fill="white"/>\n' + pa + "\n" + pb + "\n</svg>\n")
+    pb = _fig15_panel(660, 40, *fig15_set(rows), "ε_yy = ε_zz = 0")
+    pc = _fig15_panel(660, 430, *fig15_set(rows, lateral_free=True), "lateral stresses free")
+    h = 800 if pc else 410
+    return (f'<svg xmlns="http://www.w3.org/2000/svg" width="1200" height="{h}" font-family="sans-serif">\n'
+            f'<rect width="1200" height="{h}" fill="white"/>\n' + pa + "\n" + pb + "\n" + pc + "\n</svg>\n")
+
+
+def _fig15_panel(x0: float, y0: float, al: list[dict[str, Any]], group: tuple[float, float, int], boundary: str) -> str:
+    """Σ_max (per seed, coloured by regime; mean line) and mean W (scaled) against Σ_i/Σ_t (log)."""
+    from engine.calibration import _panel
+
+    som, damp, n_req = group
+    if len({r["Si"] for r in al}) < 3:  # a sweep needs a few Σ_i
+        return ""
+    sig = sorted({r["Si"] for r in al})
+    mean_max = [float(np.mean([r["max"] for r in al if r["Si"] == v])) for v in sig]
+    mean_w = [float(np.mean([r["W"] for r in al if r["Si"] == v])) for v in sig]
+    regc = {1: "#1f77b4", 2: "#2ca02c", 3: "#d62728"}
+    s2 = [{"kind": "line", "x": sig, "y": mean_max, "color": "#444", "label": "Σ_max/Σ_t (mean of seeds)"}]
+    for g in (1, 2, 3):
+        pts = [r for r in al if r["regime"] == g]
+        if pts:
+            s2.append({"x": [r["Si"] for r in pts], "y": [r["max"] for r in pts], "color": regc[g],
+                       "label": f"regime {g}"})
+    wmax = max(mean_w) or 1.0
+    s2.append({"kind": "line", "x": sig, "y": [0.6 * w / wmax for w in mean_w], "color": "#ff7f0e",
+               "dash": True, "label": f"W mean (scaled: 0.6 = {wmax:.3g} Σ_t²/E_t)"})
+    return _panel(x0, y0, 480, 320, (min(sig) * 0.8, max(sig) * 1.25), (0.0, 0.6),
+                  f"Alumina (Fig. 15), {boundary}, n = {n_req}, Σ_t/E_t = {som:.3g}, damping {damp:g}",
+                  "Σ_i/Σ_t (log)", "Σ_max/Σ_t", s2, logx=True)
 
 
 def render(cache: Cache, a: argparse.Namespace, bulk: dict[str, Any] | None, notes: str = "") -> str:
@@ -817,10 +837,9 @@ def render(cache: Cache, a: argparse.Namespace, bulk: dict[str, Any] | None, not
         "Acceptance (issue 5): E_x at 10,000 and 40,000 particles within 3 %.",
         "",
         convergence_table(cache, a.phi_convergence),
-        "Σ_max at the same two resolutions (explicit runs to failure, axial; Σ_i/Σ_t = 0.1, Σ_t/E_t = "
-        f"{a.strength_over_modulus:g}, KE tolerance "
-        + ", ".join(sorted({f"{r['ke']:g}" for r in fr if r["rho"] == 20.0})) + ", damping 0.7; acceptance (issue 5): "
-        "within 7 %):",
+        "Σ_max at the same two resolutions (explicit runs to failure, axial; Σ_i/Σ_t = 0.1, damping 0.7; "
+        "acceptance (issue 5): within 7 %), one table per strength scaling Σ_t/E_t (0.01325 is the paper's "
+        "alumina ratio, 2e-4 the scaled runs of earlier sessions):",
         "",
         fracture_convergence_table(fr, a.phi_convergence),
         "## (d) Fracture",
