@@ -191,7 +191,9 @@ def run(spec: Any, progress: Callable[[dict], None] | None = None, checkpoint: A
     """Run one spec (dict or `engine.spec.Spec`) and return its `RunResult`. See module docstring.
 
     The checkpoint state is a flat dict (str -> array, scalar or str): `runner.*` entries and, per
-    direction, the `LoadingRun` state under `<direction>::<key>`.
+    direction, the `LoadingRun` state under `<direction>::<key>`. It is saved every
+    `checkpoint.interval_s` seconds, and at the next chunk boundary (~1 s) while the optional
+    `checkpoint.save_now` is true (a stopping worker asks for it; `save` clears it).
     """
     from engine.loading import LoadingRun
     from engine.spec import Spec, validate_spec
