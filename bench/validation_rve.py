@@ -80,7 +80,7 @@ FRACTURE_RHO0 = (1.0, 2.5, 5.0)
 ALUMINA = {"aspect_ratio": 14.0, "overlap_ratio": 0.25, "tablet_fraction": 0.9, "E_t": 4.0e11, "E_i": 4.0e10,
            "S_t": 5.3e9}
 ALUMINA_SI = (2.0e8, 1.3e9, 4.0e9)
-FIG15_SI = (5.0e7, 1.0e8, 2.0e8, 4.0e8, 7.0e8, 1.3e9, 2.3e9, 4.0e9)
+FIG15_SI = (5.0e7, 1.0e8, 2.0e8, 3.0e8, 4.0e8, 5.3e8, 7.0e8, 1.3e9, 2.3e9, 4.0e9)
 
 
 def spec(rho: float, k: float, phi: float, n: int, seed: int = 1, e_t: float = E_T, e_i: float = 0.1 * E_T,
@@ -221,10 +221,19 @@ def part_routes(a: argparse.Namespace, cache: Cache, log: Callable[[str], None])
                 log)
 
 
+def convergence_spec(a: argparse.Namespace, n: int, seed: int) -> dict[str, Any]:
+    """The (c) E_x convergence RVE (static route); `--convergence-gap-t g` fixes the end gap at g t
+    (`geometry.end_gap_width`) instead of one particle diameter, so every n models one geometry."""
+    s = spec(20.0, 0.25, a.phi_convergence, n, seed)
+    if getattr(a, "convergence_gap_t", None):
+        s["geometry"]["end_gap_width"] = float(a.convergence_gap_t)
+    return s
+
+
 def part_convergence(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
     for n in a.n_convergence:
-        for seed in range(1, a.seeds_convergence + 1):
-            run_one(spec(20.0, 0.25, a.phi_convergence, n, seed), cache, log)
+        for seed in range(a.first_seed, a.seeds_convergence + 1):
+            run_one(convergence_spec(a, n, seed), cache, log)
 
 
 def fracture_convergence_spec(a: argparse.Namespace, n: int, seed: int) -> dict[str, Any]:
@@ -343,16 +352,19 @@ def _sd(v: np.ndarray) -> str:
 
 
 def fe_reference(cache: Cache, rho: float, k: float, phi: float, e_ratio: float, n: int, layers: int,
-                 elements_per_t: int = 24) -> float:
+                 elements_per_t: int = 24, gap_t: float | None = None) -> float:
     """E_x/E_t of the continuum cell (`engine.continuum`, plane strain, ν = NU) with the DEM's end gap
-    (one mean particle diameter, in tablet thicknesses from `engine.rve.rve_sizing` at this n): the
-    elastic solution the DEM converges to, independent of the shear-lag assumptions. Cached."""
+    (one mean particle diameter, in tablet thicknesses from `engine.rve.rve_sizing` at this n, or
+    `gap_t` t when the geometry fixes it): the elastic solution the DEM converges to, independent of
+    the shear-lag assumptions. Cached."""
     from engine.continuum import cell_moduli
     from engine.rve import rve_sizing
 
     key = f"fe:{rho:g}:{k:g}:{phi:g}:{e_ratio:g}:{n}:{layers}:{elements_per_t}"
+    if gap_t is not None:
+        key = f"fe:{rho:g}:{k:g}:{phi:g}:{e_ratio:g}:gap_t={gap_t:g}:{elements_per_t}"
     if key not in cache.data:
-        gap = 1.0 / rve_sizing(rho, phi, layers, n, overlap_ratio=k).tablet_thickness_d
+        gap = 1.0 / rve_sizing(rho, phi, layers, n, overlap_ratio=k).tablet_thickness_d if gap_t is None else gap_t
         m = cell_moduli(rho, k, phi, 1.0, NU, e_ratio, NU, gap_width=gap, elements_per_t=elements_per_t)
         cache.data[key] = {"spec": {"geometry": {"type": "fe"}}, "E_x": m.E_x, "E_y": m.E_y, "gap_t": gap,
                            "elements": m.elements}
@@ -477,19 +489,36 @@ def routes_table(cache: Cache) -> str:
 
 
 def convergence_table(cache: Cache, phi: float) -> str:
+    """One table per end-gap rule: one particle diameter (the default; the geometry changes with n) and
+    each fixed `geometry.end_gap_width` run (one geometry at every n)."""
     rs = _rows_for(cache, lambda s: s["geometry"]["type"] == "brick_and_mortar" and s["solver"]["mode"] == "moduli"
                    and _geo(s) == (20.0, 0.25, phi) and abs(_ei(s) - 0.1) < 1e-12 and s["loading"]["max_strain"]
                    is None and s["geometry"].get("thickness_layers", 4) == 4)
+    out = []
+    for gap in sorted({r["spec"]["geometry"].get("end_gap_width") for r in rs}, key=lambda g: (g is not None, g)):
+        table = _convergence_group(cache, [r for r in rs if r["spec"]["geometry"].get("end_gap_width") == gap],
+                                   phi, gap)
+        if table:
+            label = ("end gap one particle diameter (the default)" if gap is None else
+                     f"end gap fixed at {gap:g} t (`geometry.end_gap_width`)")
+            out.append(f"{label}:\n\n{table}")
+    return "\n".join(out) if out else "_not run_\n"
+
+
+def _convergence_group(cache: Cache, rs: list[dict[str, Any]], phi: float, gap: float | None) -> str:
     groups: dict[int, list[dict[str, Any]]] = {}
     for r in rs:
         groups.setdefault(r["spec"]["discretization"]["particles"], []).append(r)
     if len(groups) < 2:
-        return "_not run_\n"
+        return ""
     et = rs[0]["spec"]["tablet"]["young_modulus"]
     n_ref = max(groups)
     ref = float(np.mean([r["E_x"] for r in groups[n_ref]]))
-    lines = ["| n | seeds | t_i [d] | E_x/E_t (mean ± std) | E_y/E_t | E_x vs largest n | within 3 % | wall [s] |",
-             "|---|---|---|---|---|---|---|---|"]
+    # FE continuum of the same cell at each n: with a one-diameter end gap the continuum itself changes
+    # with n, and its change is the part of the DEM's that is geometry, not discretization
+    fe = {n: fe_reference(cache, 20.0, 0.25, phi, 0.1, n, 4, gap_t=gap) for n in groups}
+    lines = ["| n | seeds | t_i [d] | E_x/E_t (mean ± std) | E_y/E_t | E_x vs largest n | within 3 % | "
+             "FE continuum (same gap) | FE vs largest n | DEM vs FE | wall [s] |", "|" + "---|" * 11]
     for n in sorted(groups):
         g = groups[n]
         ex = np.array([r["E_x"] for r in g]) / et
@@ -497,7 +526,9 @@ def convergence_table(cache: Cache, phi: float) -> str:
         d = _rel(float(ex.mean()) * et, ref)
         lines.append(f"| {g[0]['particles']} | {len(g)} | {g[0]['interface_thickness_diameters']:.2f} | "
                      f"{ex.mean():.4f}{_sd(ex)} | {ey.mean():.4f} | {_pct(d)} | "
-                     f"{_ok(abs(d) <= TOL_CONV) if n != n_ref else ''} | {np.mean([r['wall_s'] for r in g]):.0f} |")
+                     f"{_ok(abs(d) <= TOL_CONV) if n != n_ref else ''} | {fe[n]:.4f} | "
+                     f"{_pct(_rel(fe[n], fe[n_ref]))} | {_pct(_rel(float(ex.mean()), fe[n]))} | "
+                     f"{np.mean([r['wall_s'] for r in g]):.0f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -606,6 +637,46 @@ def fig15_summary(rows: list[dict[str, Any]], values: tuple[float, ...]) -> str:
                          f"{', '.join(str(r['regime']) for r in g)} |")
     return ("\n".join(lines) + "\n") if got else "_not run_\n"
 
+
+def fig15_optimum(rows: list[dict[str, Any]], values: tuple[float, ...]) -> str:
+    """Per Fig. 15 group (Σ_t/E_t, damping, n, μ and lateral boundary) with at least 5 Σ_i: where the
+    regime changes from 1 (crack in the interfaces, tablets whole) to 2 (a tablet cut), by the majority
+    regime of the seeds, and the strength and W there against the group's largest mean values. The
+    paper puts its optimum at that threshold ("strength close to its maximum value and the crack still
+    propagates mainly within the interface", Sec. 5), near Σ_i ≈ 0.1 Σ_t."""
+    al = [r for r in rows if r["rho"] == 14.0 and r["phi"] == 0.9 and any(
+        abs(r["Si_abs_paper"] - v) / v < 1e-6 for v in values)]
+    lines = ["| Σ_t/E_t | damping | μ | n | Σ_i (seeds) | majority regimes, in Σ_i order | last regime 1 | "
+             "first regime 2 | Σ_max there / largest mean Σ_max | W there / largest mean W | "
+             "Σ_i of the largest mean W |",
+             "|" + "---|" * 11]
+    got = False
+    for key in sorted({(r["som"], r["damp"], r["n_req"], _cond(r)) for r in al}):
+        g = [r for r in al if (r["som"], r["damp"], r["n_req"], _cond(r)) == key]
+        sig = sorted({r["Si_abs_paper"] for r in g})
+        if len(sig) < 5:
+            continue
+        got = True
+        per = []
+        for v in sig:
+            gv = [r for r in g if r["Si_abs_paper"] == v]
+            regs = [r["regime"] for r in gv]
+            top = sorted({x for x in regs if regs.count(x) == max(map(regs.count, regs))})
+            major = top[0] if len(top) == 1 else "/".join(map(str, top))  # a tie (even seeds) is no majority
+            per.append((v, len(gv), major, float(np.mean([r["max"] for r in gv])),
+                        float(np.mean([r["W"] for r in gv]))))
+        mx, wx = max(p[3] for p in per), max(p[4] for p in per) or 1.0
+        ones = [p for p in per if p[2] == 1]
+        twos = [p for p in per if p[2] == 2 and (not ones or p[0] > ones[-1][0])]
+        last1, first2 = (ones[-1] if ones else None), (twos[0] if twos else None)
+        there = "; ".join(f"{p[3] / mx:.2f} at {p[0] / 1e6:.0f} MPa" for p in (last1, first2) if p)
+        w_there = "; ".join(f"{p[4] / wx:.2f} at {p[0] / 1e6:.0f} MPa" for p in (last1, first2) if p)
+        best_w = max(per, key=lambda p: p[4])
+        fmt = lambda p: "none" if p is None else f"{p[0] / 1e6:.0f} MPa ({p[0] / ALUMINA['S_t']:.3f} Σ_t)"  # noqa: E731
+        lines.append(f"| {key[0]:.3g} | {key[1]:g} | {key[3]} | {key[2]} | "
+                     f"{', '.join(f'{p[0] / 1e6:.0f} ({p[1]})' for p in per)} | {', '.join(str(p[2]) for p in per)} | "
+                     f"{fmt(last1)} | {fmt(first2)} | {there or 'n/a'} | {w_there or 'n/a'} | {fmt(best_w)} |")
+    return ("\n".join(lines) + "\n") if got else "_not run_\n"
 
 def fracture_table(rows: list[dict[str, Any]]) -> str:
     rs = [r for r in rows if r["rho"] == 10.0 and abs(r["Si"] - 1 / 6) < 1e-9]
@@ -876,6 +947,10 @@ def render(cache: Cache, a: argparse.Namespace, bulk: dict[str, Any] | None, not
         "### Interface-strength study (Fig. 15)",
         "",
         fig15_summary(fr, FIG15_SI),
+        "Where the regime changes from 1 to 2 (the paper's optimum), per group with at least 5 Σ_i "
+        "(`fig15_optimum`: majority regime of the seeds; strength and W against the group's largest means):",
+        "",
+        fig15_optimum(fr, FIG15_SI),
         "Every run:",
         "",
         alumina_table(fr, FIG15_SI, {2.0e8: 1, 1.3e9: 2, 4.0e9: 3}),
@@ -916,6 +991,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="KE tolerances of the explicit route (the spec default first)")
     ap.add_argument("--n-convergence", type=lambda s: [int(x) for x in s.split(",")], default=[10000, 40000])
     ap.add_argument("--phi-convergence", type=float, default=0.75)
+    ap.add_argument("--convergence-gap-t", type=float, default=None,
+                    help="fix the end gap of the E_x convergence runs at this fraction of t (default: 1 diameter)")
     ap.add_argument("--seeds-convergence", type=int, default=3)
     ap.add_argument("--seeds-fracture", type=int, default=3, help="seeds of the fracture, alumina and Fig. 15 runs")
     ap.add_argument("--first-seed", type=int, default=1,

@@ -442,6 +442,7 @@ def _summarize(sd: Mapping[str, Any], scene: Scene, params: Mapping[str, Any], c
         # the D of the packing its cell was carved from)
         "density": float(scene.stats.get("D", scene.stats.get("density", np.nan))),
         "interface_thickness_diameters": scene.stats.get("interface_thickness_diameters"),
+        "end_gap_width_diameters": scene.stats.get("end_gap_width_diameters"),
         "steps": steps,
         "wall_time_s": round(time.perf_counter() - wall0, 4),
         "ns_per_bond_step": (timings["solve"] * 1e9 / (steps * nb)) if steps and nb else None,

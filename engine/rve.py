@@ -79,8 +79,12 @@ class RVESizing:
 
 def rve_sizing(aspect_ratio: float, tablet_fraction: float, thickness_layers: int, n_particles: int,
                overlap_ratio: float = 0.25, dispersion: float = 0.05, density: float = PACKING_DENSITY,
-               gap_width_diameters: float = DEFAULT_GAP_WIDTH_DIAMETERS) -> RVESizing:
+               gap_width_diameters: float = DEFAULT_GAP_WIDTH_DIAMETERS,
+               gap_width_t: float | None = None) -> RVESizing:
     """Cell size of the RVE for a requested particle count (dimensionless, in mean diameters).
+
+    The end-gap width g is ``gap_width_diameters`` mean diameters or, if ``gap_width_t`` is given,
+    that fraction of the tablet thickness t (a fixed geometry at every resolution: g/d̄ = g_t x).
 
     With x = t/d̄, the packing of n_p particles at relative density D fills the cell
     V = L · 2t/φ · L_z = 2ρ x² (layers) d̄³ / φ, and n_p π d̄³ (1 + δ²)/6 = D V gives
@@ -95,9 +99,12 @@ def rve_sizing(aspect_ratio: float, tablet_fraction: float, thickness_layers: in
     c3 = mean_cube_factor(dispersion)
     n_pack = float(n_particles)
     x = f = 0.0
+    g_d = float(gap_width_diameters)
     for _ in range(50):
         x = math.sqrt(n_pack * math.pi * c3 * phi / (12.0 * density * rho * layers))
-        f = min((gap_width_diameters + 1.0) * phi / (rho * x), 0.9)
+        if gap_width_t is not None:
+            g_d = float(gap_width_t) * x
+        f = min((g_d + 1.0) * phi / (rho * x), 0.9)
         new = n_particles / (1.0 - f)
         if abs(new - n_pack) < 0.5:
             n_pack = new
@@ -107,7 +114,7 @@ def rve_sizing(aspect_ratio: float, tablet_fraction: float, thickness_layers: in
         n_particles=int(n_particles), n_packing=int(round(n_pack)),
         tablet_thickness_d=x, interface_thickness_d=x * (1.0 - phi) / phi,
         tablet_length_d=rho * x, overlap_length_d=overlap_ratio * rho * x, layers_d=layers,
-        gap_width_d=gap_width_diameters, gap_fraction=f,
+        gap_width_d=g_d, gap_fraction=f,
     )
 
 
@@ -227,8 +234,11 @@ def build_rve(geometry: Any, n_particles: int, seed: int = 1, kappa: float = 1.0
     k = float(_geometry_value(geometry, "overlap_ratio", 0.25))
     phi = float(_geometry_value(geometry, "tablet_fraction", 0.9))
     layers = int(_geometry_value(geometry, "thickness_layers", 4))
+    gap_t = _geometry_value(geometry, "end_gap_width", None)  # fraction of t; None: gap_width_diameters
     sizing = rve_sizing(rho, phi, layers, n_particles, overlap_ratio=k, dispersion=dispersion,
-                        gap_width_diameters=gap_width_diameters)
+                        gap_width_diameters=gap_width_diameters,
+                        gap_width_t=None if gap_t is None else float(gap_t))
+    gap_width_diameters = sizing.gap_width_d
     if sizing.interface_thickness_d < MIN_INTERFACE_DIAMETERS:
         raise RVEError(f"n_particles = {n_particles} resolves the interface by only "
                        f"{sizing.interface_thickness_d:.2f} particle diameters; at least "
@@ -247,7 +257,8 @@ def build_rve(geometry: Any, n_particles: int, seed: int = 1, kappa: float = 1.0
     l0 = k * lx
     x_a = 0.5 * (lx - l0)
     geom = {"t": t, "t_i": ti, "L": lx, "L0": l0, "x_gap_A": x_a, "x_gap_B": x_a + l0,
-            "gap_width": gap_width_diameters * d_mean, "mean_diameter": d_mean,
+            "gap_width": gap_width_diameters * d_mean if gap_t is None else float(gap_t) * t,
+            "mean_diameter": d_mean,
             "aspect_ratio": rho, "overlap_ratio": k, "tablet_fraction": phi}
 
     row, in_gap, dx = tablet_row_and_gap(packing.position, packing.radius, geom)
@@ -285,6 +296,7 @@ def build_rve(geometry: Any, n_particles: int, seed: int = 1, kappa: float = 1.0
         "density": float(packing.stats["D"]),  # D of the packing the cell was carved from
         "density_carved": float((4.0 / 3.0 * np.pi * radius**3).sum() / np.prod(box)),
         "interface_thickness_diameters": ti / d_mean,
+        "end_gap_width_diameters": geom["gap_width"] / d_mean,
         "tablet_thickness_diameters": t / d_mean,
         "interface_thickness_diameters_estimate": sizing.interface_thickness_d,
         "n_packing": sizing.n_packing,

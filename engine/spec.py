@@ -116,6 +116,11 @@ class BrickAndMortar(_Model):
                                 doc="Tablet volume fraction φ = t/(t + t_i) (Eq 18 read with t).")
     thickness_layers: int = _f(4, 3, 32, doc="Particle layers through z (pseudo-2D, plane strain); "
                                "3 is the least for which minimum-image bonding is unique.")
+    end_gap_width: float | None = _f(None, 0.0, 2.0, lo_open=True,
+                                     doc="Width g of the particle-free end gaps (the vertical interfaces of "
+                                     "Fig. 5, no particle and no bond across) as a fraction of the tablet "
+                                     "thickness t; null: one mean particle diameter, so the gap narrows as "
+                                     "the particles shrink. Fix it to compare resolutions at one geometry.")
 
 
 class Bulk(_Model):
@@ -302,7 +307,8 @@ class Spec(_Model):
                                   f"interface.young_modulus = {self.interface.young_modulus:g} Pa gives "
                                   f"E_i/E_t = {ratio:.3g}; allowed E_i/E_t in {_range_text(lo, hi)}")
             size = rve.rve_sizing(g.aspect_ratio, g.tablet_fraction, g.thickness_layers, d.particles,
-                                  overlap_ratio=g.overlap_ratio, dispersion=d.radius_dispersion)
+                                  overlap_ratio=g.overlap_ratio, dispersion=d.radius_dispersion,
+                                  gap_width_t=g.end_gap_width)
             if size.interface_thickness_d < MIN_INTERFACE_DIAMETERS:
                 need = rve.min_particles_for_interface(g.aspect_ratio, g.tablet_fraction, g.thickness_layers,
                                                        dispersion=d.radius_dispersion)
@@ -319,6 +325,12 @@ class Spec(_Model):
                                   f"{size.tablet_thickness_d:.2f} particle diameters thick; at least "
                                   f"{MIN_INTERFACE_DIAMETERS:g} is required (raise tablet_fraction or particles)")
             need_overlap = size.gap_width_d + 2.0
+            if g.end_gap_width is not None and size.gap_width_d < 1.0:  # below a diameter bonds could span it
+                raise _FieldError("geometry.end_gap_width", g.end_gap_width,
+                                  f"geometry.end_gap_width = {g.end_gap_width:g} t is "
+                                  f"{size.gap_width_d:.2f} particle diameters at discretization.particles = "
+                                  f"{d.particles}; at least 1 diameter "
+                                  f"({1.0 / size.tablet_thickness_d:.3g} t) is required: raise it or the particles")
             if size.overlap_length_d < need_overlap:
                 raise _FieldError("geometry.overlap_ratio", g.overlap_ratio,
                                   f"geometry.overlap_ratio = {g.overlap_ratio:g} gives an overlap L0 = "

@@ -107,3 +107,25 @@ def test_accepts_the_spec_model(tmp_path):
     r = build_rve(spec.geometry, spec.discretization.particles, seed=spec.discretization.seed,
                   cache_dir=tmp_path)
     assert len(r.radius) == pytest.approx(1500, rel=0.05)
+
+
+def test_fixed_end_gap_is_a_fraction_of_the_tablet_thickness(tmp_path):
+    """`geometry.end_gap_width` = g fixes the gap at g t at every resolution (instead of one diameter):
+    the carved slab is g t wide to the float (the builder sets it from the measured t), no tablet
+    particle's sphere reaches into it, and in diameters it scales with the resolution as g t/d̄."""
+    g_t = 0.5
+    r = build_rve({**GEOM, "end_gap_width": g_t}, N, seed=1, cache_dir=tmp_path)
+    g = r.geometry
+    assert g["gap_width"] == pytest.approx(g_t * g["t"], rel=1e-12)
+    assert r.stats["end_gap_width_diameters"] == pytest.approx(g_t * g["t"] / g["mean_diameter"], rel=1e-12)
+    y, x = r.position[:, 1], r.position[:, 0]
+    t, ti, L = g["t"], g["t_i"], g["L"]
+    row = np.where(y < t, 0, np.where((y >= t + ti) & (y < 2 * t + ti), 1, -1))
+    centre = np.where(row == 1, g["x_gap_B"], g["x_gap_A"])
+    dx = (x - centre + 0.5 * L) % L - 0.5 * L
+    tab = row >= 0
+    assert (np.abs(dx[tab]) >= 0.5 * g["gap_width"] + r.radius[tab]).all()
+    # the default is one mean diameter; the fixed gap here is wider, so more particles are carved
+    default = build_rve(GEOM, N, seed=1, cache_dir=tmp_path)
+    assert default.stats["end_gap_width_diameters"] == pytest.approx(1.0, rel=0.02)
+    assert r.stats["end_gap_width_diameters"] > 1.5 * default.stats["end_gap_width_diameters"]

@@ -84,6 +84,8 @@ def test_name_is_required():
     ("geometry.tablet_fraction", 1.0, "(0, 1)"),
     ("geometry.tablet_fraction", 0.0, "(0, 1)"),
     ("geometry.thickness_layers", 2, "[3, 32]"),
+    ("geometry.end_gap_width", 0.0, "(0, 2]"),
+    ("geometry.end_gap_width", 2.5, "(0, 2]"),
     ("tablet.young_modulus", 1.0, "[1e+06, 1e+13]"),
     ("tablet.poisson_ratio", 0.33, "[0, 0.3]"),
     ("interface.poisson_ratio", -0.1, "[0, 0.3]"),
@@ -173,6 +175,10 @@ def test_cross_field_limits():
     assert err["field"] == "interface.young_modulus" and "E_i/E_t" in err["message"]
     (err,) = errors_of({"name": "x", "geometry": {"overlap_ratio": 0.01}})  # overlap < 3 diameters
     assert err["field"] == "geometry.overlap_ratio"
+    # a fixed end gap under one particle diameter at this resolution (t is ~12 diameters at 20,000)
+    (err,) = errors_of({"name": "x", "geometry": {"end_gap_width": 0.02}})
+    assert err["field"] == "geometry.end_gap_width" and "at least 1 diameter" in err["message"]
+    validate_spec({"name": "x", "geometry": {"end_gap_width": 0.2}})  # ~2.4 diameters: accepted
     (err,) = errors_of({"name": "x", "geometry": {"type": "bulk", "box_aspect": [100, 1, 1]},
                         "discretization": {"particles": 1000}})  # y, z sides under 2 diameters
     assert err["field"] == "discretization.particles"
@@ -242,7 +248,7 @@ def test_hash_changes_with_any_value():
         for p in parents:
             node = node[p]
         if isinstance(value, bool) or value is None:
-            node[key] = {"loading.max_strain": 0.1, "solver.max_steps": 1000}[path]
+            node[key] = {"loading.max_strain": 0.1, "solver.max_steps": 1000, "geometry.end_gap_width": 0.2}[path]
         elif isinstance(value, str):
             node[key] = {"name": "other", "loading.lateral": "free", "solver.mode": "moduli"}[path]
         elif isinstance(value, list):

@@ -118,6 +118,20 @@ def test_axial_modulus_converges_10k_to_40k() -> None:
 
 
 @pytest.mark.validation
+def test_peak_stress_converges_10k_to_40k() -> None:
+    """Σ_max (explicit to failure, axial; ρ = 20, k = 0.25, φ = 0.75, E_i/E_t = 0.1, Σ_i/Σ_t = 0.1) at
+    the paper's strength-to-modulus ratio (Σ_t/E_t = 0.01325): the means of 3 seeds at 10,000 and
+    40,000 particles within 7 %. Seed means, because one seed's Σ_max scatters by ~10 % (std/mean
+    over seeds, docs/validation.md (c)), more than the tolerance."""
+    a = argparse.Namespace(phi_convergence=0.75, strength_over_modulus=0.01325, ke_tol=1e-6)
+    peaks = {}
+    for n in (10000, 40000):
+        runs = [vr.fracture_convergence_spec(a, n, seed) for seed in SEEDS]
+        peaks[n] = np.mean([_summary(s)["sigma_max"] / s["tablet"]["strength"] for s in runs])
+    assert peaks[10000] == pytest.approx(peaks[40000], rel=0.07), peaks
+
+
+@pytest.mark.validation
 @pytest.mark.parametrize("e_ratio", vr.FRACTURE_EI)
 @pytest.mark.parametrize("rho0", vr.FRACTURE_RHO0)
 def test_initiation_follows_eq30(e_ratio: float, rho0: float) -> None:
@@ -170,3 +184,20 @@ def test_alumina_failure_regimes(s_i: float, regime: int) -> None:
                              e_t=al["E_t"], damping=0.7)
         regimes.append(_summary(s)["regime"])
     assert max(set(regimes), key=regimes.count) == regime, regimes
+
+
+@pytest.mark.validation
+@pytest.mark.parametrize(("s_i", "regime"), [(2.0e8, 1), (1.3e9, 2), (4.0e9, 3)])
+def test_alumina_failure_regimes_with_free_lateral_stresses(s_i: float, regime: int) -> None:
+    """The same alumina cells with the lateral stresses free (`loading.lateral = "free"`,
+    σ_yy = σ_zz = 0) instead of ε_yy = ε_zz = 0: the cracked interfaces can dilate and the paper's
+    1 / 2 / 3 map holds in every seed (docs/validation.md: 3 of 3 at each Σ_i), so here all 3 seeds
+    must show it. A sensitivity check of the boundary, not the issue's loading."""
+    al = vr.ALUMINA
+    regimes = []
+    for seed in SEEDS:
+        s = vr.fracture_spec(al["aspect_ratio"], al["overlap_ratio"], al["tablet_fraction"], N_FULL, seed,
+                             al["E_i"] / al["E_t"], s_i / al["S_t"], al["S_t"] / al["E_t"], 3, 1e-6,
+                             e_t=al["E_t"], damping=0.7, lateral="free")
+        regimes.append(_summary(s)["regime"])
+    assert regimes == [regime] * len(SEEDS), regimes
