@@ -160,11 +160,17 @@ class Redis:
 class WorkerShutdown(SystemExit):  # noqa: N818 (a stop request, like KeyboardInterrupt, not an error)
     """Raised in the progress callback once this worker's pool child was told to stop (Celery's cold
     shutdown cancels the running job with billiard's terminate signal). It is billiard's own
-    `sys.exit` on that signal, deferred from the signal handler, where Python can lose it (it drops
-    an exception raised while a finaliser or weakref callback runs: seen in CI, the job ran on to
-    success during the shutdown), to a call where nothing swallows it. The child exits, its message
-    goes back to the queue (`task_reject_on_worker_lost`, or the restore at shutdown), the lock is
-    released and the checkpoint just saved is where the next worker resumes."""
+    `sys.exit` on that signal, deferred from the signal handler to a call where nothing swallows it.
+    Seen in CI: with the exit raised in the handler, the job ran on to success during the shutdown.
+    The probable cause (not proven) is that Python drops an exception raised while a finaliser or
+    weakref callback runs. The child exits, its message goes back to the queue
+    (`task_reject_on_worker_lost`, or the restore at shutdown), the lock is released and the
+    checkpoint just saved is where the next worker resumes."""
+
+    @classmethod
+    def for_signal(cls, signum: int) -> WorkerShutdown:
+        """billiard's exit code for a child stopped by signal `signum`: -(256 - signum)."""
+        return cls(-(256 - signum))
 
 
 #: Set (from a signal handler, `request_shutdown`) when the worker stops; read by `Progress`.
@@ -223,7 +229,6 @@ class Progress:
             if owner is not None and owner.decode() != self.token:
                 raise LockLost(f"job {self.job_id}: another worker holds the lock")
 
-
     def _stop_for_shutdown(self) -> None:
         ckpt = self.checkpoint
         if ckpt is not None and self._shutdown_saves is None:  # first call: a save at this chunk boundary
@@ -234,7 +239,7 @@ class Progress:
             log.info("job %s: stopping; it resumes from its last periodic checkpoint", self.job_id)
         self.publish({"status": "queued", "error": "worker stopped: the job goes back to the queue"})
         log.warning("job %s: worker shutting down, job requeued", self.job_id)
-        raise WorkerShutdown(-(256 - shutdown_requested()))  # billiard's exit code for a signal
+        raise WorkerShutdown.for_signal(shutdown_requested())
 
 
 class WallTimeLimitExceeded(Exception):

@@ -81,7 +81,7 @@ class StopAtNextChunk:
         if self.previous is not None:
             signal.signal(self.signum, self.previous)
         if exc_type is None and job.shutdown_requested():  # told to stop, but the job ended first:
-            raise job.WorkerShutdown(-(256 - job.shutdown_requested()))  # exit as billiard would have
+            raise job.WorkerShutdown.for_signal(job.shutdown_requested())  # exit as billiard would have
 
 
 @app.task(bind=True, name=TASK_NAME, max_retries=MAX_RETRIES, acks_late=True, reject_on_worker_lost=True)
