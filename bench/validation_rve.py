@@ -136,6 +136,23 @@ ANALYTIC_KEYS = ("E_x_barthelat_normalized", "E_x_barthelat_printed_normalized",
                  "sigma_init_uniform_normalized", "rho0", "rho0_critical", "beta")
 
 
+#: `--progress-every S`: log the engine's progress (strain, stress, broken bonds, steps) every S seconds
+#: of a run (0: only the line at its end). Long runs (soft interfaces, 80,000 particles) need it.
+PROGRESS_EVERY_S = [0.0]
+
+
+class _ProgressLog:
+    def __init__(self, log: Callable[[str], None], every_s: float) -> None:
+        self.log, self.every_s, self.last = log, every_s, time.perf_counter()
+
+    def __call__(self, p: dict[str, Any]) -> None:
+        now = time.perf_counter()
+        if now - self.last >= self.every_s:
+            self.last = now
+            self.log(f"    {p.get('direction', '')}: step {p.get('step')}, strain {p.get('strain', 0.0):.4g}, "
+                     f"stress {p.get('stress', 0.0):.4g} Pa, broken {p.get('broken_bonds')}")
+
+
 def run_one(s: dict[str, Any], cache: Cache | None = None, log: Callable[[str], None] = print) -> dict[str, Any]:
     """engine.run(s) reduced to the numbers the validation needs (cached by spec)."""
     if cache is not None and (hit := cache.get(s)) is not None:
@@ -145,7 +162,8 @@ def run_one(s: dict[str, Any], cache: Cache | None = None, log: Callable[[str], 
     import engine
 
     t0 = time.perf_counter()
-    res = engine.run(copy.deepcopy(s))
+    res = engine.run(copy.deepcopy(s),
+                     progress=_ProgressLog(log, PROGRESS_EVERY_S[0]) if PROGRESS_EVERY_S[0] > 0 else None)
     sm = res.summary
     row = {k: sm.get(k) for k in SUMMARY_KEYS}
     row["analytic"] = {k: sm["analytic"].get(k) for k in ANALYTIC_KEYS}
@@ -224,7 +242,7 @@ def part_routes(a: argparse.Namespace, cache: Cache, log: Callable[[str], None])
 def convergence_spec(a: argparse.Namespace, n: int, seed: int) -> dict[str, Any]:
     """The (c) E_x convergence RVE (static route); `--convergence-gap-t g` fixes the end gap at g t
     (`geometry.end_gap_width`) instead of one particle diameter, so every n models one geometry."""
-    s = spec(20.0, 0.25, a.phi_convergence, n, seed)
+    s = spec(20.0, 0.25, a.phi_convergence, n, seed, layers=getattr(a, "layers_convergence", 4))
     if getattr(a, "convergence_gap_t", None):
         s["geometry"]["end_gap_width"] = float(a.convergence_gap_t)
     return s
@@ -252,7 +270,7 @@ def part_fracture_convergence(a: argparse.Namespace, cache: Cache, log: Callable
 
 def part_fracture(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
     for e_ratio in a.fracture_ei:
-        for rho0, seed in [(r0, sd) for sd in range(a.first_seed, a.seeds_fracture + 1) for r0 in FRACTURE_RHO0]:
+        for rho0, seed in [(r0, sd) for sd in range(a.first_seed, a.seeds_fracture + 1) for r0 in a.fracture_rho0]:
             s = fracture_spec(10.0, rho0 / 10.0, 0.87, a.n_fracture, seed, e_ratio, 1.0 / 6.0,
                               a.strength_over_modulus, a.layers_fracture, a.ke_tol,
                               n_init=scaled_n_init(a.n_fracture, a.init_per_20000) if a.init_per_20000 else None,
@@ -372,11 +390,17 @@ def fe_reference(cache: Cache, rho: float, k: float, phi: float, e_ratio: float,
     return float(cache.data[key]["E_x"])
 
 
+def _default_cell(s: dict[str, Any]) -> bool:
+    """4 particle layers in z and the default one-diameter end gap: the cells of the elastic table
+    (the convergence study's other layer counts and fixed gaps are its own tables)."""
+    return s["geometry"].get("thickness_layers", 4) == 4 and s["geometry"].get("end_gap_width") is None
+
+
 def elastic_table(cache: Cache) -> tuple[str, list[dict[str, Any]]]:
     groups: dict[tuple, list[dict[str, Any]]] = {}
     for r in _rows_for(cache, lambda s: s["geometry"]["type"] == "brick_and_mortar" and s["solver"]["mode"] ==
                        "moduli" and s["geometry"]["aspect_ratio"] == 20.0 and abs(_ei(s) - 0.1) < 1e-12
-                       and s["loading"]["max_strain"] is None):
+                       and s["loading"]["max_strain"] is None and _default_cell(s)):
         rho, k, phi = _geo(r["spec"])
         if phi not in ELASTIC_PHI or not any(abs(k * rho - x) < 1e-9 for x in ELASTIC_RHO0):
             continue
@@ -489,23 +513,29 @@ def routes_table(cache: Cache) -> str:
 
 
 def convergence_table(cache: Cache, phi: float) -> str:
-    """One table per end-gap rule: one particle diameter (the default; the geometry changes with n) and
-    each fixed `geometry.end_gap_width` run (one geometry at every n)."""
+    """One table per (particle layers in z, end-gap rule): one particle diameter (the default; the
+    geometry changes with n) and each fixed `geometry.end_gap_width` run (one geometry at every n).
+    Fewer layers through the pseudo-2D cell put the same particle count into the plane, so the
+    interface is resolved by more diameters at each n."""
     rs = _rows_for(cache, lambda s: s["geometry"]["type"] == "brick_and_mortar" and s["solver"]["mode"] == "moduli"
                    and _geo(s) == (20.0, 0.25, phi) and abs(_ei(s) - 0.1) < 1e-12 and s["loading"]["max_strain"]
-                   is None and s["geometry"].get("thickness_layers", 4) == 4)
+                   is None)
     out = []
-    for gap in sorted({r["spec"]["geometry"].get("end_gap_width") for r in rs}, key=lambda g: (g is not None, g)):
-        table = _convergence_group(cache, [r for r in rs if r["spec"]["geometry"].get("end_gap_width") == gap],
-                                   phi, gap)
+    keys = {(r["spec"]["geometry"].get("thickness_layers", 4), r["spec"]["geometry"].get("end_gap_width"))
+            for r in rs}
+    for layers, gap in sorted(keys, key=lambda lg: (lg[0] != 4, lg[0], lg[1] is not None, lg[1] or 0.0)):
+        table = _convergence_group(cache, [r for r in rs if r["spec"]["geometry"].get("end_gap_width") == gap
+                                           and r["spec"]["geometry"].get("thickness_layers", 4) == layers],
+                                   phi, gap, layers)
         if table:
             label = ("end gap one particle diameter (the default)" if gap is None else
                      f"end gap fixed at {gap:g} t (`geometry.end_gap_width`)")
-            out.append(f"{label}:\n\n{table}")
+            out.append(f"{layers} particle layers in z, {label}:\n\n{table}")
     return "\n".join(out) if out else "_not run_\n"
 
 
-def _convergence_group(cache: Cache, rs: list[dict[str, Any]], phi: float, gap: float | None) -> str:
+def _convergence_group(cache: Cache, rs: list[dict[str, Any]], phi: float, gap: float | None,
+                       layers: int = 4) -> str:
     groups: dict[int, list[dict[str, Any]]] = {}
     for r in rs:
         groups.setdefault(r["spec"]["discretization"]["particles"], []).append(r)
@@ -516,7 +546,7 @@ def _convergence_group(cache: Cache, rs: list[dict[str, Any]], phi: float, gap: 
     ref = float(np.mean([r["E_x"] for r in groups[n_ref]]))
     # FE continuum of the same cell at each n: with a one-diameter end gap the continuum itself changes
     # with n, and its change is the part of the DEM's that is geometry, not discretization
-    fe = {n: fe_reference(cache, 20.0, 0.25, phi, 0.1, n, 4, gap_t=gap) for n in groups}
+    fe = {n: fe_reference(cache, 20.0, 0.25, phi, 0.1, n, layers, gap_t=gap) for n in groups}
     lines = ["| n | seeds | t_i [d] | E_x/E_t (mean ± std) | E_y/E_t | E_x vs largest n | within 3 % | "
              "FE continuum (same gap) | FE vs largest n | DEM vs FE | wall [s] |", "|" + "---|" * 11]
     for n in sorted(groups):
@@ -994,11 +1024,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--convergence-gap-t", type=float, default=None,
                     help="fix the end gap of the E_x convergence runs at this fraction of t (default: 1 diameter)")
     ap.add_argument("--seeds-convergence", type=int, default=3)
+    ap.add_argument("--layers-convergence", type=int, default=4,
+                    help="geometry.thickness_layers of the E_x convergence cells (the paper: 4 ± 1)")
     ap.add_argument("--seeds-fracture", type=int, default=3, help="seeds of the fracture, alumina and Fig. 15 runs")
     ap.add_argument("--first-seed", type=int, default=1,
                     help="first seed of the fracture, alumina and Fig. 15 runs (seeds first..--seeds-fracture: "
                          "lets two processes share a study)")
     ap.add_argument("--n-fracture", type=int, default=20000)
+    ap.add_argument("--fracture-rho0", type=lambda s: [float(x) for x in s.split(",")], default=list(FRACTURE_RHO0),
+                    help="ρ0 values of the ρ = 10 fracture part")
+    ap.add_argument("--progress-every", type=float, default=0.0,
+                    help="log each run's progress every this many seconds (0: off)")
     ap.add_argument("--n-initiation", type=int, default=20000)
     ap.add_argument("--initiation-ei", type=lambda s: [float(x) for x in s.split(",")], default=list(FRACTURE_EI))
     ap.add_argument("--initiation-breaks", type=int, default=60,
@@ -1027,6 +1063,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--refresh-regime", action="store_true",
                     help="rerun the cached fracture rows that predate the tablet-cut regime rule")
     a = ap.parse_args(argv)
+    PROGRESS_EVERY_S[0] = float(a.progress_every)
     cache = Cache(Path(a.cache), refresh_regime=a.refresh_regime)
 
     def log(m: str) -> None:
