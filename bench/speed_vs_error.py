@@ -541,7 +541,8 @@ def time_profile(r: dict[str, Any]) -> str:
     if not tl:
         return ""
     end = float(r.get("timeline_end_s") or tl[-1][0])
-    rows: list[tuple[str, float, int]] = [("setup (packing, calibration, compile, scene)", tl[0][0], 0)]
+    check = ", static check" if "static_check" in (r.get("timings") or {}) else ""  # solver.elastic_check
+    rows: list[tuple[str, float, int]] = [(f"setup (packing, calibration, compile, scene{check})", tl[0][0], 0)]
     for d in dict.fromkeys(e[1] for e in tl):
         ev = [e for e in tl if e[1] == d and e[4] is not None]
         if not ev:

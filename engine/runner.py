@@ -226,20 +226,15 @@ def run(spec: Any, progress: Callable[[dict], None] | None = None, checkpoint: A
     t_solve = time.perf_counter()
     runs: dict[str, Any] = {}
     static = None
+    # solver.elastic_check = 'static': a full run also solves the intact network statically, so its summary
+    # reports the explicit moduli's equilibrium error (`elastic_route_error`)
+    static_check = sd["solver"].get("elastic_check", "static") == "static" and not (elastic_only or sequential)
+    if elastic_only or sequential or static_check:
+        t_static = time.perf_counter()
+        static = _static_moduli(sd, scene, sn, st)
+        if static_check:
+            timings["static_check"] = time.perf_counter() - t_static
     if elastic_only or sequential:
-        from engine.static_solve import BondNetwork, rve_moduli, youngs_modulus_and_poisson
-
-        # the axial and transverse unit strains (columns xx, yy) are all Eqs 22-23 need (bulk: zz too,
-        # for E and ν with free lateral faces); the sparse direct solve is ~3x faster than
-        # block-Jacobi CG on the long, soft-interface RVE cells, AMG-CG faster from 25,000 particles
-        # (static_solve.AMG_ABOVE)
-        is_bulk = sd["geometry"]["type"] == "bulk"
-        net = BondNetwork(scene.position, scene.radius, scene.box, scene.pairs, sn, st,
-                          columns=(0, 1, 2) if is_bulk else (0, 1), solver="auto")
-        ex_s, ey_s = rve_moduli(net.C)
-        static = {"E_x": ex_s, "E_y": ey_s, "residual": net.residual, "solver": net.solver, "C": net.C}
-        if is_bulk:
-            static["E"], static["nu"] = youngs_modulus_and_poisson(net.C)
         if sequential:  # no checkpoint: a restarted run repeats its (deterministic) events
             runs = _sequential_linear_runs(scene, sn, st, sr, sd, directions, progress)
     else:
@@ -352,6 +347,24 @@ def _principal_direction(runs: Mapping[str, Any], directions: list[str]) -> str:
     return "axial" if "axial" in directions else directions[0]
 
 
+def _static_moduli(sd: Mapping[str, Any], scene: Scene, sn: np.ndarray, st: np.ndarray) -> dict[str, Any]:
+    """E_x, E_y [Pa] (Eqs 22-23) of the intact bond network by one static solve (bulk: also E, ν)."""
+    from engine.static_solve import BondNetwork, rve_moduli, youngs_modulus_and_poisson
+
+    # the axial and transverse unit strains (columns xx, yy) are all Eqs 22-23 need (bulk: zz too,
+    # for E and ν with free lateral faces); the sparse direct solve is ~3x faster than
+    # block-Jacobi CG on the long, soft-interface RVE cells, AMG-CG faster from 25,000 particles
+    # (static_solve.AMG_ABOVE)
+    is_bulk = sd["geometry"]["type"] == "bulk"
+    net = BondNetwork(scene.position, scene.radius, scene.box, scene.pairs, sn, st,
+                      columns=(0, 1, 2) if is_bulk else (0, 1), solver="auto")
+    ex_s, ey_s = rve_moduli(net.C)
+    static = {"E_x": ex_s, "E_y": ey_s, "residual": net.residual, "solver": net.solver, "C": net.C}
+    if is_bulk:
+        static["E"], static["nu"] = youngs_modulus_and_poisson(net.C)
+    return static
+
+
 def _span_share(scene: Scene, run: Any) -> list[float]:
     from engine.metrics import tablet_span_share
 
@@ -384,10 +397,15 @@ def _summarize(sd: Mapping[str, Any], scene: Scene, params: Mapping[str, Any], c
         s["E_x_static"], s["E_y_static"] = float(static["E_x"]), float(static["E_y"])
         # the static route's error: worst relative residual of its linear solves, and which solver
         s["static_residual"], s["static_solver"] = float(static["residual"]), str(static["solver"])
-        if s["E_x"] is None:
-            s["E_x"], s["E_y"] = s["E_x_static"], s["E_y_static"]
-        if "E" in static:
-            s["E"], s["nu"] = float(static["E"]), float(static["nu"])
+        if sd["solver"].get("mode") != "full":  # moduli / sequential_linear: the static answer
+            if s["E_x"] is None:
+                s["E_x"], s["E_y"] = s["E_x_static"], s["E_y_static"]
+            if "E" in static:
+                s["E"], s["nu"] = float(static["E"]), float(static["nu"])
+        else:  # full run, solver.elastic_check 'static': the explicit slopes' error against the static solve
+            s["elastic_route_error"] = {
+                k: (float(s[k]) / s[f"{k}_static"] - 1.0 if s[k] is not None and s[f"{k}_static"] else None)
+                for k in ("E_x", "E_y")}
     if is_bulk:  # E and ν from the axial test (null without one)
         s.setdefault("E", None)
         s.setdefault("nu", None)

@@ -252,6 +252,11 @@ class Solver(_Model):
         "imposed strain grew by this multiple of the strain at the peak (the broken-bond count has capped: "
         "regime 1 keeps a frictional residual stress); null: load until the stress falls below 5 % of the "
         "peak or max_strain.")
+    elastic_check: Literal["static", "none"] = Field(
+        "static", description="mode 'full': 'static' also solves the intact bond network once (the moduli "
+        "route) and reports the explicit moduli's error against it (summary E_x_static, E_y_static, "
+        "elastic_route_error; one static solve more, docs/benchmarks.md); 'none' skips it. Allowed: "
+        "'static', 'none'.", json_schema_extra={"allowed": "'static', 'none'"})
     strain_step_max: float = _f(2e-6, 1e-10, 1e-4,
                                 doc="Largest imposed strain increment per time step (the strain rate cap of the "
                                     "Eq 8 controller, which adapts below it).")

@@ -169,6 +169,27 @@ def test_each_direction_starts_from_the_intact_sample(small_rve_run):
         assert alone.summary[k] == small_rve_run.summary[k], k
 
 
+def test_a_full_run_reports_its_explicit_moduli_error_against_the_static_solve(small_rve_run):
+    """solver.elastic_check = 'static' (the default): a full run also solves the intact network, and
+    `elastic_route_error` is the explicit slopes' relative error against it. The static moduli are
+    those of a `moduli` run of the same spec (same packing, same solver: equal to 1e-9)."""
+    s = small_rve_run.summary
+    spec = rve_spec()
+    spec["solver"]["mode"] = "moduli"
+    st = engine.run(spec).summary
+    assert s["E_x_static"] == pytest.approx(st["E_x"], rel=1e-9)
+    assert s["E_y_static"] == pytest.approx(st["E_y"], rel=1e-9)
+    assert s["elastic_route_error"]["E_x"] == pytest.approx(s["E_x"] / s["E_x_static"] - 1.0, rel=1e-12)
+    assert s["elastic_route_error"]["E_y"] == pytest.approx(s["E_y"] / s["E_y_static"] - 1.0, rel=1e-12)
+    assert s["timings"]["static_check"] > 0.0 and s["static_residual"] < 1e-6
+    # 'none' skips it: no static keys, no time spent on it
+    spec = rve_spec()
+    spec["loading"] = {"directions": ["axial"], "max_strain": 2e-4}
+    spec["solver"]["elastic_check"] = "none"
+    s = engine.run(spec).summary
+    assert "E_x_static" not in s and "elastic_route_error" not in s and "static_check" not in s["timings"]
+
+
 def test_moduli_mode_uses_the_static_solve():
     """solver.mode = "moduli": no time stepping, the calibrated E and ν come back from the static solve."""
     spec = bulk_spec(600, seed=3)

@@ -250,7 +250,8 @@ def test_hash_changes_with_any_value():
         if isinstance(value, bool) or value is None:
             node[key] = {"loading.max_strain": 0.1, "solver.max_steps": 1000, "geometry.end_gap_width": 0.2}[path]
         elif isinstance(value, str):
-            node[key] = {"name": "other", "loading.lateral": "free", "solver.mode": "moduli"}[path]
+            node[key] = {"name": "other", "loading.lateral": "free", "solver.mode": "moduli",
+                         "solver.elastic_check": "none"}[path]
         elif isinstance(value, list):
             node[key] = ["axial"]
         elif isinstance(value, int):
