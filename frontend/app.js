@@ -754,6 +754,12 @@ function summaryPanel(s) {
     if (typeof s[key] !== "number") continue;
     dl.append(h("dt", { text: label }), h("dd", { dataset: { key }, text: `${fmtNum(s[key] / scale, 4)} ${unit}` }));
   }
+  const err = s.elastic_route_error; // solver.elastic_check = "static": explicit moduli vs the static solve
+  if (err && typeof err === "object" && (typeof err.E_x === "number" || typeof err.E_y === "number")) {
+    const pct = (v) => (typeof v === "number" ? `${v >= 0 ? "+" : ""}${fmtNum(100 * v, 2)} %` : "n/a");
+    dl.append(h("dt", { text: "Explicit moduli vs static solve" }),
+      h("dd", { dataset: { key: "elastic_route_error" }, text: `E_x ${pct(err.E_x)} · E_y ${pct(err.E_y)}` }));
+  }
   const bb = s.broken_bonds;
   if (bb && typeof bb === "object") {
     dl.append(h("dt", { text: "Broken bonds" }), h("dd", { text:

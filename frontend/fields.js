@@ -265,6 +265,8 @@ export const REGIME_TEXT = {
 export const SUMMARY_ROWS = [
   ["E_x", "Axial modulus E_x", "GPa", GPA],
   ["E_y", "Transverse modulus E_y", "GPa", GPA],
+  ["E_x_static", "E_x, static solve of the intact network", "GPa", GPA],
+  ["E_y_static", "E_y, static solve of the intact network", "GPa", GPA],
   ["E", "Young's modulus E", "GPa", GPA],
   ["nu", "Poisson's ratio ν", "", 1],
   ["sigma_init", "Initiation stress Σ_init", "MPa", MPA],
