@@ -612,6 +612,7 @@ def fracture_rows(cache: Cache) -> list[dict[str, Any]]:
                     "W": r["dissipated_energy"] / (st * st / et), "broken": r["broken_bonds"],
                     "steps": r["steps"], "wall": r["wall_s"], "Si_abs_paper": _si(s) * ALUMINA["S_t"],
                     "som": st / et, "ke": s["solver"]["kinetic_energy_tolerance"],
+                    "layers": s["geometry"].get("thickness_layers", 4),
                     "damp": s["solver"].get("damping", DAMPING),
                     "N": s["solver"].get("init_broken_bonds", 50), "cap": s["loading"]["max_strain"],
                     "seed": s["discretization"]["seed"], "reason": (r.get("reason") or {}).get("axial") or "n/a",
@@ -990,7 +991,7 @@ def render(cache: Cache, a: argparse.Namespace, bulk: dict[str, Any] | None, not
         "",
         "| case | n | layers | Σ_t/E_t used | KE tolerance |\n|---|---|---|---|---|\n" + "\n".join(
             sorted({f"| ρ = {r['rho']:g}, φ = {r['phi']:g} | {r['n']} | "
-                    f"{a.layers_fracture if r['rho'] == 10.0 else 4 if r['rho'] == 20.0 else a.layers_alumina} | "
+                    f"{r['layers']} | "
                     f"{r['som']:.3g} | "
                     f"{r['ke']:g} |" for r in fr})),
         "",
