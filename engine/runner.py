@@ -229,11 +229,16 @@ def run(spec: Any, progress: Callable[[dict], None] | None = None, checkpoint: A
     # solver.elastic_check = 'static': a full run also solves the intact network statically, so its summary
     # reports the explicit moduli's equilibrium error (`elastic_route_error`)
     static_check = sd["solver"].get("elastic_check", "static") == "static" and not (elastic_only or sequential)
-    if elastic_only or sequential or static_check:
-        t_static = time.perf_counter()
+    static_check_failed = None
+    if elastic_only or sequential:
         static = _static_moduli(sd, scene, sn, st)
-        if static_check:
-            timings["static_check"] = time.perf_counter() - t_static
+    elif static_check:
+        t_static = time.perf_counter()
+        try:
+            static = _static_moduli(sd, scene, sn, st)
+        except Exception as exc:  # noqa: BLE001 (a failed check must not fail the explicit run it checks)
+            static_check_failed = f"{type(exc).__name__}: {exc}"
+        timings["static_check"] = time.perf_counter() - t_static
     if elastic_only or sequential:
         if sequential:  # no checkpoint: a restarted run repeats its (deterministic) events
             runs = _sequential_linear_runs(scene, sn, st, sr, sd, directions, progress)
@@ -280,6 +285,9 @@ def run(spec: Any, progress: Callable[[dict], None] | None = None, checkpoint: A
     curves = {d: {k: np.asarray(v) for k, v in lr.curve.items()} for d, lr in runs.items()}
 
     summary = _summarize(sd, scene, params, curves, runs, static, timings, wall0, resumed)
+    if static_check_failed is not None:  # the explicit results stand; the check's failure is reported
+        summary["elastic_route_error"] = None
+        summary["elastic_check_failed"] = static_check_failed
     if elastic_only:  # after the summary: the line is no loading run (no Σ_max, no fracture)
         curves = static_curves(static["C"], directions, sd["loading"].get("max_strain"))
         summary["curves_route"] = "static"

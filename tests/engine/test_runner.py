@@ -190,6 +190,23 @@ def test_a_full_run_reports_its_explicit_moduli_error_against_the_static_solve(s
     assert "E_x_static" not in s and "elastic_route_error" not in s and "static_check" not in s["timings"]
 
 
+def test_a_failed_static_check_does_not_fail_the_explicit_run(monkeypatch):
+    """The check is a by-product: if its linear solve raises (injected here), the explicit run still
+    ends with its own results, and the summary says why the check is missing."""
+    import engine.runner as runner
+
+    def broken(*_args, **_kwargs):
+        raise RuntimeError("singular stiffness (injected)")
+
+    monkeypatch.setattr(runner, "_static_moduli", broken)
+    spec = rve_spec()
+    spec["loading"] = {"directions": ["axial"], "max_strain": 2e-4}
+    s = engine.run(spec).summary
+    assert s["steps"] > 0 and s["sigma_max"] > 0
+    assert s["elastic_route_error"] is None and "E_x_static" not in s
+    assert s["elastic_check_failed"] == "RuntimeError: singular stiffness (injected)"
+
+
 def test_moduli_mode_uses_the_static_solve():
     """solver.mode = "moduli": no time stepping, the calibrated E and ν come back from the static solve."""
     spec = bulk_spec(600, seed=3)
