@@ -103,9 +103,10 @@ def spec(rho: float, k: float, phi: float, n: int, seed: int = 1, e_t: float = E
 
 
 class Cache:
-    def __init__(self, path: Path, refresh_regime: bool = False) -> None:
+    def __init__(self, path: Path, refresh_regime: bool = False, progress_every_s: float = 0.0) -> None:
         self.path = Path(path)
         self.refresh_regime = refresh_regime  # --refresh-regime: see run_one
+        self.progress_every_s = progress_every_s  # --progress-every: see run_one
         self.data: dict[str, Any] = json.loads(self.path.read_text()) if self.path.exists() else {}
 
     @staticmethod
@@ -136,12 +137,10 @@ ANALYTIC_KEYS = ("E_x_barthelat_normalized", "E_x_barthelat_printed_normalized",
                  "sigma_init_uniform_normalized", "rho0", "rho0_critical", "beta")
 
 
-#: `--progress-every S`: log the engine's progress (strain, stress, broken bonds, steps) every S seconds
-#: of a run (0: only the line at its end). Long runs (soft interfaces, 80,000 particles) need it.
-PROGRESS_EVERY_S = [0.0]
-
-
 class _ProgressLog:
+    """`--progress-every S`: log the engine's progress (step, strain, stress, broken bonds) every S
+    seconds of a run. Long runs (soft interfaces, 80,000 particles) need it."""
+
     def __init__(self, log: Callable[[str], None], every_s: float) -> None:
         self.log, self.every_s, self.last = log, every_s, time.perf_counter()
 
@@ -162,8 +161,8 @@ def run_one(s: dict[str, Any], cache: Cache | None = None, log: Callable[[str], 
     import engine
 
     t0 = time.perf_counter()
-    res = engine.run(copy.deepcopy(s),
-                     progress=_ProgressLog(log, PROGRESS_EVERY_S[0]) if PROGRESS_EVERY_S[0] > 0 else None)
+    every = cache.progress_every_s if cache is not None else 0.0
+    res = engine.run(copy.deepcopy(s), progress=_ProgressLog(log, every) if every > 0 else None)
     sm = res.summary
     row = {k: sm.get(k) for k in SUMMARY_KEYS}
     row["analytic"] = {k: sm["analytic"].get(k) for k in ANALYTIC_KEYS}
@@ -709,6 +708,7 @@ def fig15_optimum(rows: list[dict[str, Any]], values: tuple[float, ...]) -> str:
                      f"{fmt(last1)} | {fmt(first2)} | {there or 'n/a'} | {w_there or 'n/a'} | {fmt(best_w)} |")
     return ("\n".join(lines) + "\n") if got else "_not run_\n"
 
+
 def fracture_table(rows: list[dict[str, Any]]) -> str:
     rs = [r for r in rows if r["rho"] == 10.0 and abs(r["Si"] - 1 / 6) < 1e-9]
     rs.sort(key=lambda r: (r["n_req"], r["som"], r["Ei"], r["rho0"], -r["ke"], r["N"], r["seed"]))
@@ -1064,8 +1064,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--refresh-regime", action="store_true",
                     help="rerun the cached fracture rows that predate the tablet-cut regime rule")
     a = ap.parse_args(argv)
-    PROGRESS_EVERY_S[0] = float(a.progress_every)
-    cache = Cache(Path(a.cache), refresh_regime=a.refresh_regime)
+    cache = Cache(Path(a.cache), refresh_regime=a.refresh_regime, progress_every_s=a.progress_every)
 
     def log(m: str) -> None:
         print(time.strftime("%H:%M:%S"), m, flush=True)
