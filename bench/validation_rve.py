@@ -219,8 +219,13 @@ def part_elastic(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]
 
 
 def part_soft(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
-    for seed in range(1, a.seeds + 1):
-        run_one(spec(10.0, 0.5, 0.87, a.n_soft, seed, e_i=1e-3 * E_T, s_i=1e7), cache, log)
+    """The soft-interface cell (E_i/E_t = 1e-3, ρ = 10, k = 0.5, φ = 0.87), static route; `--soft-gap-t g`
+    fixes the end gap at g t (`geometry.end_gap_width`), so that refining n keeps one geometry."""
+    for seed in range(a.first_seed, a.seeds + 1):
+        s = spec(10.0, 0.5, 0.87, a.n_soft, seed, e_i=1e-3 * E_T, s_i=1e7)
+        if a.soft_gap_t:
+            s["geometry"]["end_gap_width"] = float(a.soft_gap_t)
+        run_one(s, cache, log)
 
 
 def bulk_check(a: argparse.Namespace, cache: Cache | None, log: Callable[[str], None]) -> dict[str, Any]:
@@ -241,7 +246,8 @@ def part_routes(a: argparse.Namespace, cache: Cache, log: Callable[[str], None])
 def convergence_spec(a: argparse.Namespace, n: int, seed: int) -> dict[str, Any]:
     """The (c) E_x convergence RVE (static route); `--convergence-gap-t g` fixes the end gap at g t
     (`geometry.end_gap_width`) instead of one particle diameter, so every n models one geometry."""
-    s = spec(20.0, 0.25, a.phi_convergence, n, seed, layers=getattr(a, "layers_convergence", 4))
+    rho, k = getattr(a, "rho_convergence", 20.0), getattr(a, "k_convergence", 0.25)
+    s = spec(rho, k, a.phi_convergence, n, seed, layers=getattr(a, "layers_convergence", 4))
     if getattr(a, "convergence_gap_t", None):
         s["geometry"]["end_gap_width"] = float(a.convergence_gap_t)
     return s
@@ -293,7 +299,7 @@ def initiation_spec(a: argparse.Namespace, rho0: float, seed: int, e_ratio: floa
 def part_initiation(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
     for seed in range(a.first_seed, a.seeds_fracture + 1):
         for e_ratio in a.initiation_ei:
-            for rho0 in FRACTURE_RHO0:
+            for rho0 in a.initiation_rho0:
                 run_one(initiation_spec(a, rho0, seed, e_ratio), cache, log)
 
 
@@ -472,15 +478,21 @@ def soft_table(cache: Cache) -> str:
                    and s["solver"]["mode"] == "moduli")
     if not rs:
         return "_not run_\n"
-    lines = ["| n | seeds | t_i [d] | E_x/E_t DEM (per seed) | mean | Eq 24 cons. | FE continuum | DEM vs FE | "
-             "in [0.045, 0.065] |", "|---|---|---|---|---|---|---|---|---|"]
-    for n in sorted({r["spec"]["discretization"]["particles"] for r in rs}):
-        g = sorted([r for r in rs if r["spec"]["discretization"]["particles"] == n],
+    lines = ["| end gap | n | seeds | t_i [d] | E_x/E_t DEM (per seed) | mean | Eq 24 cons. | FE continuum | "
+             "DEM vs FE | in [0.045, 0.065] |", "|---|---|---|---|---|---|---|---|---|---|"]
+
+    def gap_of(r: dict[str, Any]) -> float | None:
+        return r["spec"]["geometry"].get("end_gap_width")
+
+    for gap, n in sorted({(gap_of(r), r["spec"]["discretization"]["particles"]) for r in rs},
+                         key=lambda gn: (gn[0] is not None, gn[0] or 0.0, gn[1])):
+        g = sorted([r for r in rs if r["spec"]["discretization"]["particles"] == n and gap_of(r) == gap],
                    key=lambda r: r["spec"]["discretization"]["seed"])
         ex = np.array([r["E_x"] / r["spec"]["tablet"]["young_modulus"] for r in g])
         inside = SOFT_BAND[0] <= ex.mean() <= SOFT_BAND[1]
-        fe = fe_reference(cache, 10.0, 0.5, 0.87, 1e-3, n, g[0]["spec"]["geometry"]["thickness_layers"])
-        lines.append(f"| {g[0]['particles']} | {len(g)} | {g[0]['interface_thickness_diameters']:.2f} | "
+        fe = fe_reference(cache, 10.0, 0.5, 0.87, 1e-3, n, g[0]["spec"]["geometry"]["thickness_layers"], gap_t=gap)
+        label = "1 d" if gap is None else f"{gap:g} t"
+        lines.append(f"| {label} | {g[0]['particles']} | {len(g)} | {g[0]['interface_thickness_diameters']:.2f} | "
                      f"{', '.join(f'{v:.4f}' for v in ex)} | {ex.mean():.4f} | "
                      f"{g[0]['analytic']['E_x_barthelat_normalized']:.4f} | {fe:.4f} | {_pct(_rel(ex.mean(), fe))} | "
                      f"{_ok(inside)} |")
@@ -511,13 +523,13 @@ def routes_table(cache: Cache) -> str:
     return "\n".join(lines) + "\n"
 
 
-def convergence_table(cache: Cache, phi: float) -> str:
+def convergence_table(cache: Cache, phi: float, rho: float = 20.0, k: float = 0.25) -> str:
     """One table per (particle layers in z, end-gap rule): one particle diameter (the default; the
     geometry changes with n) and each fixed `geometry.end_gap_width` run (one geometry at every n).
     Fewer layers through the pseudo-2D cell put the same particle count into the plane, so the
     interface is resolved by more diameters at each n."""
     rs = _rows_for(cache, lambda s: s["geometry"]["type"] == "brick_and_mortar" and s["solver"]["mode"] == "moduli"
-                   and _geo(s) == (20.0, 0.25, phi) and abs(_ei(s) - 0.1) < 1e-12 and s["loading"]["max_strain"]
+                   and _geo(s) == (rho, k, phi) and abs(_ei(s) - 0.1) < 1e-12 and s["loading"]["max_strain"]
                    is None)
     out = []
     keys = {(r["spec"]["geometry"].get("thickness_layers", 4), r["spec"]["geometry"].get("end_gap_width"))
@@ -525,7 +537,7 @@ def convergence_table(cache: Cache, phi: float) -> str:
     for layers, gap in sorted(keys, key=lambda lg: (lg[0] != 4, lg[0], lg[1] is not None, lg[1] or 0.0)):
         table = _convergence_group(cache, [r for r in rs if r["spec"]["geometry"].get("end_gap_width") == gap
                                            and r["spec"]["geometry"].get("thickness_layers", 4) == layers],
-                                   phi, gap, layers)
+                                   phi, gap, layers, rho, k)
         if table:
             label = ("end gap one particle diameter (the default)" if gap is None else
                      f"end gap fixed at {gap:g} t (`geometry.end_gap_width`)")
@@ -534,7 +546,7 @@ def convergence_table(cache: Cache, phi: float) -> str:
 
 
 def _convergence_group(cache: Cache, rs: list[dict[str, Any]], phi: float, gap: float | None,
-                       layers: int = 4) -> str:
+                       layers: int = 4, rho: float = 20.0, k: float = 0.25) -> str:
     groups: dict[int, list[dict[str, Any]]] = {}
     for r in rs:
         groups.setdefault(r["spec"]["discretization"]["particles"], []).append(r)
@@ -545,7 +557,7 @@ def _convergence_group(cache: Cache, rs: list[dict[str, Any]], phi: float, gap: 
     ref = float(np.mean([r["E_x"] for r in groups[n_ref]]))
     # FE continuum of the same cell at each n: with a one-diameter end gap the continuum itself changes
     # with n, and its change is the part of the DEM's that is geometry, not discretization
-    fe = {n: fe_reference(cache, 20.0, 0.25, phi, 0.1, n, layers, gap_t=gap) for n in groups}
+    fe = {n: fe_reference(cache, rho, k, phi, 0.1, n, layers, gap_t=gap) for n in groups}
     lines = ["| n | seeds | t_i [d] | E_x/E_t (mean ± std) | E_y/E_t | E_x vs largest n | within 3 % | "
              "FE continuum (same gap) | FE vs largest n | DEM vs FE | wall [s] |", "|" + "---|" * 11]
     for n in sorted(groups):
@@ -745,12 +757,44 @@ def initiation_rows(cache: Cache) -> list[dict[str, Any]]:
                     "peak": r["sigma_max"] / st, "init_a": r["analytic"]["sigma_init_shear_lag_normalized"],
                     "init_u": r["analytic"]["sigma_init_uniform_normalized"], "regime": r["regime"],
                     "broken": r["broken_bonds"], "events": sl.get("events"), "cg": sl.get("cg_iterations"),
-                    "wall": r["wall_s"]})
+                    "max_breaks": int(s["solver"].get("max_breaks", 1000)), "end": sl.get("end_reason"),
+                    "strain_at_max": r.get("strain_at_max"), "cut": r.get("tablets_cut"),
+                    "residual": None if r.get("residual_stress") is None else r["residual_stress"] / st,
+                    "E_x": r["E_x"] / s["tablet"]["young_modulus"], "wall": r["wall_s"]})
     return out
 
 
+#: sequential-linear runs with at most this many break events are the initiation runs (60 events:
+#: Σ_init at N = 50); longer ones run to failure for Σ_max (`sequential_failure_table`)
+INITIATION_EVENTS_MAX = 100
+
+
+def sequential_failure_table(cache: Cache) -> str:
+    """Sequential-linear runs to failure: the elastic-brittle Σ_max (no friction or contact after a
+    break), with the regime and the end reason of each run."""
+    rows = sorted([r for r in initiation_rows(cache) if r["max_breaks"] > INITIATION_EVENTS_MAX],
+                  key=lambda r: (r["n_req"], r["Ei"], r["rho0"], r["seed"]))
+    if not rows:
+        return "_not run_\n"
+    lines = ["| E_i/E_t | ρ0 | seed | n | t_i [d] | E_x/E_t | Σ_init/Σ_t | Σ_max/Σ_t | vs 0.4 plateau | "
+             "strain at Σ_max | regime | tablets cut | broken (int/tab/mixed) | events | end | "
+             "last stress / Σ_max | CG iterations | wall [s] |", "|" + "---|" * 18]
+    for r in rows:
+        b = r["broken"]
+        init = "n/a" if r["init"] is None else f"{r['init']:.3f}"
+        eps = "n/a" if r["strain_at_max"] is None else f"{r['strain_at_max']:.3g}"
+        last = "n/a" if r["residual"] is None else f"{r['residual'] / r['peak']:.2f}"
+        lines.append(f"| {r['Ei']:g} | {r['rho0']:g} | {r['seed']} | {r['n']} | {r['ti']:.2f} | {r['E_x']:.4f} | "
+                     f"{init} | {r['peak']:.3f} | {_pct(_rel(r['peak'], PLATEAU))} | {eps} | {r['regime']} | "
+                     f"{r['cut']} | {b['interface']}/{b['tablet']}/{b['mixed']} | {r['events']} | {r['end']} | "
+                     f"{last} | "
+                     f"{r['cg']} | {r['wall']:.0f} |")
+    return "\n".join(lines) + "\n"
+
+
 def initiation_table(cache: Cache, fr: list[dict[str, Any]]) -> str:
-    rows = sorted(initiation_rows(cache), key=lambda r: (r["n_req"], r["Ei"], r["rho0"], r["seed"]))
+    rows = sorted([r for r in initiation_rows(cache) if r["max_breaks"] <= INITIATION_EVENTS_MAX],
+                  key=lambda r: (r["n_req"], r["Ei"], r["rho0"], r["seed"]))
     if not rows:
         return "_not run_\n"
     explicit = {(r["Ei"], r["rho0"], r["seed"], r["n_req"]): r for r in fr
@@ -939,6 +983,11 @@ def render(cache: Cache, a: argparse.Namespace, bulk: dict[str, Any] | None, not
         "Acceptance (issue 5): E_x at 10,000 and 40,000 particles within 3 %.",
         "",
         convergence_table(cache, a.phi_convergence),
+        "The paper's own convergence case (Sec. 3.3, Fig. 6: ρ = 16, k = 0.5, φ = 0.87; E_i/E_t = 0.1 "
+        "here), static route, 6 seeds (`--parts convergence --rho-convergence 16 --k-convergence 0.5 "
+        "--phi-convergence 0.87 --n-convergence 10000,20000,40000 --seeds-convergence 6`):",
+        "",
+        convergence_table(cache, 0.87, 16.0, 0.5),
         "Σ_max at the same two resolutions (explicit runs to failure, axial; Σ_i/Σ_t = 0.1, damping 0.7; "
         "acceptance (issue 5): within 7 %), one table per strength scaling Σ_t/E_t (0.01325 is the paper's "
         "alumina ratio, 2e-4 the scaled runs of earlier sessions):",
@@ -972,6 +1021,19 @@ def render(cache: Cache, a: argparse.Namespace, bulk: dict[str, Any] | None, not
         "60 events per run, one thread, `OPENBLAS_NUM_THREADS=1`.",
         "",
         initiation_table(cache, fr),
+        "### Σ_max at E_i/E_t = 1e-3 by the sequential-linear route, to failure",
+        "",
+        "The explicit route needs 3-4 hours per run before the first break at this contrast ((d) above), so "
+        "Σ_max of the soft interface is read on the sequential-linear route run to failure (`--parts "
+        "initiation --initiation-ei 0.001 --initiation-breaks 300`, 20,000 particles, 4 layers, one "
+        "thread; Σ_max is the peak of the events run, and the column `last stress / Σ_max` shows how far the "
+        "stress had fallen from it by the last event: a run still near 1 had not passed its peak). It is "
+        "the elastic-brittle peak: a broken bond carries nothing afterwards, so there is no "
+        "friction, contact or interlocking of the crack faces. Where the tablets are cut (regime 3) that "
+        "is the peak the explicit route would find (a cut tablet has nothing to slide on); where the "
+        "interface fails first (regime 1) it is a lower bound of the frictional Σ_max.",
+        "",
+        sequential_failure_table(cache),
         "### Nacre-like alumina (Sec. 5): regime at Σ_i = 200 MPa, 1.3 GPa, 4 GPa (paper: 1, 2, 3)",
         "",
         alumina_table(fr, ALUMINA_SI, {2.0e8: 1, 1.3e9: 2, 4.0e9: 3}),
@@ -1013,6 +1075,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n-elastic-phi09", type=int, default=20000)
     ap.add_argument("--seeds-phi09", type=int, default=3)
     ap.add_argument("--n-soft", type=int, default=20000)
+    ap.add_argument("--soft-gap-t", type=float, default=None,
+                    help="fix the soft cell's end gap at this fraction of t (default: one particle diameter)")
     ap.add_argument("--n-bulk", type=int, default=3000)
     ap.add_argument("--n-routes", type=int, default=2000)
     ap.add_argument("--routes-strain", type=float, default=2e-4,
@@ -1022,6 +1086,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="KE tolerances of the explicit route (the spec default first)")
     ap.add_argument("--n-convergence", type=lambda s: [int(x) for x in s.split(",")], default=[10000, 40000])
     ap.add_argument("--phi-convergence", type=float, default=0.75)
+    ap.add_argument("--rho-convergence", type=float, default=20.0,
+                    help="ρ of the E_x convergence cells (the paper's Sec. 3.3 case: 16, with k 0.5 and φ 0.87)")
+    ap.add_argument("--k-convergence", type=float, default=0.25, help="k of the E_x convergence cells")
     ap.add_argument("--convergence-gap-t", type=float, default=None,
                     help="fix the end gap of the E_x convergence runs at this fraction of t (default: 1 diameter)")
     ap.add_argument("--seeds-convergence", type=int, default=3)
@@ -1038,6 +1105,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="log each run's progress every this many seconds (0: off)")
     ap.add_argument("--n-initiation", type=int, default=20000)
     ap.add_argument("--initiation-ei", type=lambda s: [float(x) for x in s.split(",")], default=list(FRACTURE_EI))
+    ap.add_argument("--initiation-rho0", type=lambda s: [float(x) for x in s.split(",")], default=list(FRACTURE_RHO0),
+                    help="ρ0 of the sequential-linear runs (comma-separated)")
     ap.add_argument("--initiation-breaks", type=int, default=60,
                     help="sequential-linear break events per run (at least N = 50 of Σ_init)")
     ap.add_argument("--layers-fracture", type=int, default=4)
