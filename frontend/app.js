@@ -786,10 +786,12 @@ function analyticPanel(s) {
   for (const [simKey, modelKey, label, unit, scale] of ANALYTIC_ROWS) {
     const model = a[modelKey];
     if (typeof model !== "number") continue;
-    const sim = s[simKey];
+    // a full run that did not load this direction still has the modulus of its static check
+    const fromStatic = typeof s[simKey] !== "number" && typeof s[`${simKey}_static`] === "number";
+    const sim = fromStatic ? s[`${simKey}_static`] : s[simKey];
     const printed = a[`${modelKey}_printed`];
     body.append(h("tr", { dataset: { model: modelKey } },
-      h("td", { text: label }),
+      h("td", { text: fromStatic ? `${label} (static solve)` : label }),
       h("td", { class: "num", text: typeof sim === "number" ? `${fmtNum(sim / scale, 4)}` : "–" }),
       h("td", { class: "num", text: fmtNum(model / scale, 4) }),
       diffCell(relDiff(sim, model)),

@@ -170,6 +170,10 @@ def test_alumina_job_live_then_result(page: Page, service, console) -> None:
     expect(page.locator("#plot-broken")).to_have_attribute("data-state", "ready")
     expect(page.locator("#summary dd[data-key=E_x], #summary dd[data-key=sigma_max]").first).to_be_visible()
     expect(page.locator("#cost")).to_contain_text("Particles")
+    # axial only: E_y has no loading curve, so the Eq 27 row compares the static check's E_y
+    ey_row = page.locator("#analytic tr[data-model=E_y_bertoldi]")
+    expect(ey_row).to_contain_text("(static solve)")
+    assert re.fullmatch(r"\d+(\.\d+)?", ey_row.locator("td").nth(1).inner_text().strip())
 
     page.click("#open-map")
     expect(page.locator("#plot-map")).to_have_attribute("data-state", "ready")
