@@ -759,7 +759,6 @@ def initiation_rows(cache: Cache) -> list[dict[str, Any]]:
                     "broken": r["broken_bonds"], "events": sl.get("events"), "cg": sl.get("cg_iterations"),
                     "max_breaks": int(s["solver"].get("max_breaks", 1000)), "end": sl.get("end_reason"),
                     "strain_at_max": r.get("strain_at_max"), "cut": r.get("tablets_cut"),
-                    "residual": None if r.get("residual_stress") is None else r["residual_stress"] / st,
                     "E_x": r["E_x"] / s["tablet"]["young_modulus"], "wall": r["wall_s"]})
     return out
 
@@ -778,17 +777,17 @@ def sequential_failure_table(cache: Cache) -> str:
         return "_not run_\n"
     lines = ["| E_i/E_t | ρ0 | seed | n | t_i [d] | E_x/E_t | Σ_init/Σ_t | Σ_max/Σ_t | vs 0.4 plateau | "
              "strain at Σ_max | regime | tablets cut | broken (int/tab/mixed) | events | end | "
-             "last stress / Σ_max | CG iterations | wall [s] |", "|" + "---|" * 18]
+             "CG iterations | wall [s] |", "|" + "---|" * 17]
     for r in rows:
         b = r["broken"]
         init = "n/a" if r["init"] is None else f"{r['init']:.3f}"
         eps = "n/a" if r["strain_at_max"] is None else f"{r['strain_at_max']:.3g}"
-        last = "n/a" if r["residual"] is None else f"{r['residual'] / r['peak']:.2f}"
+        # a run stopped by its event budget before failure has not necessarily passed its peak
+        bound = "≥ " if r["end"] == "max_breaks" else ""
         lines.append(f"| {r['Ei']:g} | {r['rho0']:g} | {r['seed']} | {r['n']} | {r['ti']:.2f} | {r['E_x']:.4f} | "
-                     f"{init} | {r['peak']:.3f} | {_pct(_rel(r['peak'], PLATEAU))} | {eps} | {r['regime']} | "
-                     f"{r['cut']} | {b['interface']}/{b['tablet']}/{b['mixed']} | {r['events']} | {r['end']} | "
-                     f"{last} | "
-                     f"{r['cg']} | {r['wall']:.0f} |")
+                     f"{init} | {bound}{r['peak']:.3f} | {bound}{_pct(_rel(r['peak'], PLATEAU))} | {eps} | "
+                     f"{r['regime']} | {r['cut']} | {b['interface']}/{b['tablet']}/{b['mixed']} | {r['events']} | "
+                     f"{r['end']} | {r['cg']} | {r['wall']:.0f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -935,7 +934,8 @@ def render(cache: Cache, a: argparse.Namespace, bulk: dict[str, Any] | None, not
     el_md, el_rows = elastic_table(cache)
     (ROOT / "docs" / "validation_elastic.svg").write_text(elastic_svg(el_rows), encoding="utf-8")
     fr = fracture_rows(cache)
-    (ROOT / "docs" / "validation_fracture.svg").write_text(fracture_svg(fr, initiation_rows(cache)), encoding="utf-8")
+    initiation_runs = [r for r in initiation_rows(cache) if r["max_breaks"] <= INITIATION_EVENTS_MAX]
+    (ROOT / "docs" / "validation_fracture.svg").write_text(fracture_svg(fr, initiation_runs), encoding="utf-8")
     bulk_md = "_not run_"
     if bulk is not None:
         pe = bulk["E_x"] / (E_T / (1 - NU**2))
@@ -1026,8 +1026,8 @@ def render(cache: Cache, a: argparse.Namespace, bulk: dict[str, Any] | None, not
         "The explicit route needs 3-4 hours per run before the first break at this contrast ((d) above), so "
         "Σ_max of the soft interface is read on the sequential-linear route run to failure (`--parts "
         "initiation --initiation-ei 0.001 --initiation-breaks 300`, 20,000 particles, 4 layers, one "
-        "thread; Σ_max is the peak of the events run, and the column `last stress / Σ_max` shows how far the "
-        "stress had fallen from it by the last event: a run still near 1 had not passed its peak). It is "
+        "thread). Σ_max is the peak of the events run; a run that its 300 events stopped before failure "
+        "(`end` max_breaks) may not have passed its peak, so its Σ_max is printed as a lower bound (≥). It is "
         "the elastic-brittle peak: a broken bond carries nothing afterwards, so there is no "
         "friction, contact or interlocking of the crack faces. Where the tablets are cut (regime 3) that "
         "is the peak the explicit route would find (a cut tablet has nothing to slide on); where the "
