@@ -34,7 +34,7 @@ import numpy as np
 
 from engine.packing import make_packing
 from engine.runner import per_bond_parameters, phase_bond_parameters
-from engine.rve import rve_sizing
+from engine.rve import rve_sizing, tablet_row
 from engine.static_solve import elastic_response, minimum_image
 
 E_T, NU = 1.0e11, 0.2
@@ -48,9 +48,7 @@ def laminate(n: int, seed: int, rho: float, k: float, phi: float, e_ratio: float
     t = phi * ly / 2.0
     ti = ly / 2.0 - t
     d = 2.0 * float(np.mean(p.radius))
-    y = p.position[:, 1]
-    tablet = ((y >= 0.0) & (y < t)) | ((y >= t + ti) & (y < 2.0 * t + ti))
-    particle_phase = np.where(tablet, 0, 1).astype(np.int8)
+    particle_phase = np.where(tablet_row(p.position[:, 1], t, ti) >= 0, 0, 1).astype(np.int8)
     pa, pb = particle_phase[p.pairs[:, 0]], particle_phase[p.pairs[:, 1]]
     bond_phase = np.where(pa == pb, pa, 2).astype(np.int8)
     spec = {"geometry": {"type": "brick_and_mortar"},
@@ -76,8 +74,7 @@ def laminate(n: int, seed: int, rho: float, k: float, phi: float, e_ratio: float
     sn, st, _ = per_bond_parameters(bond_phase, params)
     # the midpoint rule: the band of the bond's midpoint (minimum image) decides its phase
     mid_y = (p.position[p.pairs[:, 0], 1] + 0.5 * minimum_image(p.position, box, p.pairs)[:, 1]) % ly
-    mid_tablet = ((mid_y >= 0.0) & (mid_y < t)) | ((mid_y >= t + ti) & (mid_y < 2.0 * t + ti))
-    mid_phase = np.where(mid_tablet, 0, 1).astype(np.int8)
+    mid_phase = np.where(tablet_row(mid_y, t, ti) >= 0, 0, 1).astype(np.int8)
     sn_m, st_m, _ = per_bond_parameters(mid_phase, params)
     for case, (a_n, a_t) in (("Eq 2 (the engine)", (sn, st)), ("midpoint rule", (sn_m, st_m))):
         C, wall = solve(a_n, a_t)

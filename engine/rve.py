@@ -179,6 +179,17 @@ def _geometry_value(geometry: Any, name: str, default: Any = None) -> Any:
     return getattr(geometry, name, default)
 
 
+def tablet_row(y: np.ndarray, t: float, ti: float) -> np.ndarray:
+    """Band of each height y [m] in the cell (Fig. 5): 0 = tablet row A [0, t), 1 = tablet row B
+    [t + t_i, 2t + t_i), -1 = interface."""
+    import numpy as np
+
+    row = np.full(len(y), -1, dtype=np.int64)
+    row[(y >= 0.0) & (y < t)] = 0
+    row[(y >= t + ti) & (y < 2.0 * t + ti)] = 1
+    return row
+
+
 def tablet_row_and_gap(position: np.ndarray, radius: np.ndarray, geometry: dict[str, float]
                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Classify particle centres: (row, in_gap, dx) arrays.
@@ -191,10 +202,7 @@ def tablet_row_and_gap(position: np.ndarray, radius: np.ndarray, geometry: dict[
 
     t, ti, lx = geometry["t"], geometry["t_i"], geometry["L"]
     g = geometry["gap_width"]
-    y = position[:, 1]
-    row = np.full(len(y), -1, dtype=np.int64)
-    row[(y >= 0.0) & (y < t)] = 0
-    row[(y >= t + ti) & (y < 2.0 * t + ti)] = 1
+    row = tablet_row(position[:, 1], t, ti)
     centre = np.where(row == 1, geometry["x_gap_B"], geometry["x_gap_A"])
     dx = position[:, 0] - centre
     dx -= lx * np.round(dx / lx)
