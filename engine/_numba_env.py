@@ -8,13 +8,13 @@ never fork after Numba started its threads (see worker/celery_app.py).
 from __future__ import annotations
 
 import os
-from pathlib import Path
+
+from engine.paths import data_dir
 
 
 def configure() -> None:
     if "NUMBA_CACHE_DIR" not in os.environ:
-        base = os.environ.get("NACRELAB_DATA_DIR") or str(Path.home() / ".local" / "share" / "nacrelab")
-        cache = Path(base).expanduser() / "numba_cache"
+        cache = data_dir() / "numba_cache"
         cache.mkdir(parents=True, exist_ok=True)
         os.environ["NUMBA_CACHE_DIR"] = str(cache)
     os.environ.setdefault("NUMBA_THREADING_LAYER_PRIORITY", "omp workqueue tbb")

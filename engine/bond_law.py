@@ -1,8 +1,10 @@
 """The beam bond law of Radi et al. (2019), Secs. 2.1-2.2, for one bond and its parameters.
 
 Three tiers (after jax-md): `beam_bond` is the law for one bond (compiled, called by the step
-kernel in `engine.integrate` and by the tests), `bond_parameters` applies Eqs 1-2 to arrays of
-bonds, and the drivers live in `engine.simulation`.
+kernel in `engine.integrate` and by the tests); the NumPy formulas below (Eqs 1-2 and 3-7 over arrays
+of bonds) are the only ones: the explicit kernel's parameters (`engine.simulation`), the assembled
+stiffness of the static and sequential-linear routes (`engine.static_solve`) and the per-bond phase
+table of a spec (`engine.runner`) all call them.
 
 Sign conventions. l = x_j - x_i (minimum image), n = l/|l|. delta_N = |l| - L0 (extension positive).
 N = k_n delta_N is the normal force, tension positive; the force of the bond on particle i is
@@ -44,24 +46,18 @@ def series(s1: np.ndarray, s2: np.ndarray) -> np.ndarray:
     return 2.0 * s1 * s2 / (s1 + s2)
 
 
-def bond_parameters(
-    pairs: np.ndarray,
-    particle_phase: np.ndarray,
-    sigma_n: tuple[float, float],
-    sigma_t: tuple[float, float],
-    strength: tuple[float, float],
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Per-bond (sigma_N*, sigma_T*, sigma_Rc, bond phase) from per-phase values (Eq 2).
+def phase_table_parameters(bond_phase: np.ndarray, tablet: tuple[float, float, float],
+                           interface: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-bond (σ_N*, σ_T*, σ_Rc) [Pa] from the (σ_N, σ_T, σ_Rc) of each phase.
 
-    sigma_n, sigma_t, strength: (tablet, interface) values [Pa]. A mixed bond (one particle of each
-    phase, bond phase 2) has the series stiffness of Eq 2 and the smaller strength.
-    Returns arrays of shape (nb,) [Pa], [Pa], [Pa] and int8.
+    bond_phase: (nb,) int, 0 tablet, 1 interface, 2 mixed (one particle of each phase). A mixed bond
+    has the series stiffness of Eq 2 and the smaller strength (Sec. 3.1).
     """
-    p = np.asarray(particle_phase)[np.asarray(pairs)]
-    pi, pj = p[:, 0].astype(np.int64), p[:, 1].astype(np.int64)
-    sn, st, sr = (np.asarray(v, dtype=float) for v in (sigma_n, sigma_t, strength))
-    phase = np.where(pi == pj, pi, PHASE_MIXED).astype(np.int8)
-    return series(sn[pi], sn[pj]), series(st[pi], st[pj]), np.minimum(sr[pi], sr[pj]), phase
+    t = np.asarray(tablet, float)
+    i = np.asarray(interface, float)
+    table = np.array([t, i, [series(t[0], i[0]), series(t[1], i[1]), min(t[2], i[2])]])
+    rows = table[np.asarray(bond_phase, np.int64)]
+    return rows[:, 0].copy(), rows[:, 1].copy(), rows[:, 2].copy()
 
 
 def stiffnesses(sigma_n: np.ndarray, sigma_t: np.ndarray, r_eff: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -73,6 +69,11 @@ def stiffnesses(sigma_n: np.ndarray, sigma_t: np.ndarray, r_eff: np.ndarray) -> 
 def beam_area(r_eff: np.ndarray) -> np.ndarray:
     """Cross-section of the beam of radius 2R* [m^2]: 4 pi R*^2 (Eq 7)."""
     return 4.0 * np.pi * r_eff**2
+
+
+def break_force(strength: np.ndarray, r_eff: np.ndarray) -> np.ndarray:
+    """Normal force [N] at which an unsheared bond reaches σ_Rc (Eq 7): σ_Rc times 4πR*²."""
+    return strength * beam_area(r_eff)
 
 
 def rankine_stress(normal_force: np.ndarray, tangential_force: np.ndarray, r_eff: np.ndarray) -> np.ndarray:

@@ -17,15 +17,20 @@ from engine.config import ERROR_MODEL, FASTMATH
 
 
 @numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL, inline="always")
+def min_image_1d(d: float, b: float) -> float:
+    """Minimum image of one separation component d [m] in a period b [m]: the only rounding rule."""
+    return d - b * math.floor(d / b + 0.5)
+
+
+@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL, inline="always")
 def min_image(dx: float, dy: float, dz: float, bx: float, by: float, bz: float) -> tuple[float, float, float]:
     """Minimum image of a separation in the orthorhombic cell of lengths (bx, by, bz) [m]."""
-    return (dx - bx * math.floor(dx / bx + 0.5), dy - by * math.floor(dy / by + 0.5),
-            dz - bz * math.floor(dz / bz + 0.5))
+    return min_image_1d(dx, bx), min_image_1d(dy, by), min_image_1d(dz, bz)
 
 
 @numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL, inline="always")
 def min_image_inv(dx, dy, dz, bx, by, bz, ix, iy, iz):
-    """`min_image` with the inverse lengths (ix, iy, iz) [1/m] given (no division)."""
+    """`min_image` with the inverse lengths (ix, iy, iz) [1/m] given (no division; the hot kernel)."""
     return (dx - bx * math.floor(dx * ix + 0.5), dy - by * math.floor(dy * iy + 0.5),
             dz - bz * math.floor(dz * iz + 0.5))
 

@@ -61,6 +61,14 @@ RATE_INCREASE = 1.02
 RATE_DECREASE = 0.8
 #: Lateral stress servo gain (fraction of the affine estimate of the lateral correction per step).
 LATERAL_GAIN = 0.05
+#: The same gain for lateral = "free_plane" (one servoed axis, scaled by that axis's own affine
+#: modulus). The servo's lag is ~1/gain: on a 2,000-particle RVE (ρ = 6, φ = 0.75, E_i/E_t = 0.1)
+#: cracking along x, 0.05 left a compressive in-plane lateral stress of up to 5 % of the peak (a
+#: spurious confinement of the crack); 1.0 keeps it below 0.5 % of the peak (about 0.1 % of the
+#: axial stress up to the peak). An affine lateral increment's stress is the affine modulus times it,
+#: so the loop gain on the instantaneous response is about this value: stable below 2 (1.9 was).
+#: "free_3d", "shear" keep LATERAL_GAIN (the trajectories of earlier versions).
+LATERAL_GAIN_PLANE = 1.0
 
 #: Kinetic-energy runaway: a run stops when E_kin exceeds this multiple of the energy put in
 #: (initial energy + external work) plus a floor; a stable integrator can never reach it.
@@ -73,5 +81,17 @@ FINISH_FRACTION = 0.05
 #: by this multiple of the strain at the peak (the broken-bond count has capped; regime 1 keeps a
 #: frictional residual stress and would otherwise be strained to the cap). None: off.
 ARREST_STRAIN_FRACTION = 1.0
+#: N of Σ_init: the axial stress when N bonds have broken (Sec. 4.2: 50).
+INIT_BROKEN_BONDS = 50
+#: Sequential-linear route: largest number of bond-break events per direction.
+MAX_BREAKS = 1000
+
+#: Implicit route (engine.implicit): largest strain step between solved states, bonds broken per
+#: solve inside an avalanche, and the equilibrium tolerance (particle force residual over the
+#: largest bond force; issue 23's criterion).
+IMPLICIT_STRAIN_INCREMENT = 1e-4
+BREAKS_PER_SOLVE = 1
+EQUILIBRIUM_TOLERANCE = 1e-6
+
 #: Default cap on the imposed strain when max_strain is None.
 SAFE_MAX_STRAIN = 0.1

@@ -4,7 +4,7 @@
 
 1. quasi-static control (Eq 8): the axial strain increment of the step from the previous step's
    normalised kinetic energy (hold while it exceeds the tolerance), lateral strain increments
-   (fixed, or a stress servo for lateral = free / shear);
+   (fixed, or a stress servo for lateral = free_3d / free_plane / shear);
 2. first half kick, drift, affine displacement into the deformed cell, rotation increments
    (prange over fixed particle chunks);
 3. bond pass (prange over fixed bond chunks): beam law (Eqs 3-6), Rankine check (Eq 7, flag only),
@@ -46,6 +46,9 @@ N_CTRL = 18
 # ictrl (int64) slots
 I_AXIS, I_LATERAL, I_LOADING, I_STEP, I_ADAPT, I_NBROKEN, I_CONTACTS, I_HELD = range(8)
 N_ICTRL = 8
+# ictrl[I_LATERAL] codes (kept from the first checkpoints: 1 was "free", both other axes servoed).
+# Each call expands the code into per-axis servo flags once, before the step loop.
+LAT_FIXED, LAT_FREE_3D, LAT_SHEAR, LAT_FREE_PLANE = 0, 1, 2, 3
 # acc (float64) energy ledger [J]
 A_WCELL, A_WFORCE, A_STORED, A_KT, A_KR, A_FRIC, A_DAMP, A_BREAK = range(8)
 N_ACC = 8
@@ -99,6 +102,13 @@ def run_steps(nsteps, dt,
     for p in range(n):
         kick_v[p] = h / m[p]
         kick_w[p] = h / inertia[p]
+    # per-axis lateral servo flags: every axis but the loaded one (free_3d, shear), or only the
+    # in-plane lateral one (free_plane: y for x loading, x for y loading; z keeps eps_zz exactly)
+    lat_mode = ictrl[I_LATERAL]
+    servo = np.zeros(3, np.int64)
+    for a in range(3):
+        if lat_mode != LAT_FIXED and a != axis and (lat_mode != LAT_FREE_PLANE or a + axis == 1):
+            servo[a] = 1
     for s in range(nsteps):
         # 1. control: strain increments of this step (Eq 8 criterion from the previous step)
         deps[:] = 0.0
@@ -122,11 +132,11 @@ def run_steps(nsteps, dt,
                 deps[axis] = step
                 if ictrl[I_ADAPT] != 0 and ke < 0.1 * ctrl[C_TOL]:
                     ctrl[C_RATE] = min(ctrl[C_RATE] * ctrl[C_INC], ctrl[C_RATE_MAX])
-            if ictrl[I_LATERAL] != 0:
+            if lat_mode != LAT_FIXED:
                 lm = ctrl[C_LAT_MAX]
                 partner = (axis + 1) % 3
                 for a in range(3):
-                    if a != axis:
+                    if servo[a] != 0:
                         # feed-forward: follow the lateral/axial strain ratio reached so far (the
                         # Poisson contraction), so that the servo only corrects the residual stress
                         ff = 0.0
@@ -135,7 +145,7 @@ def run_steps(nsteps, dt,
                         # target lateral stress: 0 (free), or -Sigma_axial on the partner axis (pure
                         # shear: Sigma = diag(tau, -tau, 0) is an xy shear tau on the 45-degree planes)
                         target = 0.0
-                        if ictrl[I_LATERAL] == 2 and a == partner:
+                        if lat_mode == LAT_SHEAR and a == partner:
                             target = -stress[4 * axis]
                         d = ff - ctrl[C_LAT_GAIN] * (stress[4 * a] - target) / ctrl[C_LAT_MOD]
                         if d > lm:

@@ -1,12 +1,16 @@
 """`LoadingRun`: a quasi-static tension test of a `Simulation` under imposed cell strain.
 
-direction "x" (axial) or "y" (transverse) is loaded in tension; lateral = "fixed" keeps the other
-strains at 0 (plane strain, the RVE tests), lateral = "free" drives the lateral stresses to 0 (the
-calibration tension tests). The run finishes when failure is complete (after the peak, the axial
-stress falls below `finish_fraction` of the peak), when the crack has arrested (after the peak, no
-bond broke while the imposed strain grew by `arrest_strain_fraction` times the strain at the peak:
-the broken-bond count has capped, as for regime 1's frictional residual stress in Sec. 5; None
-switches this rule off), or when max_strain is reached. State, controller and
+direction "x" (axial) or "y" (transverse) is loaded in tension. Kernel lateral modes: "fixed" keeps
+the other strains at 0 (the RVE tests, Sec. 3.2); "free_3d" (alias "free") drives both other normal
+stresses to 0 (uniaxial stress: the calibration tension tests); "free_plane" drives only the in-plane
+lateral stress to 0 (Σ_yy under x loading, Σ_xx under y loading) and keeps ε_zz = 0 exactly (the RVE's
+plane strain with free lateral faces); "shear" is the pure-shear test of the calibration.
+`kernel_lateral` maps a spec's `loading.lateral` to one of these. The run finishes when failure is
+complete (after the peak, the axial stress falls below `finish_fraction` of the peak), when the
+crack has arrested (after the peak, no bond broke while the imposed strain grew by
+`arrest_strain_fraction` times the strain at the peak: the broken-bond count has capped, as for
+regime 1's frictional residual stress in Sec. 5; None switches this rule off), or when max_strain
+is reached. State, controller and
 curves export to a dict (`get_state`) from which `from_state` resumes bit-identically.
 """
 
@@ -27,14 +31,35 @@ CURVE_KEYS = ("step", "strain", "stress", "lateral_strain", "broken_interface", 
               "damping_energy", "released_energy", "energy_residual")
 
 
+def kernel_lateral(lateral: str, geometry_type: str) -> str:
+    """The `LoadingRun` lateral mode of a spec's `loading.lateral` on a `geometry.type`.
+
+    - "auto": "fixed" on brick_and_mortar (ε = 0 across, Sec. 3.2), "free_3d" on bulk;
+    - "free": "free_plane" on brick_and_mortar (in-plane lateral stress 0, ε_zz = 0: the paper's
+      plane-strain RVE, Sec. 3.1), "free_3d" on bulk (uniaxial stress);
+    - "free_3d": "free_3d" on any cell (both lateral stresses 0: the "free" of earlier versions);
+    - "fixed": "fixed".
+    """
+    if geometry_type not in ("brick_and_mortar", "bulk"):
+        raise ValueError(f"geometry_type: {geometry_type!r} is not 'brick_and_mortar' or 'bulk'")
+    rve = geometry_type == "brick_and_mortar"
+    table = {"auto": "fixed" if rve else "free_3d", "free": "free_plane" if rve else "free_3d",
+             "free_3d": "free_3d", "fixed": "fixed"}
+    if lateral not in table:
+        raise ValueError(f"lateral: {lateral!r} is not one of {sorted(table)}")
+    return table[lateral]
+
+
 class LoadingRun:
     """Quasi-static loading of `sim` (see module docstring).
 
     Parameters: direction ("x", "y", "z"; "axial" = x, "transverse" = y), lateral ("fixed",
-    "free"), max_strain (engineering strain cap; None: failure complete or SAFE_MAX_STRAIN),
-    ke_tolerance (Eq 8 tolerance), strain_step_max / strain_step_min / strain_step_initial (strain
-    increment per step), finish_fraction, record_every (steps between curve points), progress
-    (callable receiving a dict: strain, stress [Pa], broken, fraction, step), progress_every_s.
+    "free_3d" (alias "free"), "free_plane" (x or y only), "shear"), max_strain (engineering strain
+    cap; None: failure complete or SAFE_MAX_STRAIN), ke_tolerance (Eq 8 tolerance),
+    strain_step_max / strain_step_min / strain_step_initial (strain increment per step),
+    finish_fraction, record_every (steps between curve points), progress (callable receiving a
+    dict: strain, stress [Pa], broken, fraction, step), progress_every_s, lateral_gain (the lateral
+    servo's gain; None: config.LATERAL_GAIN_PLANE for "free_plane", config.LATERAL_GAIN otherwise).
     """
 
     def __init__(self, sim: Simulation, direction: str = "x", lateral: str = "fixed",
@@ -42,7 +67,7 @@ class LoadingRun:
                  strain_step_max: float = config.STRAIN_STEP_MAX, strain_step_min: float = config.STRAIN_STEP_MIN,
                  strain_step_initial: float | None = None, finish_fraction: float = config.FINISH_FRACTION,
                  record_every: int = 50, progress: Callable[[dict], None] | None = None,
-                 progress_every_s: float = 1.0, lateral_gain: float = config.LATERAL_GAIN,
+                 progress_every_s: float = 1.0, lateral_gain: float | None = None,
                  adaptive: bool = True,
                  arrest_strain_fraction: float | None = config.ARREST_STRAIN_FRACTION) -> None:
         self.sim = sim
@@ -50,6 +75,8 @@ class LoadingRun:
         self.lateral = lateral
         self.max_strain = max_strain
         self._cap = float(config.SAFE_MAX_STRAIN if max_strain is None else max_strain)
+        if lateral_gain is None:
+            lateral_gain = config.LATERAL_GAIN_PLANE if lateral == "free_plane" else config.LATERAL_GAIN
         configure(sim, direction, lateral, self._cap, ke_tolerance, strain_step_max, strain_step_min,
                   strain_step_initial, lateral_gain, adaptive)
         self.axis = AXES[direction]

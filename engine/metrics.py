@@ -7,6 +7,7 @@ columns are Voigt: xx, yy, zz, yz, xz, xy.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -102,6 +103,53 @@ def fracture_metrics(strain: np.ndarray, stress_loaded: np.ndarray, broken_total
     else:
         end, dissipated, residual = float(strain[-1]), 0.0, float(s[-1])
     return FractureMetrics(sigma_init, strain_init, sigma_max, strain_at_max, dissipated, residual, end)
+
+
+#: the in-plane lateral stress column of each loaded column: Σ_yy under axial (xx), Σ_xx under
+#: transverse (yy) loading
+IN_PLANE_LATERAL = {XX: YY, YY: XX}
+
+
+def lateral_metrics(stress: np.ndarray, col: int, lateral_col: int | None = None) -> dict[str, float | None]:
+    """The confining stress of one loading curve: the in-plane lateral normal stress [Pa], tension positive.
+
+    stress (m, 6) Voigt [Pa]; col: the loaded column (0 axial, 1 transverse); lateral_col: the
+    lateral column read (default `IN_PLANE_LATERAL[col]`: Σ_yy for axial, Σ_xx for transverse).
+
+    - lateral_stress_at_max: the lateral stress at the peak of the loaded stress (the first point of
+      the largest Σ_col, the point of `fracture_metrics`' Σ_max);
+    - lateral_stress_max: the signed lateral stress of largest magnitude along the whole curve
+      (ties: the first). Under ε_yy = 0 (lateral 'fixed') a crack that cannot dilate pushes against
+      the cell and this is the most compressive (negative) value, the confinement that makes the
+      crack interlock; under a free lateral boundary it is the servo's residual, near 0.
+
+    Both None for a curve without points.
+    """
+    s = np.asarray(stress, float).reshape(-1, 6)
+    lc = IN_PLANE_LATERAL[col] if lateral_col is None else int(lateral_col)
+    if len(s) == 0:
+        return {"lateral_stress_at_max": None, "lateral_stress_max": None}
+    lat = s[:, lc]
+    i_max = int(np.argmax(s[:, col]))
+    return {"lateral_stress_at_max": float(lat[i_max]), "lateral_stress_max": float(lat[int(np.argmax(np.abs(lat)))])}
+
+
+def friction_work(curve: Mapping[str, np.ndarray], volume: float) -> float | None:
+    """Total friction dissipation of one loading run [J/m³]: Coulomb sliding of broken bonds and
+    contacts, apart from the fracture energy `dissipated_energy`.
+
+    curve["friction_energy"] is the run's cumulative friction ledger in J (engine.energy, the whole
+    cell, from the start of the run), so its last value divided by the reference cell volume
+    `volume` [m³] (the unstrained box, as the engineering strain of ∫ Σ dε) is the work per volume.
+    None when the curve has no friction column or no point (static and sequential-linear curves:
+    no friction is computed there).
+    """
+    fr = curve.get("friction_energy") if hasattr(curve, "get") else None
+    if fr is None or len(fr) == 0:
+        return None
+    if not (volume > 0):
+        raise ValueError(f"volume: must be > 0, got {volume}")
+    return float(np.asarray(fr, float)[-1] / volume)
 
 
 def tablet_span_share(tablet_row: np.ndarray, gap_offset: np.ndarray, pairs: np.ndarray, intact_tablet: np.ndarray,

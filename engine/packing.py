@@ -106,7 +106,8 @@ def _renumber(order: np.ndarray, pos: np.ndarray, radius: np.ndarray, pairs: np.
 
 
 def default_cache_dir() -> Path:
-    from nacrelab.config import data_dir
+    """`<data dir>/packings` (`engine.paths`)."""
+    from engine.paths import data_dir
 
     return data_dir() / "packings"
 

@@ -17,6 +17,8 @@ import engine._numba_env  # noqa: F401  (sets NUMBA_CACHE_DIR before numba is im
 import numpy as np
 from numba import njit
 
+from engine.cell import min_image_1d
+
 
 @njit(cache=True)
 def cell_grid(box, cell_min):
@@ -120,7 +122,7 @@ def random_gas(radius, box, seed, max_trials):
                             r2 = 0.0
                             for d in range(3):
                                 dx = pos[j, d] - p[d]
-                                dx -= box[d] * np.rint(dx / box[d])
+                                dx = min_image_1d(dx, box[d])
                                 r2 += dx * dx
                             s = radius[i] + radius[j]
                             if r2 < s * s:
@@ -171,7 +173,7 @@ def neighbour_pairs(pos, radius, box, skin):
                         r2 = 0.0
                         for d in range(3):
                             dx = pos[j, d] - pos[i, d]
-                            dx -= box[d] * np.rint(dx / box[d])
+                            dx = min_image_1d(dx, box[d])
                             r2 += dx * dx
                         s = radius[i] + radius[j] + skin
                         if r2 < s * s:
@@ -201,9 +203,9 @@ def hertz_pair_forces(pos, radius, box, pairs, force):
         dx = pos[i, 0] - pos[j, 0]
         dy = pos[i, 1] - pos[j, 1]
         dz = pos[i, 2] - pos[j, 2]
-        dx -= box[0] * np.rint(dx / box[0])
-        dy -= box[1] * np.rint(dy / box[1])
-        dz -= box[2] * np.rint(dz / box[2])
+        dx = min_image_1d(dx, box[0])
+        dy = min_image_1d(dy, box[1])
+        dz = min_image_1d(dz, box[2])
         r2 = dx * dx + dy * dy + dz * dz
         s = radius[i] + radius[j]
         if r2 < s * s:
@@ -324,7 +326,7 @@ def _count_or_fill_bonds(pos, radius, box, kappa, nc, start, order, cell_of, cou
                         r2 = 0.0
                         for d in range(3):
                             dx = pos[j, d] - pos[i, d]
-                            dx -= box[d] * np.rint(dx / box[d])
+                            dx = min_image_1d(dx, box[d])
                             r2 += dx * dx
                         s = kappa * (radius[i] + radius[j])
                         if r2 <= s * s:

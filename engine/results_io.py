@@ -1,7 +1,8 @@
 """The HDF5 result file of DESIGN.md, written atomically (temp file in the same folder, then os.replace).
 
 Layout (keys that must exist; more are added):
-- root attributes: `spec`, `summary` (JSON), `status`, `engine_version`, `created`, `finished`;
+- root attributes: `spec`, `summary` (JSON), `status`, `engine_version`, `created`, `finished`, and
+  extra ones (`attrs`: the provenance keys of `engine.provenance.hdf5_attrs`);
 - `/curves/<direction>/{strain, stress (n×6: xx yy zz yz xz xy) [Pa], broken_interface, broken_tablet,
   broken_mixed, kinetic_energy [J], ...}`, one group per loaded direction;
 - `/particles/{position [m], radius [m], phase, broken_bonds}`, `/bonds/{pairs, phase,
@@ -22,6 +23,15 @@ from typing import Any
 import h5py
 import numpy as np
 
+#: The root attributes every result file has (DESIGN.md); extra attributes never replace them.
+REQUIRED_ATTRS = ("spec", "summary", "status", "engine_version", "created", "finished")
+
+
+def _check_extra_attrs(attrs: Mapping[str, Any] | None) -> None:
+    clash = sorted(set(attrs or {}) & set(REQUIRED_ATTRS))
+    if clash:
+        raise ValueError(f"extra root attributes may not replace the required ones: {clash}")
+
 
 def _now() -> str:
     return datetime.now(UTC).isoformat(timespec="seconds")
@@ -30,11 +40,14 @@ def _now() -> str:
 def write_result(path: str | os.PathLike[str], *, spec: Mapping[str, Any], summary: Mapping[str, Any],
                  curves: Mapping[str, Mapping[str, np.ndarray]], particles: Mapping[str, np.ndarray],
                  bonds: Mapping[str, np.ndarray], status: str, engine_version: str, created: str | None = None,
-                 extra_groups: Mapping[str, Mapping[str, np.ndarray]] | None = None) -> Path:
+                 extra_groups: Mapping[str, Mapping[str, np.ndarray]] | None = None,
+                 attrs: Mapping[str, Any] | None = None) -> Path:
     """Write one result file atomically and return its path.
 
     A summary holding `timings` gets `timings.io` (the seconds spent writing, up to the summary
-    attribute, written last) in the file as well as in the caller's dict."""
+    attribute, written last) in the file as well as in the caller's dict. `attrs`: extra root
+    attributes (text or numbers); they may not replace the required ones (`REQUIRED_ATTRS`)."""
+    _check_extra_attrs(attrs)
     t0 = time.perf_counter()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -47,6 +60,8 @@ def write_result(path: str | os.PathLike[str], *, spec: Mapping[str, Any], summa
             f.attrs["engine_version"] = engine_version
             f.attrs["created"] = created or _now()
             f.attrs["finished"] = _now()
+            for key, value in (attrs or {}).items():
+                f.attrs[key] = value
             for direction, arrays in curves.items():
                 g = f.create_group(f"curves/{direction}")
                 for key, arr in arrays.items():
@@ -68,3 +83,31 @@ def write_result(path: str | os.PathLike[str], *, spec: Mapping[str, Any], summa
 def read_summary(path: str | os.PathLike[str]) -> dict[str, Any]:
     with h5py.File(path, "r") as f:
         return json.loads(f.attrs["summary"])
+
+
+def set_root_attrs(path: str | os.PathLike[str], attrs: Mapping[str, Any]) -> None:
+    """Add root attributes to a result file in place (before it is moved to its final name: write
+    to a temp file, add, `os.replace`; see `write_with_attrs`). The required ones stay as written."""
+    _check_extra_attrs(attrs)
+    with h5py.File(path, "r+") as f:
+        for key, value in attrs.items():
+            f.attrs[key] = value
+
+
+def write_with_attrs(result: Any, path: str | os.PathLike[str], attrs: Mapping[str, Any]) -> Path:
+    """`result.write_hdf5` (an `engine.runner.RunResult`) plus extra root attributes, atomically:
+    the file is written to a temp file beside `path`, stamped, fsynced and moved over `path`."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".stamp.tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        result.write_hdf5(tmp)
+        set_root_attrs(tmp, attrs)
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path

@@ -35,14 +35,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from engine.static_solve import (
-    _bond_operators,
-    amg_hierarchy,
-    bond_stiffnesses,
-    minimum_image,
-    rankine_stress,
-    rigid_body_modes,
-)
+from engine.bond_law import rankine_stress
+from engine.static_solve import _bond_operators, amg_hierarchy, bond_stiffnesses, minimum_image, rigid_body_modes
 
 _AXIS = {"x": 0, "y": 1, "z": 2}
 #: relative residual of every CG solve (at 4,000 particles 1e-6 and 1e-9 give the same break strains to 6

@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike
 
 from engine import config
 from engine import integrate as K
-from engine.bond_law import effective_radius, stiffnesses
+from engine.bond_law import break_force, effective_radius, stiffnesses
 from engine.cell import branch_vectors
 from engine.contact import empty_contacts, rebuild_contacts
 from engine.csr import build_csr
@@ -171,7 +171,7 @@ class Simulation:
             params[:, P_KT] = kt
             params[:, P_KTW] = ktw
             params[:, P_KB] = kb
-            params[:, P_BREAK] = sr * 4.0 * np.pi * rs**2  # Eq 7: sigma_Rc on the beam area 4 pi R*^2
+            params[:, P_BREAK] = break_force(sr, rs)  # Eq 7
             history[:, H_NORMAL:H_NORMAL + 3] = l / dist[:, None]
             history[:, H_DIST] = dist
         self.bonds = BondState(pairs=pr, phase=bp, sigma_n=sn, sigma_t=st, strength=sr, params=params,

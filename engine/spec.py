@@ -37,6 +37,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from engine import config  # light: the engine's tunables, stdlib only
+
 # ---- ranges, one place ------------------------------------------------------------------------
 POISSON_RANGE = (0.0, 0.3)  # [-]; Eq 13 gives α > 0 for ν < 1/b2 = 0.331 (PHYSICS.md, issue 4)
 EQ13_NU_LIMITS = (-0.55 / 5.75, 1.0 / 3.02)  # open interval where Eq 13 gives a finite α > 0
@@ -183,7 +185,9 @@ Direction = Literal["axial", "transverse"]
 
 
 class Loading(_Model):
-    """Tensile loading (Sec. 3.2): `axial` = ε_xx along the tablets, `transverse` = ε_yy."""
+    """Tensile loading (Sec. 3.2): `axial` = ε_xx along the tablets, `transverse` = ε_yy. A
+    brick_and_mortar cell stays in plane strain (ε_zz = 0, Sec. 3.1) under `lateral` 'fixed' and 'free';
+    only 'free_3d' lets ε_zz move. The curves' `lateral_strain` holds the two other axes in x, y, z order."""
 
     directions: list[Direction] = Field(
         default=["axial", "transverse"], min_length=1, max_length=2,
@@ -192,11 +196,15 @@ class Loading(_Model):
     max_strain: float | None = _f(None, 0.0, 1.0, lo_open=True,
                                   doc="Largest imposed strain; null loads until failure is complete "
                                       "(stress below a small fraction of its peak) or a safe cap.")
-    lateral: Literal["auto", "fixed", "free"] = Field(
-        "auto", description="Lateral boundary: 'fixed' (ε = 0 across, Sec. 3.2), 'free' (lateral stress "
-        "zero, calibration tension; on an RVE it lets a cracked interface dilate, which changes the failure "
-        "regime at low Σ_i and slows the pull-out: docs/validation.md); 'auto' = fixed for brick_and_mortar, "
-        "free for bulk. Allowed: 'auto', 'fixed', 'free'.", json_schema_extra={"allowed": "'auto', 'fixed', 'free'"})
+    lateral: Literal["auto", "fixed", "free", "free_3d"] = Field(
+        "auto", description="Lateral boundary: 'fixed' (ε = 0 across, Sec. 3.2); 'free' (the in-plane "
+        "lateral stress is zero: Σ_yy under axial, Σ_xx under transverse loading, with ε_zz = 0, the plane "
+        "strain of Sec. 3.1, on a brick_and_mortar cell; both lateral stresses zero on bulk, the calibration's "
+        "uniaxial tension); 'free_3d' (both lateral stresses zero on any cell, ε_zz free too: what 'free' "
+        "meant on brick_and_mortar before, kept to reproduce past results). A free lateral boundary lets a "
+        "cracked interface dilate, which changes the failure regime at low Σ_i and slows the pull-out: "
+        "docs/validation.md. 'auto' = fixed for brick_and_mortar, free for bulk. Allowed: 'auto', 'fixed', "
+        "'free', 'free_3d'.", json_schema_extra={"allowed": "'auto', 'fixed', 'free', 'free_3d'"})
 
     @field_validator("directions")
     @classmethod
@@ -220,35 +228,53 @@ class Discretization(_Model):
 class Solver(_Model):
     """Numerical controls of the quasi-static explicit solver (Sec. 2.3) and of the metrics."""
 
-    kinetic_energy_tolerance: float = _f(1e-6, 1e-12, 1e-3,
+    kinetic_energy_tolerance: float = _f(config.KE_TOLERANCE, 1e-12, 1e-3,
                                          doc="Bound on the normalised kinetic energy Ẽ of Eq 8. 1e-6 is within "
                                              "2 % of 1e-7 (the paper's value) on E_x, E_y, Σ_init and Σ_max of "
                                              "the alumina RVE at 5x fewer steps (docs/benchmarks.md, speed "
                                              "against error).")
-    time_step_factor: float = _f(0.5, 0.01, 0.95,
+    time_step_factor: float = _f(config.DT_SAFETY, 0.01, 0.95,
                                  doc="Time step as a fraction of the stability limit 2/ω_max "
                                      "(translations and rotations).")
-    damping: float = _f(0.7, 0.0, 1.0, doc="Local non-viscous (Cundall) damping coefficient of the particle "
-                                           "motion (0 = none). 0.7 reaches the quasi-static state 3.7x faster "
-                                           "than 0.05 with Σ_max within 1.6 % (docs/benchmarks.md, speed "
-                                           "against error).")
-    particle_density: float = _f(3950.0, 1.0, 1.0e5, unit="kg/m^3",
+    damping: float = _f(config.DEFAULT_DAMPING, 0.0, 1.0,
+                        doc="Local non-viscous (Cundall) damping coefficient of the particle "
+                            "motion (0 = none). 0.7 reaches the quasi-static state 3.7x faster "
+                            "than 0.05 with Σ_max within 1.6 % (docs/benchmarks.md, speed "
+                            "against error).")
+    particle_density: float = _f(config.DEFAULT_DENSITY, 1.0, 1.0e5, unit="kg/m^3",
                                  doc="Particle mass density [kg/m³] (quasi-static: scales time only).")
-    init_broken_bonds: int = _f(50, 1, 1_000_000,
+    init_broken_bonds: int = _f(config.INIT_BROKEN_BONDS, 1, 1_000_000,
                                 doc="N of Σ_init: the axial stress when N bonds have broken (Sec. 4.2).")
-    mode: Literal["full", "moduli", "sequential_linear"] = Field(
-        "full", description="'full': load to failure (explicit, with friction and contact after breakage); "
+    mode: Literal["auto", "full", "moduli", "sequential_linear", "implicit"] = Field(
+        "auto", description="'auto' (default): the cheapest route that gives what the spec asks "
+        "(engine.routes.choose; the summary's route and route_reason say which and why): the static solve "
+        "when every loaded direction stays below the linear first-break strain (max_strain set), else the "
+        "explicit route; 'full': load to failure (explicit, with friction and contact after breakage); "
         "'moduli': elastic moduli only, by the static solve of the intact bond network; 'sequential_linear': "
         "the elastic-brittle part without time stepping, one linear solve per bond break (initiation, "
-        "Σ_init; no friction or contact; stops at failure or max_breaks). Allowed: 'full', 'moduli', "
-        "'sequential_linear'.",
-        json_schema_extra={"allowed": "'full', 'moduli', 'sequential_linear'"})
-    max_breaks: int = _f(1000, 1, 1_000_000,
+        "Σ_init; no friction or contact; stops at failure or max_breaks); 'implicit': load to failure "
+        "without time stepping, each quasi-static state by Newton's method, breaks event by event, friction "
+        "and contact of broken bonds kept (small strain; engine/implicit.py). Allowed: 'auto', 'full', "
+        "'moduli', 'sequential_linear', 'implicit'.",
+        json_schema_extra={"allowed": "'auto', 'full', 'moduli', 'sequential_linear', 'implicit'"})
+    max_breaks: int = _f(config.MAX_BREAKS, 1, 1_000_000,
                          doc="mode 'sequential_linear': largest number of bond-break events per direction "
                              "(one linear solve each).")
-    max_steps: int | None = _f(None, 1, 10**10, doc="Cap on time steps per direction (null: none).")
+    max_steps: int | None = _f(None, 1, 10**10, doc="Cap on time steps per direction (mode 'implicit': on "
+                                                  "linear solves; null: none).")
+    strain_increment: float = _f(config.IMPLICIT_STRAIN_INCREMENT, 1e-8, 1e-2,
+                                 doc="mode 'implicit': largest imposed strain step between two solved states "
+                                     "(breaks are located exactly inside a step; friction and contact changes "
+                                     "are resolved at this step).")
+    breaks_per_solve: int = _f(config.BREAKS_PER_SOLVE, 1, 10_000,
+                               doc="mode 'implicit': bonds broken at once inside an avalanche (1: event by event, "
+                                   "the most overstressed bond, then a new equilibrium).")
+    equilibrium_tolerance: float = _f(config.EQUILIBRIUM_TOLERANCE, 1e-12, 1e-2,
+                                      doc="mode 'implicit': largest residual force (moment) on a particle over the "
+                                          "largest bond force (moment) at an accepted state.")
     arrest_strain_fraction: float | None = _f(
-        1.0, 0.05, 100.0, doc="Crack arrest: after the peak, a direction ends once no bond broke while the "
+        config.ARREST_STRAIN_FRACTION, 0.05, 100.0,
+        doc="Crack arrest: after the peak, a direction ends once no bond broke while the "
         "imposed strain grew by this multiple of the strain at the peak (the broken-bond count has capped: "
         "regime 1 keeps a frictional residual stress); null: load until the stress falls below 5 % of the "
         "peak or max_strain.")
@@ -257,7 +283,7 @@ class Solver(_Model):
         "route) and reports the explicit moduli's error against it (summary E_x_static, E_y_static, "
         "elastic_route_error; one static solve more, docs/benchmarks.md); 'none' skips it. Allowed: "
         "'static', 'none'.", json_schema_extra={"allowed": "'static', 'none'"})
-    strain_step_max: float = _f(2e-6, 1e-10, 1e-4,
+    strain_step_max: float = _f(config.STRAIN_STEP_MAX, 1e-10, 1e-4,
                                 doc="Largest imposed strain increment per time step (the strain rate cap of the "
                                     "Eq 8 controller, which adapts below it).")
 
@@ -272,7 +298,7 @@ class Spec(_Model):
     geometry: Geometry = Field(default_factory=BrickAndMortar)
     tablet: Material = Field(default_factory=Material)
     interface: InterfaceMaterial = Field(default_factory=InterfaceMaterial)
-    friction: float = _f(0.5, 0.0, 2.0, doc="Coulomb friction μ of broken bonds (Sec. 2.2).")
+    friction: float = _f(config.DEFAULT_FRICTION, 0.0, 2.0, doc="Coulomb friction μ of broken bonds (Sec. 2.2).")
     loading: Loading = Field(default_factory=Loading)
     discretization: Discretization = Field(default_factory=Discretization)
     solver: Solver = Field(default_factory=Solver)
@@ -287,7 +313,8 @@ class Spec(_Model):
 
     @model_validator(mode="after")
     def _sequential_lateral(self) -> Spec:
-        # the sequential-linear route holds the lateral strains at 0 (the RVE's Sec. 3.2 loading)
+        # the sequential-linear route holds the lateral strains at 0 (the RVE's Sec. 3.2 loading):
+        # 'free' and 'free_3d' (and 'auto' on bulk, which means free) are refused there
         lateral = self.loading.lateral
         if lateral == "auto":
             lateral = "free" if isinstance(self.geometry, Bulk) else "fixed"

@@ -54,6 +54,9 @@ import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
 import scipy.sparse.linalg as spla
 
+from engine.bond_law import effective_radius, rankine_stress, stiffnesses
+from engine.cell import min_image_np
+
 VOIGT = ("xx", "yy", "zz", "yz", "xz", "xy")
 _VOIGT_IJ = ((0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1))
 LEVERS = ("radius", "scaled")
@@ -65,22 +68,11 @@ LEVERS = ("radius", "scaled")
 
 def bond_stiffnesses(r_i: np.ndarray | float, r_j: np.ndarray | float, sigma_n: np.ndarray | float,
                      sigma_t: np.ndarray | float) -> dict[str, np.ndarray]:
-    """Eqs 1, 3-6: R* [m], k_n, k_t [N/m], k_twist, k_bend [N·m/rad] of bonds with radii r_i, r_j [m].
-
-    sigma_n, sigma_t [Pa] are the bond's σ_N*, σ_T* (Eq 2 already applied for mixed bonds).
-    """
-    r_i = np.asarray(r_i, float)
-    r_j = np.asarray(r_j, float)
-    rs = r_i * r_j / (r_i + r_j)  # Eq 1
-    s_n = np.asarray(sigma_n, float)
-    s_t = np.asarray(sigma_t, float)
-    return {
-        "r_star": rs,
-        "k_n": 4.0 * s_n * rs,  # Eq 3
-        "k_t": 4.0 * s_t * rs,  # Eq 4
-        "k_twist": 8.0 * s_t * rs**3,  # Eq 5
-        "k_bend": 4.0 * s_n * rs**3,  # Eq 6
-    }
+    """Eqs 1, 3-6 (`engine.bond_law`): R* [m], k_n, k_t [N/m], k_twist, k_bend [N·m/rad] of bonds
+    with radii r_i, r_j [m]; sigma_n, sigma_t [Pa] are σ_N*, σ_T* (Eq 2 already applied)."""
+    rs = effective_radius(np.asarray(r_i, float), np.asarray(r_j, float))
+    kn, kt, ktw, kb = stiffnesses(np.asarray(sigma_n, float), np.asarray(sigma_t, float), rs)
+    return {"r_star": rs, "k_n": kn, "k_t": kt, "k_twist": ktw, "k_bend": kb}
 
 
 def _lever_arms(length: np.ndarray, r_i: np.ndarray, r_j: np.ndarray, lever: str) -> tuple[np.ndarray,
@@ -194,8 +186,7 @@ def rigid_body_modes(x: np.ndarray) -> np.ndarray:
 
 def minimum_image(position: np.ndarray, box: np.ndarray, pairs: np.ndarray) -> np.ndarray:
     """(nb, 3) branch vectors l = x_j − x_i [m] as minimum images in the orthorhombic cell."""
-    l = position[pairs[:, 1]] - position[pairs[:, 0]]
-    return l - box * np.round(l / box)
+    return min_image_np(position[pairs[:, 1]] - position[pairs[:, 0]], box)
 
 
 @dataclass
@@ -420,13 +411,18 @@ def loading_response(C: np.ndarray, direction: str = "x", lateral: str = "fixed"
 
     Orthorhombic cell, shears held at zero (as in the explicit engine). lateral="fixed": the other
     two normal strains are zero (Sec. 3.2, plane-strain tests); lateral="free": the other two normal
-    stresses are zero (Sec. 2.5 tension tests); lateral="shear": pure shear (see below).
+    stresses are zero (Sec. 2.5 tension tests); lateral="free_plane": the in-plane lateral stress is
+    zero and ε_zz = 0 (the RVE's free lateral boundary); lateral="shear": pure shear (see below).
     """
     a = _AXIS[direction]
     e = np.zeros(6)
     e[a] = 1.0
-    if lateral == "free":
-        o = [b for b in range(3) if b != a]
+    if lateral in ("free", "free_plane"):
+        # free: both other normal stresses zero; free_plane: the in-plane lateral one only (x-y plane,
+        # ε_zz = 0: the plane-strain RVE)
+        if lateral == "free_plane" and a == 2:
+            raise ValueError("lateral 'free_plane' loads x or y (the z axis is the plane-strain one)")
+        o = [1 - a] if lateral == "free_plane" else [b for b in range(3) if b != a]
         Coo = C[np.ix_(o, o)]
         e[o] = -np.linalg.solve(Coo, C[o, a])
     elif lateral == "shear":
@@ -437,7 +433,7 @@ def loading_response(C: np.ndarray, direction: str = "x", lateral: str = "fixed"
         rhs = -np.array([C[b, a] + C[a, a], C[c, a]])
         e[[b, c]] = np.linalg.solve(M, rhs)
     elif lateral != "fixed":
-        raise ValueError("lateral must be 'fixed', 'free' or 'shear'")
+        raise ValueError("lateral must be 'fixed', 'free', 'free_plane' or 'shear'")
     return e, C @ e
 
 
@@ -509,14 +505,6 @@ def isotropic_projection(C: np.ndarray) -> dict[str, float]:
 # ---------------------------------------------------------------------------------------------
 # First bond break (Eq 7) from the linear solution
 # ---------------------------------------------------------------------------------------------
-
-def rankine_stress(normal_force: np.ndarray, tangential_force: np.ndarray, r_star: np.ndarray) -> np.ndarray:
-    """Eq 7: σ_bR = (σ_bN + √(σ_bN² + 4σ_bT²))/2 [Pa], beam area 4πR*², tension positive."""
-    area = 4.0 * np.pi * r_star**2
-    sn = normal_force / area
-    st = tangential_force / area
-    return 0.5 * (sn + np.sqrt(sn**2 + 4.0 * st**2))
-
 
 def first_break_stress(network: BondNetwork, strength: np.ndarray | float, direction: str = "x",
                        lateral: str = "free") -> dict[str, float]:

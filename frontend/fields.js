@@ -54,8 +54,9 @@ export const FIELDS = [
   { group: "Discretization", path: "discretization.radius_dispersion", label: "Radius dispersion δ", sym: "δ",
     kind: "number", lo: 0, hi: 0.3, def: 0.05, advanced: true },
   { group: "Solver", path: "solver.mode", label: "Mode", kind: "select",
-    options: [["full", "full: load to failure"], ["moduli", "moduli only (static solve)"],
-              ["sequential_linear", "initiation (sequential linear, no time stepping)"]], def: "full" },
+    options: [["auto", "auto: the cheapest route for what the spec asks"], ["full", "full: explicit, load to failure"],
+              ["moduli", "moduli only (static solve)"],
+              ["sequential_linear", "initiation (sequential linear, no time stepping)"]], def: "auto" },
   { group: "Solver", path: "solver.kinetic_energy_tolerance", label: "Kinetic energy tolerance Ẽ", kind: "number",
     lo: 1e-12, hi: 1e-3, def: 1e-6, advanced: true },
   { group: "Solver", path: "solver.time_step_factor", label: "Time step factor", kind: "number", lo: 0.01,
@@ -212,7 +213,7 @@ const ALUMINA = {
   "geometry.aspect_ratio": 14, "geometry.overlap_ratio": 0.25, "geometry.tablet_fraction": 0.9,
   "tablet.young_modulus": 400 * GPA, "tablet.strength": 5.3 * GPA,
   "interface.young_modulus": 40 * GPA, "interface.strength": 530 * MPA,
-  "solver.mode": "full", "loading.directions": ["axial", "transverse"],
+  "solver.mode": "auto", "loading.directions": ["axial", "transverse"],
 };
 
 export const PRESETS = [

@@ -13,7 +13,7 @@ import pytest
 from scipy.optimize import brentq
 
 from engine import integrate as K
-from engine.bond_law import beam_bond, bond_parameters, rankine_stress, rotation_coefficients, series
+from engine.bond_law import beam_bond, phase_table_parameters, rankine_stress, rotation_coefficients, series
 from engine.simulation import Simulation
 
 R = 1e-6
@@ -161,10 +161,10 @@ def test_no_break_under_pure_moment(r1, r2, axis):
 
 
 def test_mixed_bond_parameters():
-    pairs = np.array([[0, 1], [1, 2], [0, 2]])
-    phase = np.array([0, 1, 0])
-    sn, st, sr, bp = bond_parameters(pairs, phase, (4e11, 4e10), (8e10, 8e9), (5e9, 5e8))
-    assert list(bp) == [2, 2, 0]
+    """The production phase table (engine.runner.per_bond_parameters calls it): Eq 2 for mixed bonds."""
+    bp = np.array([2, 2, 0, 1])
+    sn, st, sr = phase_table_parameters(bp, (4e11, 8e10, 5e9), (4e10, 8e9, 5e8))
+    assert sn[3] == 4e10 and st[3] == 8e9 and sr[3] == 5e8
     assert np.isclose(sn[0], 2 * 4e11 * 4e10 / 4.4e11) and sn[2] == 4e11
     assert np.isclose(st[0], series(8e10, 8e9))
     assert sr[0] == 5e8 and sr[2] == 5e9
@@ -232,3 +232,38 @@ def test_new_contact_between_unbonded_particles():
     sim.particles.position[2, 0] += 2 * d
     sim.step(1)
     assert sim.particles.force[2, 0] == 0.0
+
+
+@pytest.mark.parametrize("r1,r2", RADII)
+def test_assembled_stiffness_matches_the_kernel_forces(r1, r2):
+    """One bond law: the 12x12 stiffness the static and sequential-linear routes assemble
+    (`engine.static_solve.bond_stiffness_matrix`) is the derivative of the explicit kernel's forces
+    and moments (`beam_bond`, with the parameters `Simulation` gives it), checked by finite
+    differences on a bonded pair with a gap, at an oblique direction, for random small motions of
+    both particles. Displacements of 1e-7 of the radius (rotations 1e-7 rad): the kernel's
+    finite-rotation and geometric terms are then ~1e-7 of the linear ones, so rtol 1e-5."""
+    from engine.static_solve import bond_stiffness_matrix
+
+    n = np.array([1.0, 2.0, -0.5]) / np.linalg.norm([1.0, 2.0, -0.5])
+    L0 = 1.04 * (r1 + r2)
+    x = np.array([C, C + L0 * n])
+    sim = Simulation(x, [r1, r2], [40e-6] * 3, [[0, 1]], [SN], [ST], [SR], damping=0.0)
+    K12 = bond_stiffness_matrix(x[0], x[1], r1, r2, SN, ST, lever="scaled")
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        q = rng.standard_normal(12)
+        q[[0, 1, 2, 6, 7, 8]] *= 1e-7 * R
+        q[[3, 4, 5, 9, 10, 11]] *= 1e-7
+        history = sim.bonds.history.copy()
+        load = np.zeros((1, 9))
+        drot = np.zeros((2, 5))
+        for k, phi in enumerate((q[3:6], q[9:12])):
+            drot[k, :3] = phi
+            drot[k, 3:] = rotation_coefficients(*phi)
+        l_new = L0 * n + q[6:9] - q[0:3]
+        beam_bond(0, *l_new, drot, 0, 1, sim.bonds.params, history, load, 0, 0.5)
+        kernel = np.concatenate([load[0, 0:3], load[0, 3:6], -load[0, 0:3], load[0, 6:9]])
+        assembled = -K12 @ q
+        for blk in range(4):  # force on i, moment on i, force on j, moment on j (each in its own unit)
+            a, b = kernel[3 * blk:3 * blk + 3], assembled[3 * blk:3 * blk + 3]
+            assert np.allclose(a, b, rtol=0, atol=1e-5 * np.abs(b).max()), (blk, a, b)

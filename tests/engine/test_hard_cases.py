@@ -139,13 +139,14 @@ def test_stiffness_contrast_1e_3() -> None:
 
 def dt_critical(spec: dict) -> float:
     """Stability limit 2/ω_max [s] of the scene of `spec` (the engine's own bound)."""
-    from engine.runner import _make_loading, build_scene, per_bond_parameters, phase_bond_parameters
+    from engine.routes.explicit import make_loading
+    from engine.runner import build_scene, per_bond_parameters, phase_bond_parameters
     from engine.spec import validate_spec
 
     sd = validate_spec(spec).model_dump(mode="json")
     scene = build_scene(sd)
     sn, st, sr = per_bond_parameters(scene.bond_phase, phase_bond_parameters(sd))
-    return _make_loading(scene, sn, st, sr, sd, "axial").sim.dt_critical
+    return make_loading(scene, sn, st, sr, sd, "axial").sim.dt_critical
 
 
 @pytest.mark.validation

@@ -216,3 +216,135 @@ def test_a_hold_cuts_the_strain_increment_once():
             break
     assert float(sim.eps[0]) > eps0
     assert float(sim.obs[K.O_DEPS0]) == cut
+
+
+# ---- lateral boundary: plane strain with a free in-plane lateral stress (issue 20) -----------------
+def _rve_sim(strength: bool = True):
+    """A 2,000-particle RVE (ρ = 6, ρ0 = 2.5, φ = 0.75, 3 layers, E_i/E_t = 0.1) whose interfaces crack
+    from ε ≈ 1e-4 (peak ≈ 2.3e-4 along x); strength=False: unbreakable bonds (elastic)."""
+    from engine.runner import build_scene, per_bond_parameters, phase_bond_parameters
+    from engine.simulation import Simulation
+    from engine.spec import validate_spec
+
+    spec = {"name": "lateral", "geometry": {"type": "brick_and_mortar", "aspect_ratio": 6.0,
+                                            "overlap_ratio": 2.5 / 6.0, "tablet_fraction": 0.75,
+                                            "thickness_layers": 3},
+            "tablet": {"young_modulus": 1e11, "poisson_ratio": 0.2, "strength": 2e7},
+            "interface": {"young_modulus": 1e10, "poisson_ratio": 0.2, "strength": 2e7 / 6},
+            "discretization": {"particles": 2000, "seed": 1}}
+    sd = validate_spec(spec).model_dump(mode="json")
+    sc = build_scene(sd)
+    sn, st, sr = per_bond_parameters(sc.bond_phase, phase_bond_parameters(sd))
+    if not strength:
+        sr = np.full(len(sr), np.inf)
+    return Simulation(sc.position, sc.radius, sc.box, sc.pairs, sn, st, sr, sc.bond_phase, sc.particle_phase)
+
+
+@pytest.mark.parametrize("direction", ["x", "y"])
+def test_free_plane_is_plane_strain_with_free_in_plane_lateral_stress(direction):
+    """lateral = "free_plane": ε_zz = 0 exactly and the in-plane lateral stress (Σ_yy under x, Σ_xx
+    under y loading) stays ~0 along the whole curve, through the peak and the interface cracking.
+
+    Tolerances: ε_zz is never incremented, so it is exactly 0 (no round-off either); the lateral
+    stress after the first 5 % of the strain (the servo starts from rest) ≤ 1 % of the axial stress
+    at every point (the issue's bound; measured 0.56 % (x) and 0.23 % (y) with the free_plane gain,
+    ~1e-3 up to the peak); Σ_zz is the plane-strain reaction, ≈ ν Σ_axial (measured 0.20), > 0.1.
+    """
+    sim = _rve_sim()
+    run = LoadingRun(sim, direction, "free_plane", max_strain=4e-4, record_every=50)
+    assert run.advance(max_steps=100000) and run.reason == "max_strain"
+    col, lat = (0, 1) if direction == "x" else (1, 0)
+    cv = run.curve
+    assert sim.broken_count > 100 and int(np.argmax(cv["stress"][:, col])) < 0.8 * len(cv["strain"])  # past the peak
+    assert np.all(cv["lateral_strain"][:, 1] == 0.0) and sim.eps[2] == 0.0  # z: the last of the other axes
+    after = cv["strain"] >= 0.05 * cv["strain"][-1]
+    s = cv["stress"][after]
+    assert np.all(np.abs(s[:, lat]) <= 1e-2 * s[:, col])
+    assert np.all(s[:, 2] > 0.1 * s[:, col])  # z is held, not free
+    assert cv["lateral_strain"][-1, 0] != 0.0  # the in-plane lateral axis moved
+
+
+def test_free_3d_frees_both_lateral_stresses_and_free_is_its_alias():
+    """lateral = "free_3d" (today's "free", kept bit for bit) servos both other axes: Σ_yy, Σ_zz ~0 and
+    ε_zz contracts; "free" gives exactly the same trajectory.
+
+    Tolerances: second half of an elastic curve, |Σ_yy|, |Σ_zz| ≤ 1 % of Σ_xx (the servo keeps its
+    original gain 0.05, lag ~1/gain; measured 0.12 % and 0.48 %); ε_zz < −0.05 ε_xx (Poisson
+    contraction, measured −0.108 ε_xx); the alias: exact equality (the same kernel code).
+    """
+    sim = _rve_sim(strength=False)
+    run = LoadingRun(sim, "x", "free_3d", max_strain=1.5e-4, record_every=50)
+    assert run.advance(max_steps=100000)
+    cv = run.curve
+    half = cv["strain"] >= 0.5 * cv["strain"][-1]
+    s = cv["stress"][half]
+    assert np.all(np.abs(s[:, 1:3]) <= 1e-2 * s[:, :1])
+    assert sim.eps[2] < -0.05 * sim.eps[0] and np.all(cv["lateral_strain"][half, 1] < 0)
+    runs = []
+    for lateral in ("free", "free_3d"):
+        r = LoadingRun(_rve_sim(), "x", lateral, record_every=25)
+        r.advance(max_steps=400)
+        runs.append(r)
+    a, b = (r.curve for r in runs)
+    for k in a:
+        assert np.array_equal(a[k], b[k]), k
+    assert np.array_equal(runs[0].sim.particles.position, runs[1].sim.particles.position)
+
+
+def test_free_plane_resumes_bit_identically_and_refuses_z():
+    """A free_plane run exported by get_state continues exactly as the uninterrupted run (the mode
+    lives in the controller slots); loading along z has no in-plane lateral axis."""
+    from engine.errors import SetupError
+
+    whole = LoadingRun(_rve_sim(), "y", "free_plane", record_every=25)
+    whole.advance(max_steps=400)
+    part = LoadingRun(_rve_sim(), "y", "free_plane", record_every=25)
+    part.advance(max_steps=200)
+    again = LoadingRun.from_state(part.get_state())
+    again.advance(max_steps=200)
+    assert np.array_equal(whole.curve["stress"], again.curve["stress"])
+    assert np.array_equal(whole.sim.particles.position, again.sim.particles.position)
+    with pytest.raises(SetupError, match="free_plane"):
+        LoadingRun(make_sim((5, 5, 5)), "z", "free_plane")
+
+
+def test_kernel_lateral_maps_spec_values():
+    from engine.loading import kernel_lateral
+    from engine.spec import SpecError, validate_spec
+
+    table = {("auto", "brick_and_mortar"): "fixed", ("auto", "bulk"): "free_3d",
+             ("free", "brick_and_mortar"): "free_plane", ("free", "bulk"): "free_3d",
+             ("free_3d", "brick_and_mortar"): "free_3d", ("free_3d", "bulk"): "free_3d",
+             ("fixed", "brick_and_mortar"): "fixed", ("fixed", "bulk"): "fixed"}
+    for (lateral, geometry), mode in table.items():
+        assert kernel_lateral(lateral, geometry) == mode
+    with pytest.raises(ValueError):
+        kernel_lateral("free_plane", "brick_and_mortar")  # a kernel mode, not a spec value
+    with pytest.raises(ValueError):
+        kernel_lateral("free", "cylinder")
+    # the spec accepts "free_3d"; the sequential-linear route refuses every free lateral boundary
+    assert validate_spec({"name": "a", "loading": {"lateral": "free_3d"}}).loading.lateral == "free_3d"
+    with pytest.raises(SpecError, match="loading.lateral"):
+        validate_spec({"name": "a", "loading": {"lateral": "free_plane"}})
+    for lateral in ("free", "free_3d"):
+        with pytest.raises(SpecError, match="loading.lateral"):
+            validate_spec({"name": "a", "loading": {"lateral": lateral}, "solver": {"mode": "sequential_linear"}})
+
+
+def test_lateral_metrics_and_friction_work_by_hand():
+    """Exact comparisons: the functions pick values out of the arrays (and divide by the volume)."""
+    from engine.metrics import friction_work, lateral_metrics
+
+    stress = np.zeros((5, 6))
+    stress[:, 0] = [0.0, 2e6, 5e6, 3e6, 1e6]  # Σ_xx: peak at index 2
+    stress[:, 1] = [0.0, -1e5, 4e4, -3e5, 2e5]  # Σ_yy: -3e5 has the largest magnitude
+    assert lateral_metrics(stress, 0) == {"lateral_stress_at_max": 4e4, "lateral_stress_max": -3e5}
+    # transverse: the loaded column is Σ_yy (peak 2e5 at index 4), the lateral one Σ_xx (largest 5e6)
+    assert lateral_metrics(stress, 1) == {"lateral_stress_at_max": 1e6, "lateral_stress_max": 5e6}
+    assert lateral_metrics(stress, 0, lateral_col=2) == {"lateral_stress_at_max": 0.0, "lateral_stress_max": 0.0}
+    assert lateral_metrics(np.zeros((0, 6)), 0) == {"lateral_stress_at_max": None, "lateral_stress_max": None}
+    curve = {"friction_energy": np.array([0.0, 1e-12, 3e-12, 6e-12])}  # cumulative [J]
+    assert friction_work(curve, 2e-15) == 6e-12 / 2e-15  # [J/m³]
+    assert friction_work({"strain": np.zeros(2)}, 1.0) is None  # static / sequential-linear curves
+    with pytest.raises(ValueError):
+        friction_work(curve, 0.0)

@@ -179,28 +179,33 @@ def test_a_full_run_reports_its_explicit_moduli_error_against_the_static_solve(s
     st = engine.run(spec).summary
     assert s["E_x_static"] == pytest.approx(st["E_x"], rel=1e-9)
     assert s["E_y_static"] == pytest.approx(st["E_y"], rel=1e-9)
-    assert s["elastic_route_error"]["E_x"] == pytest.approx(s["E_x"] / s["E_x_static"] - 1.0, rel=1e-12)
-    assert s["elastic_route_error"]["E_y"] == pytest.approx(s["E_y"] / s["E_y_static"] - 1.0, rel=1e-12)
+    # DESIGN: E_x, E_y are the quasi-static values of the network (the static solve's); the explicit
+    # slopes carry their own names, and their error is against the static values (exact arithmetic)
+    assert s["E_x"] == s["E_x_static"] and s["E_y"] == s["E_y_static"] and s["moduli_source"] == "static"
+    assert s["elastic_route_error"]["E_x"] == pytest.approx(s["E_x_explicit"] / s["E_x_static"] - 1.0, rel=1e-12)
+    assert s["elastic_route_error"]["E_y"] == pytest.approx(s["E_y_explicit"] / s["E_y_static"] - 1.0, rel=1e-12)
     assert s["timings"]["static_check"] > 0.0 and s["static_residual"] < 1e-6
-    # 'none' skips it: no static keys, no time spent on it
+    # 'none' skips it: no static keys, no time spent on it; E_x is then the explicit slope
     spec = rve_spec()
     spec["loading"] = {"directions": ["axial"], "max_strain": 2e-4}
-    spec["solver"]["elastic_check"] = "none"
+    spec["solver"].update(elastic_check="none", mode="full")
     s = engine.run(spec).summary
     assert "E_x_static" not in s and "elastic_route_error" not in s and "static_check" not in s["timings"]
+    assert s["route"] == "explicit" and s["route_reason"] == "solver.mode = 'full' (asked for)"
 
 
 def test_a_failed_static_check_does_not_fail_the_explicit_run(monkeypatch):
     """The check is a by-product: if its linear solve raises (injected here), the explicit run still
     ends with its own results, and the summary says why the check is missing."""
-    import engine.runner as runner
+    import engine.routes.explicit as explicit
 
     def broken(*_args, **_kwargs):
         raise RuntimeError("singular stiffness (injected)")
 
-    monkeypatch.setattr(runner, "_static_moduli", broken)
+    monkeypatch.setattr(explicit, "static_moduli", broken)
     spec = rve_spec()
     spec["loading"] = {"directions": ["axial"], "max_strain": 2e-4}
+    spec["solver"] = {"mode": "full"}
     s = engine.run(spec).summary
     assert s["steps"] > 0 and s["sigma_max"] > 0
     assert s["elastic_route_error"] is None and "E_x_static" not in s
@@ -243,7 +248,7 @@ def test_a_run_stopped_before_its_second_record_still_gives_a_summary(loading, s
     origin: the cell starts stress-free)."""
     spec = bulk_spec(400)
     spec["loading"].update(loading)
-    spec["solver"] = solver
+    spec["solver"] = {**solver, "mode": "full"}  # the explicit route's stop (auto would solve statically)
     s = engine.run(spec).summary
     assert 0 < s["steps"] <= 50
     c = s["directions"]["axial"]
@@ -260,3 +265,29 @@ def test_bulk_without_an_axial_test_reports_null_E_and_nu():
     s = engine.run(spec).summary
     assert s["E"] is None and s["nu"] is None  # keys present (DESIGN: E and nu from the axial test)
     assert s["directions"]["transverse"]["sigma_max"] > 0
+
+
+def test_auto_route_chooses_from_what_the_spec_asks():
+    """solver.mode = "auto" (the default): a loading that stays below the linear first-break strain is
+    answered by the static solve, exactly (no steps, no compile), with the stress the explicit route
+    reaches at the same strain; a loading to failure goes to the explicit route. The bulk sample
+    (Σ/E = 1e-2) first breaks at 1.0e-2 strain by the linear solve, so 1e-4 is far below it."""
+    spec = bulk_spec(600, seed=3)
+    spec["loading"]["max_strain"] = 1e-4
+    auto = engine.run(spec)
+    s = auto.summary
+    assert s["route"] == "static" and "first-break strain" in s["route_reason"]
+    assert s["steps"] == 0 and s["timings"]["compile"] == 0.0 and s["broken_bonds"]["tablet"] == 0
+    # the static line is the quasi-static limit: its end stress is E ε exactly (lateral stresses free)
+    assert s["sigma_max"] == pytest.approx(s["E"] * 1e-4, rel=1e-12)
+    spec["solver"] = {"mode": "full"}
+    full = engine.run(spec).summary
+    assert full["route"] == "explicit" and full["steps"] > 0 and full["broken_bonds"]["tablet"] == 0
+    # the explicit route at Eq 8's default tolerance, same packing: +0.32 % measured (its dynamic,
+    # finite-strain path); 1 % holds that with margin and catches a wrong line or lateral boundary
+    assert full["sigma_max"] == pytest.approx(s["sigma_max"], rel=0.01)
+    assert full["E"] == s["E"]  # the quasi-static E of the same network (static solve, elastic_check)
+    spec = bulk_spec(400)
+    spec["solver"] = {"max_steps": 1}
+    s = engine.run(spec).summary
+    assert s["route"] == "explicit" and s["route_reason"].startswith("loading to failure")

@@ -1,0 +1,117 @@
+"""What every route receives and returns, and the choice of route for `solver.mode = "auto"`."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+DIRECTION_AXIS = {"axial": "x", "transverse": "y"}
+DIRECTION_COL = {"axial": 0, "transverse": 1}
+
+#: `auto` takes the static route when every direction's max_strain stays below this share of the strain
+#: at which the linear (static) solution first breaks a bond (Eq 7): the explicit route is
+#: finite-strain, and its first break lands within 1 % of the linear prediction on small cells
+#: (tests/engine/test_static_solve.py, agreement with the explicit engine), so a 10 % margin keeps
+#: every bond intact on the loading the static route replaces.
+FIRST_BREAK_MARGIN = 0.9
+
+
+@dataclass
+class RouteContext:
+    """The inputs of a route: the filled-in spec `sd` (SI), the scene, per-bond σ_N, σ_T, σ_Rc [Pa],
+    the loaded directions, the callbacks, and the static solve of the intact network if one was
+    already made (by `choose`, or None)."""
+
+    sd: Mapping[str, Any]
+    scene: Any
+    sn: np.ndarray
+    st: np.ndarray
+    sr: np.ndarray
+    directions: list[str]
+    progress: Callable[[dict], None] | None = None
+    checkpoint: Any = None
+    static: dict[str, Any] | None = None
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class RouteOutcome:
+    """What a route gives back: per-direction run objects (each with `curve`, `steps`, `reason`,
+    `broken_at_strain`), the curves, the static moduli (or None), summary entries of the route's
+    own (`extra`), and whether the run resumed from a checkpoint."""
+
+    runs: dict[str, Any]
+    curves: dict[str, dict[str, np.ndarray]]
+    static: dict[str, Any] | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+    resumed: bool = False
+
+
+def kernel_lateral(sd: Mapping[str, Any]) -> str:
+    """The lateral boundary of the spec as the loading kernel's mode (`engine.loading`)."""
+    from engine.loading import kernel_lateral as mapping
+
+    return mapping(sd["loading"]["lateral"], sd["geometry"]["type"])
+
+
+def static_moduli(sd: Mapping[str, Any], scene: Any, sn: np.ndarray, st: np.ndarray) -> dict[str, Any]:
+    """E_x, E_y [Pa] (Eqs 22-23) of the intact bond network by one static solve (bulk: also E, ν),
+    with its stiffness C (6, 6) [Pa], worst relative residual and solver."""
+    from engine.static_solve import BondNetwork, rve_moduli, youngs_modulus_and_poisson
+
+    # the axial and transverse unit strains (columns xx, yy) are all Eqs 22-23 need (bulk and any
+    # free lateral boundary: zz too); the sparse direct solve is ~3x faster than block-Jacobi CG
+    # on the long, soft-interface RVE cells, AMG-CG faster from 25,000 particles (AMG_ABOVE)
+    is_bulk = sd["geometry"]["type"] == "bulk"
+    columns = (0, 1) if kernel_lateral(sd) == "fixed" and not is_bulk else (0, 1, 2)
+    net = BondNetwork(scene.position, scene.radius, scene.box, scene.pairs, sn, st, columns=columns,
+                      solver="auto")
+    ex_s, ey_s = rve_moduli(net.C)
+    static = {"E_x": ex_s, "E_y": ey_s, "residual": net.residual, "solver": net.solver, "C": net.C,
+              "network": net}
+    if is_bulk:
+        static["E"], static["nu"] = youngs_modulus_and_poisson(net.C)
+    return static
+
+
+def first_break_strains(sd: Mapping[str, Any], ctx_static: dict[str, Any], sr: np.ndarray,
+                        directions: list[str]) -> dict[str, float]:
+    """Per direction, the imposed strain at which the linear solution first breaks a bond (Eq 7)."""
+    from engine.static_solve import first_break_stress
+
+    net = ctx_static["network"]
+    lateral = STATIC_LATERAL[kernel_lateral(sd)]
+    strength = np.asarray(sr, float)[net._bond_index]
+    return {d: float(first_break_stress(net, strength, DIRECTION_AXIS[d], lateral)["strain"]) for d in directions}
+
+
+#: the kernel's lateral modes as `engine.static_solve.loading_response` names them
+STATIC_LATERAL = {"fixed": "fixed", "free_3d": "free", "free_plane": "free_plane"}
+
+
+def choose(sd: Mapping[str, Any], scene: Any, sn: np.ndarray, st: np.ndarray, sr: np.ndarray,
+           directions: list[str]) -> tuple[str, str, dict[str, Any] | None]:
+    """(solver.mode of the route, why, the static solve if one was made) for the spec.
+
+    `auto`: moduli only when every direction has a `max_strain` below `FIRST_BREAK_MARGIN` of its
+    linear first-break strain (the static solve decides; no bond breaks, so the static answer is the
+    quasi-static limit exactly); loading to failure: the explicit route (the paper's, with friction
+    and contact after breakage).
+    """
+    mode = sd["solver"]["mode"]
+    if mode != "auto":
+        return mode, f"solver.mode = {mode!r} (asked for)", None
+    max_strain = sd["loading"]["max_strain"]
+    if max_strain is None:
+        return "full", "loading to failure (max_strain null): the explicit route, with friction and contact", None
+    static = static_moduli(sd, scene, sn, st)
+    first = first_break_strains(sd, static, sr, directions)
+    limit = min(first.values())
+    if float(max_strain) < FIRST_BREAK_MARGIN * limit:
+        return "moduli", (f"max_strain {float(max_strain):.3g} is below {FIRST_BREAK_MARGIN:g} of the linear "
+                          f"first-break strain {limit:.3g}: no bond breaks, the static solve is exact"), static
+    return "full", (f"max_strain {float(max_strain):.3g} reaches the linear first-break strain {limit:.3g}: "
+                    "bonds break, the explicit route"), static

@@ -1,0 +1,120 @@
+"""The explicit route (`solver.mode = "full"`): the paper's quasi-static loading by time stepping
+(Sec. 2.3, `engine.loading.LoadingRun`), with friction and contact after breakage. Each direction
+runs in compiled chunks of about a second; between chunks it reports progress and checkpoints, and
+a run that finds a checkpoint resumes bit-identically (chunking never changes the trajectory)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from engine.routes.base import DIRECTION_AXIS, RouteContext, RouteOutcome, kernel_lateral, static_moduli
+
+NAME = "explicit"
+NEEDS_COMPILE = True
+
+
+def make_loading(scene: Any, sn: np.ndarray, st: np.ndarray, sr: np.ndarray, sd: Mapping[str, Any],
+                 direction: str) -> Any:
+    """The `LoadingRun` of one direction of the spec on the scene (a fresh Simulation)."""
+    from engine.loading import LoadingRun
+    from engine.simulation import Simulation
+
+    solver = sd["solver"]
+    sim = Simulation(scene.position, scene.radius, scene.box, scene.pairs, sn, st, sr, scene.bond_phase,
+                     scene.particle_phase, friction=float(sd["friction"]),
+                     density=float(solver["particle_density"]), damping=float(solver["damping"]),
+                     dt_safety=float(solver["time_step_factor"]))
+    max_strain = sd["loading"]["max_strain"]
+    return LoadingRun(sim, direction=DIRECTION_AXIS[direction], lateral=kernel_lateral(sd),
+                      max_strain=None if max_strain is None else float(max_strain),
+                      ke_tolerance=float(solver["kinetic_energy_tolerance"]),
+                      strain_step_max=float(solver["strain_step_max"]),
+                      arrest_strain_fraction=solver["arrest_strain_fraction"])
+
+
+def _flatten(prefix: str, state: Mapping[str, Any]) -> dict[str, Any]:
+    return {f"{prefix}::{k}": v for k, v in state.items()}
+
+
+def _unflatten(prefix: str, flat: Mapping[str, Any]) -> dict[str, Any]:
+    head = f"{prefix}::"
+    return {k[len(head):]: v for k, v in flat.items() if k.startswith(head)}
+
+
+def _scalar(v: Any) -> Any:
+    return v.item() if isinstance(v, np.ndarray) and v.ndim == 0 else v
+
+
+def _static_check(ctx: RouteContext) -> tuple[dict[str, Any] | None, dict[str, Any]]:
+    """solver.elastic_check = 'static': the intact network solved once, so that the summary gives the
+    quasi-static moduli beside the explicit slopes. A failed check never fails the run it checks."""
+    if ctx.sd["solver"]["elastic_check"] != "static":
+        return None, {}
+    if ctx.static is not None:
+        return ctx.static, {}
+    t0 = time.perf_counter()
+    try:
+        static = static_moduli(ctx.sd, ctx.scene, ctx.sn, ctx.st)
+        extra: dict[str, Any] = {}
+    except Exception as exc:  # noqa: BLE001 (the explicit results stand; the check's failure is reported)
+        static, extra = None, {"elastic_check_failed": f"{type(exc).__name__}: {exc}", "elastic_route_error": None}
+    ctx.timings["static_check"] = time.perf_counter() - t0
+    return static, extra
+
+
+def run(ctx: RouteContext) -> RouteOutcome:
+    """Load each direction of `ctx` to its end. The checkpoint state is a flat dict (str -> array,
+    scalar or str): `runner.*` entries and, per direction, the `LoadingRun` state under
+    `<direction>::<key>`. It is saved every `checkpoint.interval_s` seconds, and at the next chunk
+    boundary (~1 s) while the optional `checkpoint.save_now` is true (a stopping worker asks for it;
+    `save` clears it)."""
+    from engine.loading import LoadingRun
+
+    static, extra = _static_check(ctx)
+    sd, checkpoint, progress = ctx.sd, ctx.checkpoint, ctx.progress
+    saved = checkpoint.load() if checkpoint is not None else None
+    interval = float(getattr(checkpoint, "interval_s", 30.0)) if checkpoint is not None else np.inf
+    # wall time of one compiled chunk between progress reports and checkpoint chances
+    chunk_s = min(1.0, max(interval, 0.02))
+    runs: dict[str, Any] = {}
+    t_start = t_save = time.perf_counter()
+    done = [str(d) for d in str(_scalar(saved.get("runner.done", ""))).split(",") if d] if saved else []
+    current = str(_scalar(saved.get("runner.current", ""))) if saved else ""
+    max_steps = sd["solver"]["max_steps"]
+    for k, direction in enumerate(ctx.directions):
+        if direction in done:
+            runs[direction] = LoadingRun.from_state(_unflatten(direction, saved))
+            continue
+        if saved is not None and current == direction:
+            lr = LoadingRun.from_state(_unflatten(direction, saved))
+        else:
+            lr = make_loading(ctx.scene, ctx.sn, ctx.st, ctx.sr, sd, direction)
+        runs[direction] = lr
+        finished = lr.finished
+        while not finished:
+            budget = None if max_steps is None else int(max_steps) - lr.steps
+            finished = lr.advance(max_steps=budget, max_wall_s=chunk_s) or (budget is not None and budget <= 0)
+            now = time.perf_counter()
+            frac = (k + min(max(float(lr.fraction_done()), 0.0), 1.0)) / len(ctx.directions)
+            if progress is not None:
+                elapsed = now - t_start
+                progress({"direction": direction, "step": int(lr.steps), "strain": float(lr.sim.eps[lr.axis]),
+                          "stress": float(lr.sim.stress_voigt()[lr.axis]), "broken_bonds": int(lr.sim.broken_count),
+                          "fraction": frac, "eta_s": elapsed * (1 - frac) / frac if frac > 1e-6 else None})
+            if checkpoint is not None and not finished and (
+                    now - t_save >= interval or getattr(checkpoint, "save_now", False)):
+                state: dict[str, Any] = {"runner.done": ",".join(done), "runner.current": direction}
+                for d in done:
+                    state.update(_flatten(d, runs[d].get_state()))
+                state.update(_flatten(direction, lr.get_state()))
+                checkpoint.save(state)
+                t_save = time.perf_counter()
+        if max_steps is not None:
+            lr.record_last()  # solver.max_steps may stop a run between two records
+        done.append(direction)
+    curves = {d: {key: np.asarray(v) for key, v in lr.curve.items()} for d, lr in runs.items()}
+    return RouteOutcome(runs=runs, curves=curves, static=static, extra=extra, resumed=saved is not None)

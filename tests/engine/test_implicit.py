@@ -1,0 +1,118 @@
+"""The implicit route (engine.implicit, `solver.mode = "implicit"`): Newton equilibrium per state.
+
+Fast checks on a coarse RVE (600 particles, the cell of tests/engine/test_runner.py): the route's
+loading slope is the static solve's C, its first break is the sequential-linear route's (both are
+the exact linear solution before any break), every accepted state is in equilibrium to the
+tolerance, the energy balance closes, the free lateral boundary holds plane strain, and the whole
+run agrees with the explicit route. The comparison with the explicit route at a tight Eq 8
+tolerance (1e-8, ~10⁵ steps) is in the validation suite.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import engine
+from engine.implicit import ImplicitRun
+from engine.runner import build_scene, per_bond_parameters, phase_bond_parameters
+from engine.sequential_linear import SequentialLinearRun
+from engine.spec import validate_spec
+from engine.static_solve import BondNetwork
+
+
+def rve_spec(n: int = 600) -> dict:
+    """ρ = 6, k = 0.5, φ = 0.75, 3 layers, E_i/E_t = 0.1, Σ/E = 3e-3 (tests/engine/test_runner.py)."""
+    return {
+        "name": "implicit RVE",
+        "geometry": {"type": "brick_and_mortar", "aspect_ratio": 6, "overlap_ratio": 0.5,
+                     "tablet_fraction": 0.75, "thickness_layers": 3},
+        "tablet": {"young_modulus": 1.0e11, "poisson_ratio": 0.2, "strength": 3.0e8},
+        "interface": {"young_modulus": 1.0e10, "poisson_ratio": 0.2, "strength": 5.0e7},
+        "loading": {"directions": ["axial"], "max_strain": None},
+        "discretization": {"particles": n, "seed": 1},
+        "solver": {"mode": "implicit"},
+    }
+
+
+@pytest.fixture(scope="module")
+def scene():
+    sd = validate_spec(rve_spec()).model_dump(mode="json")
+    sc = build_scene(sd)
+    sn, st, sr = per_bond_parameters(sc.bond_phase, phase_bond_parameters(sd))
+    return sd, sc, sn, st, sr
+
+
+@pytest.fixture(scope="module")
+def implicit_run():
+    return engine.run(rve_spec())
+
+
+def test_slope_and_first_break_are_the_linear_solution(scene):
+    """Before the first break the network is linear: the route's stress per strain is column x of the
+    static C, and its first break is the sequential-linear route's (strain and stress). Both solve the
+    same equations by CG to 1e-10 (this route) and 1e-6 (the sequential-linear one), so 1e-5."""
+    sd, sc, sn, st, sr = scene
+    run = ImplicitRun(sc.position, sc.radius, sc.box, sc.pairs, sn, st, sr, sc.bond_phase, direction="x")
+    while not np.isfinite(run.broken_at_strain).any():
+        run.advance(max_events=1)
+    c = run.curve
+    seq = SequentialLinearRun(sc.position, sc.radius, sc.box, sc.pairs, sn, st, sr, sc.bond_phase, direction="x",
+                              max_breaks=1)
+    seq.advance()
+    s_curve = seq.curve
+    net = BondNetwork(sc.position, sc.radius, sc.box, sc.pairs, sn, st, columns=(0,), solver="direct")
+    k = 1  # the first loaded state is before any break
+    assert c["broken_interface"][k] + c["broken_tablet"][k] + c["broken_mixed"][k] == 0
+    assert c["stress"][k, 0] / c["strain"][k] == pytest.approx(net.C[0, 0], rel=1e-5)
+    first = int(np.flatnonzero(np.isfinite(run.broken_at_strain))[0])
+    assert run.broken_at_strain[first] == pytest.approx(s_curve["strain"][2], rel=1e-5)
+    assert np.isfinite(seq.broken_at_strain[first])  # the same bond breaks first
+
+
+def test_every_state_is_in_equilibrium_and_the_energy_balance_closes(implicit_run):
+    """Issue 23: relative force residual ≤ 1e-6 (the route's tolerance) at every accepted state; work
+    = stored + released + friction within 1 % of the work (measured ~1e-5: the balance is exact for
+    affine increments, the residual is the slipping contacts' secant iterations)."""
+    s = implicit_run.summary
+    c = implicit_run.curves["axial"]
+    assert s["route"] == "implicit" and s["steps"] == s["implicit"]["axial"]["solves"] > 0
+    assert np.all(c["ke_normalized"] <= 1e-6) and np.all(c["kinetic_energy"] == 0)
+    assert s["energy_balance_error"] < 0.01
+    assert c["work_cell"][-1] > 0 and c["released_energy"][-1] > 0
+    # a run to failure: the peak, broken bonds of the interface, friction of broken bonds in contact
+    d = s["directions"]["axial"]
+    assert d["sigma_max"] > d["sigma_init"] > 0 and s["broken_bonds"]["interface"] > 0
+    assert d["friction_work"] > 0 and s["regime"] in (1, 2, 3)
+
+
+def test_against_the_explicit_route(implicit_run):
+    """Same spec on the explicit route (Eq 8 tolerance 1e-6, its default): measured on this cell
+    Σ_max +0.9 %, Σ_init −2.1 % (implicit against explicit), the same regime. The explicit route at
+    its default is itself a few % from its quasi-static limit on Σ (docs/benchmarks.md), so 5 %.
+    The dissipated energy is not compared here: this cell's run ends short of complete failure
+    (no equilibrium after the peak, −21 % W; docs/benchmarks.md)."""
+    spec = rve_spec()
+    spec["solver"] = {"mode": "full"}
+    ex = engine.run(spec).summary
+    im = implicit_run.summary
+    assert im["sigma_max"] == pytest.approx(ex["sigma_max"], rel=0.05)
+    assert im["sigma_init"] == pytest.approx(ex["sigma_init"], rel=0.05)
+    assert im["regime"] == ex["regime"]
+    assert im["E_x"] == ex["E_x"]  # the static solve of the same network on both routes
+
+
+def test_plane_strain_free_lateral(scene):
+    """loading.lateral = "free" on an RVE: ε_zz = 0 exactly and the in-plane lateral stress zero to the
+    equilibrium tolerance (≤ 1 % of the axial stress asserted, issue 20), through the first breaks."""
+    sd, sc, sn, st, sr = scene
+    run = ImplicitRun(sc.position, sc.radius, sc.box, sc.pairs, sn, st, sr, sc.bond_phase, direction="x",
+                      lateral="free_plane")
+    while np.sum(np.isfinite(run.broken_at_strain)) < 10:
+        run.advance(max_events=5)
+    c = run.curve
+    assert np.all(c["lateral_strain"][:, 1] == 0.0)  # ε_zz (the lateral strains are y, z)
+    assert np.all(c["lateral_strain"][1:, 0] < 0.0)  # the Poisson contraction along y
+    axial = np.abs(c["stress"][1:, 0])
+    assert np.all(np.abs(c["stress"][1:, 1]) <= 0.01 * axial)
+    assert np.all(np.abs(c["stress"][1:, 2]) > 0.05 * axial)  # plane strain: Σ_zz carries the constraint
