@@ -9,7 +9,8 @@ from collections import Counter
 from collections.abc import Mapping
 from typing import Any
 
-from backend.models import ACTIVE, CANCELLED, FAILED, QUEUED, RUNNING, STATUSES, SUCCEEDED, Study
+from backend.models import Study
+from contract.states import ACTIVE, CANCELLED, FAILED, QUEUED, RUNNING, STATUSES, SUCCEEDED
 
 SEED = "discretization.seed"
 

@@ -21,11 +21,14 @@ from celery import Celery
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from backend.broker import EPOCH_KEY
-from backend.core.config import QUEUE, TASK_NAME, Settings
-from backend.models import QUEUED, RUNNING, Job
-from backend.sync import apply_outcome, read_outcome
+from backend.core.config import Settings
+from backend.models import Job
+from backend.sync import apply_outcome
 from backend.timeutil import aware, now
+from contract.jobfiles import read_outcome
+from contract.redis_schema import EPOCH_KEY
+from contract.states import QUEUED, RUNNING
+from contract.tasks import QUEUE, TASK_NAME, time_limits
 
 log = logging.getLogger("nacrelab.dispatcher")
 _EPOCH0 = datetime(1970, 1, 1, tzinfo=UTC)
@@ -98,10 +101,9 @@ def in_broker(session: Session) -> int:
 
 
 def send(celery: Celery, job: Job, settings: Settings) -> str:
-    soft = float(job.wall_time_limit_s)
     task_id = f"{job.id}-{job.attempts + 1}"
     celery.send_task(TASK_NAME, args=[job.id], queue=QUEUE, routing_key=QUEUE, task_id=task_id,
-                     soft_time_limit=soft, time_limit=soft + settings.hard_time_limit_grace_s,
+                     **time_limits(job.wall_time_limit_s, settings.hard_time_limit_grace_s),
                      serializer="json", retry=True,
                      retry_policy={"max_retries": 2, "interval_start": 0.2, "interval_step": 0.5})
     return task_id
@@ -116,7 +118,7 @@ def dispatch_once(session: Session, settings: Settings, r: redis.Redis, celery: 
     slots = settings.dispatch_window - in_broker(session)
     sent: list[str] = []
     for job in pick_fair(session, slots):
-        outcome = read_outcome(settings, job.id)
+        outcome = read_outcome(settings.files(job.id).outcome)
         if outcome is not None:  # it ended after all (a requeued job whose worker was alive)
             apply_outcome(job, outcome)
             session.commit()

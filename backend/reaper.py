@@ -10,12 +10,13 @@ import redis
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from backend.broker import heartbeat_key
 from backend.core.config import Settings
 from backend.dispatcher import requeue_lost_messages
-from backend.models import ACTIVE, CANCELLED, FAILED, QUEUED, RUNNING, Job
+from backend.models import Job
 from backend.sync import finish, sync_job, write_backend_outcome
 from backend.timeutil import aware, now
+from contract.redis_schema import heartbeat_key
+from contract.states import ACTIVE, CANCELLED, FAILED, QUEUED, RUNNING
 
 log = logging.getLogger("nacrelab.reaper")
 

@@ -14,12 +14,12 @@ import uuid
 import redis
 from celery import Celery
 
-from backend.broker import SCHEDULER_LOCK
 from backend.core.config import Settings
 from backend.db import Database
 from backend.dispatcher import dispatch_once
 from backend.reaper import reap, recover_on_startup
 from backend.sync import sync_active
+from contract.redis_schema import SCHEDULER_LOCK
 
 log = logging.getLogger("nacrelab.scheduler")
 

@@ -76,19 +76,6 @@ class StudyAggregate(BaseModel):
     regime: int | None = Field(None, description="most frequent failure regime over seeds")
 
 
-class StudyPublic(BaseModel):
-    id: str
-    name: str
-    owner: str
-    status: str
-    counts: dict[str, int]
-    created: datetime
-    sweep: dict[str, list[Any]]
-    parameters: list[str] = Field(description="swept paths other than discretization.seed")
-    jobs: list[StudyPointPublic]
-    aggregate: list[StudyAggregate]
-
-
 class StudyBrief(BaseModel):
     id: str
     name: str
@@ -97,6 +84,14 @@ class StudyBrief(BaseModel):
     counts: dict[str, int]
     created: datetime
     sweep: dict[str, list[Any]]
+
+
+class StudyPublic(StudyBrief):
+    """A study with its points and their aggregates (the listing's `StudyBrief` and more)."""
+
+    parameters: list[str] = Field(description="swept paths other than discretization.seed")
+    jobs: list[StudyPointPublic]
+    aggregate: list[StudyAggregate]
 
 
 class StudiesPublic(BaseModel):

@@ -1,17 +1,19 @@
 """Submission: validate (engine.spec), apply the per-user limits, deduplicate, write the boundary's
-`D/jobs/<id>/spec.json`, and record the job as queued (the dispatcher sends it later)."""
+`D/jobs/<id>/spec.json`, and record the job as queued (the dispatcher sends it later).
+
+Deduplication is keyed on the code key (`engine.provenance.code_key()`: the package version and the
+hash of the engine sources and calibration table, computed once per API process): after an engine
+change an identical spec is a fresh job, while a change to docs, tests, the backend or the worker
+keeps the old results. The job record's `engine_version` holds that code key.
+"""
 
 from __future__ import annotations
 
 import itertools
-import json
 import math
-import os
 import shutil
-import tempfile
 import typing
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 from pydantic import BaseModel
@@ -21,8 +23,10 @@ from sqlalchemy.orm import Session
 
 from backend.core.config import Settings
 from backend.errors import InputError, input_error, reject_non_finite
-from backend.models import ACTIVE, Job, Study, StudyPoint, User, new_id
-from engine import ENGINE_VERSION
+from backend.models import Job, Study, StudyPoint, User, new_id
+from contract.jobfiles import write_spec
+from contract.states import ACTIVE
+from engine import provenance
 from engine.spec import Spec, expand_study, spec_hash, validate_spec, validate_study
 
 
@@ -127,18 +131,13 @@ def validate_job_body(body: Any, root: str = "body") -> Spec:
     return validate_spec(body)
 
 
-def _write_spec_file(settings: Settings, job_id: str, spec: dict[str, Any]) -> Path:
-    d = settings.job_dir(job_id)
-    d.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".spec.", suffix=".tmp", dir=d)
-    with os.fdopen(fd, "w") as f:
-        json.dump(spec, f, sort_keys=True, indent=1)
-    os.replace(tmp, d / "spec.json")
-    return d / "spec.json"
-
-
 def _dedupe_key(user: User, digest: str) -> str:
-    return f"{user.id}:{ENGINE_VERSION}:{digest}"
+    return f"{user.id}:{provenance.code_key()}:{digest}"
+
+
+def _digest(spec: Spec) -> str:
+    """The registry's spec hash: canonical spec (name included) and the code key."""
+    return spec_hash(spec, provenance.code_key())
 
 
 def find_duplicate(session: Session, user: User, digest: str) -> Job | None:
@@ -147,17 +146,17 @@ def find_duplicate(session: Session, user: User, digest: str) -> Job | None:
 
 def create_job(session: Session, settings: Settings, user: User, spec: Spec, limits: Limits,
                commit: bool = True) -> tuple[Job, bool]:
-    """The job for `spec`: an identical one of this user's (queued, running or succeeded, same engine
-    version) if any, else a new queued job. Returns (job, deduplicated)."""
-    digest = spec_hash(spec, ENGINE_VERSION)
+    """The job for `spec`: an identical one of this user's (queued, running or succeeded, same code
+    key) if any, else a new queued job. Returns (job, deduplicated)."""
+    digest = _digest(spec)
     existing = find_duplicate(session, user, digest)
     if existing is not None:
         return existing, True
     data = spec.model_dump(mode="json")
     job_id = new_id()
-    _write_spec_file(settings, job_id, data)
+    write_spec(settings.files(job_id).spec, data)
     job = Job(id=job_id, owner_id=user.id, owner=user, name=spec.name, spec=data, spec_hash=digest,
-              engine_version=ENGINE_VERSION, particles=spec.discretization.particles,
+              engine_version=provenance.code_key(), particles=spec.discretization.particles,
               dedupe_key=_dedupe_key(user, digest), wall_time_limit_s=limits.max_wall_time_s)
     session.add(job)
     if not commit:
@@ -167,7 +166,7 @@ def create_job(session: Session, settings: Settings, user: User, spec: Spec, lim
         session.commit()
     except IntegrityError:  # an identical submission won the race
         session.rollback()
-        shutil.rmtree(settings.job_dir(job_id), ignore_errors=True)
+        shutil.rmtree(settings.files(job_id).dir, ignore_errors=True)
         existing = find_duplicate(session, user, digest)
         if existing is None:
             raise
@@ -179,7 +178,7 @@ def submit_job(session: Session, settings: Settings, user: User, body: Any) -> t
     spec = validate_job_body(body)
     limits = limits_for(user, settings)
     check_particles(spec, limits)
-    digest = spec_hash(spec, ENGINE_VERSION)
+    digest = _digest(spec)
     existing = find_duplicate(session, user, digest)
     if existing is not None:
         return existing, True
@@ -214,7 +213,7 @@ def submit_study(session: Session, settings: Settings, user: User, body: Any) ->
         check_particles(s, limits)
     keys = list(study_spec.sweep)
     combos = list(itertools.product(*(study_spec.sweep[k] for k in keys)))
-    digests = [spec_hash(s, ENGINE_VERSION) for s in specs]
+    digests = [_digest(s) for s in specs]
     new = len({d for d in digests if find_duplicate(session, user, d) is None})
     check_queue_room(session, user, limits, new)
     base = study_spec.model_dump(mode="json", exclude={"sweep"})
@@ -223,12 +222,15 @@ def submit_study(session: Session, settings: Settings, user: User, body: Any) ->
     session.add(study)
     deduplicated = 0
     seen: dict[str, Job] = {}
+    created: list[str] = []  # the new jobs' ids: their folders go if the study is refused
     for index, (s, combo, digest) in enumerate(zip(specs, combos, digests, strict=True)):
         if digest in seen:
             job, dup = seen[digest], True
         else:
             job, dup = create_job(session, settings, user, s, limits, commit=False)
             seen[digest] = job
+            if not dup:
+                created.append(job.id)
         deduplicated += dup
         session.add(StudyPoint(study_id=study.id, index=index, job_id=job.id,
                                params=dict(zip(keys, combo, strict=True))))
@@ -236,8 +238,8 @@ def submit_study(session: Session, settings: Settings, user: User, body: Any) ->
         session.commit()
     except IntegrityError:
         session.rollback()
-        for job in seen.values():
-            shutil.rmtree(settings.job_dir(job.id), ignore_errors=True)
+        for job_id in created:  # never an existing job's folder: its spec and outcome stay
+            shutil.rmtree(settings.files(job_id).dir, ignore_errors=True)
         raise InputError([{"field": "body", "loc": ["body"], "value": None, "allowed": "retry",
                            "msg": "an identical job was submitted at the same time; submit the study again",
                            "type": "conflict"}], status_code=409) from None

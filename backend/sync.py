@@ -1,17 +1,16 @@
 """Registry rows follow what the workers leave at the service boundary (docs/CONTRACTS-internal.md):
 
-- `D/jobs/<id>/outcome.json` (written atomically, last): the terminal state, summary and error;
-- Redis `nacrelab:progress:<id>` (hash of JSON fields) and `nacrelab:heartbeat:<id>` (EX 30 s).
+- `D/jobs/<id>/outcome.json` (written atomically, last; `contract.jobfiles`): the terminal state,
+  summary and error;
+- Redis `nacrelab:progress:<id>` (hash of JSON fields) and `nacrelab:heartbeat:<id>`
+  (`contract.redis_schema`).
 
 A terminal row never changes again, so every accepted job ends in exactly one terminal state.
 """
 
 from __future__ import annotations
 
-import json
 import logging
-import os
-import tempfile
 from datetime import datetime
 from typing import Any
 
@@ -19,27 +18,14 @@ import redis
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from backend.broker import cancel_key, decode_progress, heartbeat_key, progress_key
 from backend.core.config import Settings
-from backend.models import ACTIVE, CANCELLED, FAILED, QUEUED, RUNNING, TERMINAL, Job
+from backend.models import Job
 from backend.timeutil import aware, now
+from contract.jobfiles import read_outcome, write_outcome
+from contract.redis_schema import cancel_key, decode_progress, heartbeat_key, progress_key
+from contract.states import ACTIVE, CANCELLED, QUEUED, RUNNING, SUCCEEDED, TERMINAL
 
 log = logging.getLogger("nacrelab.sync")
-
-
-def read_outcome(settings: Settings, job_id: str) -> dict[str, Any] | None:
-    path = settings.outcome_path(job_id)
-    try:
-        text = path.read_text()
-    except (FileNotFoundError, NotADirectoryError):
-        return None
-    try:
-        data = json.loads(text)
-    except ValueError:
-        # outcome.json is replaced atomically, so a bad one is a broken worker, not a partial write
-        return {"status": FAILED, "summary": None, "error": f"unreadable outcome file {path.name}"}
-    return data if isinstance(data, dict) else {"status": FAILED, "summary": None,
-                                                "error": "outcome file is not a JSON object"}
 
 
 def finish(job: Job, status: str, *, error: str | None = None, summary: dict[str, Any] | None = None,
@@ -51,7 +37,7 @@ def finish(job: Job, status: str, *, error: str | None = None, summary: dict[str
     if summary is not None:
         job.summary = summary
     job.finished = when or now()
-    if status != "succeeded":
+    if status != SUCCEEDED:
         job.dedupe_key = None  # a failed or cancelled spec may be submitted again
     wall = (summary or {}).get("wall_time_s") if isinstance(summary, dict) else None
     if isinstance(wall, int | float):
@@ -63,34 +49,31 @@ def finish(job: Job, status: str, *, error: str | None = None, summary: dict[str
 def write_backend_outcome(settings: Settings, job: Job) -> None:
     """For a terminal state the backend decided (cancelled before any worker had it, worker lost for
     good): the same `outcome.json` a worker writes, so the data directory agrees with the registry
-    and a late delivery of the job finds it finished. Never replaces a worker's outcome."""
-    path = settings.outcome_path(job.id)
-    if path.exists():
-        return
-    path.parent.mkdir(parents=True, exist_ok=True)
-    data = {"status": job.status, "summary": None, "error": job.error, "attempt": job.attempts,
-            "finished": (aware(job.finished) or now()).isoformat(), "written_by": "backend"}
-    fd, tmp = tempfile.mkstemp(prefix=".outcome.", suffix=".tmp", dir=path.parent)
-    with os.fdopen(fd, "w") as f:
-        json.dump(data, f)
-    if not path.exists():
-        os.replace(tmp, path)
-    else:
-        os.unlink(tmp)
+    and a late delivery of the job finds it finished. Never replaces a worker's outcome: the first
+    outcome written stands, so when a worker ended the job after the last sync, the job takes the
+    worker's outcome instead of the state the backend was about to record."""
+    path = settings.files(job.id).outcome
+    if write_outcome(path, job.status, error=job.error, attempt=job.attempts,
+                     finished=aware(job.finished) or now(), written_by="backend") is None:
+        outcome = read_outcome(path)
+        if outcome is not None:
+            _take_outcome(job, outcome)
 
 
 def apply_outcome(job: Job, outcome: dict[str, Any]) -> None:
-    if job.status in TERMINAL:
-        return
-    status = outcome.get("status")
+    """A job that is not yet terminal takes the outcome a worker (or the backend) wrote."""
+    if job.status not in TERMINAL:
+        _take_outcome(job, outcome)
+
+
+def _take_outcome(job: Job, outcome: dict[str, Any]) -> None:
     summary = outcome.get("summary") if isinstance(outcome.get("summary"), dict) else None
     error = outcome.get("error")
-    if status not in TERMINAL:
-        status, error = FAILED, f"worker reported an unknown outcome status {status!r}"
     attempt = outcome.get("attempt")
     if isinstance(attempt, int) and not isinstance(attempt, bool) and attempt > job.attempts:
         job.attempts = attempt  # deliveries the broker made by itself (a pool child killed and requeued)
-    finish(job, status, error=None if error is None else str(error), summary=summary,
+    # the status is terminal: `read_outcome` reads any other as failed
+    finish(job, outcome["status"], error=None if error is None else str(error), summary=summary,
            when=_parse_time(outcome.get("finished")))
 
 
@@ -109,7 +92,7 @@ def sync_job(session: Session, settings: Settings, r: redis.Redis | None, job: J
     """Bring one job up to date (outcome file, then progress and heartbeat). Cheap; used on reads too."""
     if job.status in TERMINAL:
         return job
-    outcome = read_outcome(settings, job.id)
+    outcome = read_outcome(settings.files(job.id).outcome)
     if outcome is not None:
         apply_outcome(job, outcome)
         if r is not None:

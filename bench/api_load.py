@@ -28,11 +28,11 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests" / "service"))  # the service harness of the tests
 
 import httpx  # noqa: E402
 import redis  # noqa: E402
-
-from worker.testing import RedisServer, Service, bulk_spec, wait_for  # noqa: E402
+from harness import RedisServer, Service, bulk_spec, wait_for  # noqa: E402
 
 
 def percentile(values: list[float], q: float) -> float:

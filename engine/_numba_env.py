@@ -11,9 +11,16 @@ import os
 
 from engine.paths import data_dir
 
+#: a NUMBA_CACHE_DIR the user set is kept; otherwise it follows the data directory
+USER_CACHE_DIR = "NUMBA_CACHE_DIR" in os.environ
+
 
 def configure() -> None:
-    if "NUMBA_CACHE_DIR" not in os.environ:
+    """Set NUMBA_CACHE_DIR to `<data dir>/numba_cache` (unless the user set it) and the threading layer.
+
+    Runs at import, and again from a command that sets NACRELAB_DATA_DIR from its `--data` flag after
+    the engine was imported (before any kernel imports Numba, which reads its settings once)."""
+    if not USER_CACHE_DIR:
         cache = data_dir() / "numba_cache"
         cache.mkdir(parents=True, exist_ok=True)
         os.environ["NUMBA_CACHE_DIR"] = str(cache)

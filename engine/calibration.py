@@ -38,7 +38,6 @@ import math
 import numbers
 import os
 import sys
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -427,14 +426,9 @@ def regenerate(n: int = 7000, seeds: int = 5, strength_seeds: int | None = None,
         "strength": strength,
     }
     table_from_dict(data)  # refuse to write a table whose inverse would be ambiguous
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, suffix=".json.tmp")
-    with os.fdopen(fd, "w", encoding="utf-8") as fh:
-        json.dump(data, fh, indent=1)
-        fh.write("\n")
-    os.chmod(tmp, 0o644)  # package data: readable by every user (mkstemp creates 0600)
-    os.replace(tmp, out)
+    from engine.atomic import atomic_write
+
+    atomic_write(out, json.dumps(data, indent=1) + "\n")
     _load.cache_clear()
     return data
 

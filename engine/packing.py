@@ -26,7 +26,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -199,12 +198,14 @@ def make_packing(n: int, seed: int = 1, box_aspect: tuple[float, float, float] |
     if not hit:
         pos, radius, box, pairs, stats = _generate(n, seed, aspect, kappa, dispersion, D_jammed, D_final)
         if path is not None:
-            # atomic write: a concurrent reader sees the old state or the whole file
-            fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
-            os.close(fd)
-            with open(tmp, "wb") as fh:
-                np.savez(fh, position=pos, radius=radius, box=box, pairs=pairs, stats=json.dumps(stats))
-            os.replace(tmp, path)
+            from engine.atomic import atomic_write
+
+            def fill(tmp: Path) -> None:
+                with open(tmp, "wb") as fh:
+                    np.savez(fh, position=pos, radius=radius, box=box, pairs=pairs, stats=json.dumps(stats))
+
+            # a concurrent reader sees the old state or the whole file (a cache: no fsync needed)
+            atomic_write(path, fill, fsync=False)
     stats = dict(stats)
     stats["cache"] = "hit" if hit else "miss"
     stats["cache_key"] = key

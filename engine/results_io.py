@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import time
 from collections.abc import Mapping
 from datetime import UTC, datetime
@@ -22,6 +21,8 @@ from typing import Any
 
 import h5py
 import numpy as np
+
+from engine.atomic import atomic_write
 
 #: The root attributes every result file has (DESIGN.md); extra attributes never replace them.
 REQUIRED_ATTRS = ("spec", "summary", "status", "engine_version", "created", "finished")
@@ -50,10 +51,8 @@ def write_result(path: str | os.PathLike[str], *, spec: Mapping[str, Any], summa
     _check_extra_attrs(attrs)
     t0 = time.perf_counter()
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
+
+    def fill(tmp: Path) -> None:
         with h5py.File(tmp, "w") as f:
             f.attrs["spec"] = json.dumps(spec, sort_keys=True)
             f.attrs["status"] = status
@@ -73,10 +72,8 @@ def write_result(path: str | os.PathLike[str], *, spec: Mapping[str, Any], summa
             if isinstance(summary, dict) and isinstance(summary.get("timings"), dict):
                 summary["timings"]["io"] = round(time.perf_counter() - t0, 4)
             f.attrs["summary"] = json.dumps(summary, sort_keys=True)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+
+    atomic_write(path, fill)  # fsynced file and folder: a finished job's result survives a host crash
     return path
 
 
@@ -86,8 +83,7 @@ def read_summary(path: str | os.PathLike[str]) -> dict[str, Any]:
 
 
 def set_root_attrs(path: str | os.PathLike[str], attrs: Mapping[str, Any]) -> None:
-    """Add root attributes to a result file in place (before it is moved to its final name: write
-    to a temp file, add, `os.replace`; see `write_with_attrs`). The required ones stay as written."""
+    """Add root attributes to a result file in place. The required ones stay as written."""
     _check_extra_attrs(attrs)
     with h5py.File(path, "r+") as f:
         for key, value in attrs.items():
@@ -95,19 +91,5 @@ def set_root_attrs(path: str | os.PathLike[str], attrs: Mapping[str, Any]) -> No
 
 
 def write_with_attrs(result: Any, path: str | os.PathLike[str], attrs: Mapping[str, Any]) -> Path:
-    """`result.write_hdf5` (an `engine.runner.RunResult`) plus extra root attributes, atomically:
-    the file is written to a temp file beside `path`, stamped, fsynced and moved over `path`."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".stamp.tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        result.write_hdf5(tmp)
-        set_root_attrs(tmp, attrs)
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    """`result.write_hdf5` (an `engine.runner.RunResult`) with extra root attributes, atomically."""
+    return result.write_hdf5(path, attrs=attrs)

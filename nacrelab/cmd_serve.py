@@ -174,6 +174,10 @@ def main(args: argparse.Namespace) -> int:
     data = data_dir(getattr(args, "data", None))
     url = redis_url(getattr(args, "redis_url", None))
     env = dict(os.environ, NACRELAB_DATA_DIR=str(data), REDIS_URL=url, PYTHONUNBUFFERED="1")
+    from engine import _numba_env
+
+    if not _numba_env.USER_CACHE_DIR:  # the children's compile cache follows --data
+        env["NUMBA_CACHE_DIR"] = str(data / "numba_cache")
     if getattr(args, "database_url", None):
         env["DATABASE_URL"] = args.database_url
     host, port, n_workers = args.host, int(args.port), max(1, int(getattr(args, "workers", 1) or 1))

@@ -1,7 +1,9 @@
 """`nacrelab simulate SPEC.json -o OUT.h5 [--json]`: one job in this process, no service needed.
 
 The spec is validated by the same pydantic models as the API (`engine.spec`); input errors print
-the field, the value and the allowed range and exit with 2, never a stack trace.
+the field, the value and the allowed range and exit with 2, never a stack trace. The summary and the
+result file carry the provenance keys of `engine.provenance` (code_version, libraries, threads,
+host, spec_hash), as a worker's result does.
 """
 
 from __future__ import annotations
@@ -66,8 +68,15 @@ def main(args: argparse.Namespace) -> int:
         return _fail(f"internal engine error ({type(exc).__name__}: {exc}); the spec was valid: please report it")
     except SimulationError as exc:
         return _fail(f"simulation failed: {exc}")
+    from engine import provenance
+    from engine.results_io import write_with_attrs
+
+    # provenance (code version, libraries, threads, host, spec hash): in the summary and as root
+    # attributes of the result file, as the worker stamps its results
+    prov = provenance.provenance(spec)
+    result.summary.update(prov)
     try:
-        result.write_hdf5(out)
+        write_with_attrs(result, out, provenance.hdf5_attrs(prov))
         written = True
     except OSError as exc:  # the disk filled up or the folder went away during the run
         print(f"nacrelab simulate: could not write {out}: {exc}; the summary follows on stdout",
@@ -75,7 +84,7 @@ def main(args: argparse.Namespace) -> int:
         written = False
     if not args.json and sys.stderr.isatty():
         print(file=sys.stderr)
-    from worker.job import jsonable  # the worker's outcome JSON: NaN and infinities become null
+    from contract.jobfiles import jsonable  # the outcome file's JSON: NaN and infinities become null
 
     print(json.dumps(jsonable(result.summary), indent=2 if args.json else None, sort_keys=True, allow_nan=False))
     return 0 if written else 1

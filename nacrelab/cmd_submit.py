@@ -19,7 +19,7 @@ from typing import Any
 
 import httpx
 
-TERMINAL = ("succeeded", "failed", "cancelled")
+from contract.states import RUNNING, SUCCEEDED, TERMINAL
 
 
 class ClientError(Exception):
@@ -79,7 +79,7 @@ def progress_line(status: str, progress: dict[str, Any] | None, width: int = 30)
     """`[#####.....]  42%  running  axial  strain 1.23e-03  broken 17  ETA 00:12`."""
     p = progress or {}
     frac = p.get("fraction")
-    frac = min(max(float(frac), 0.0), 1.0) if isinstance(frac, int | float) else (1.0 if status == "succeeded" else 0.0)
+    frac = min(max(float(frac), 0.0), 1.0) if isinstance(frac, int | float) else (1.0 if status == SUCCEEDED else 0.0)
     bar = "#" * int(round(frac * width))
     parts = [f"[{bar:.<{width}}] {frac * 100:3.0f}%", f"{status:<9}"]
     if p.get("direction"):
@@ -139,7 +139,7 @@ def wait_study(client: Client, study_id: str, poll_s: float = 1.0) -> dict[str, 
         counts = _study_counts(study)
         total = sum(counts.values()) or int(study.get("n_jobs") or 0) or 1
         done = sum(counts.get(s, 0) for s in TERMINAL)
-        status = study.get("status") or ("succeeded" if done == total else "running")
+        status = study.get("status") or (SUCCEEDED if done == total else RUNNING)
         bar = "#" * int(round(30 * done / total))
         text = ", ".join(f"{k} {v}" for k, v in sorted(counts.items()) if v)
         _draw(f"[{bar:.<30}] {done}/{total} jobs  {status:<9}  {text}", tty, last, f"{status} {done}")
@@ -199,5 +199,5 @@ def main(args: argparse.Namespace) -> int:
     else:
         print_summary(final)
     if study:
-        return 0 if _study_counts(final).get("succeeded", 0) == sum(_study_counts(final).values()) else 1
-    return 0 if final.get("status") == "succeeded" else 1
+        return 0 if _study_counts(final).get(SUCCEEDED, 0) == sum(_study_counts(final).values()) else 1
+    return 0 if final.get("status") == SUCCEEDED else 1

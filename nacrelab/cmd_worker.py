@@ -49,7 +49,10 @@ def default_threads(workers_per_host: int | None = None) -> int:
 def configure_environment(args: argparse.Namespace) -> int:
     """Set the data dir, Redis URL and thread counts in the environment; return the thread count."""
     if getattr(args, "data", None):
+        from engine import _numba_env
+
         os.environ["NACRELAB_DATA_DIR"] = str(args.data)
+        _numba_env.configure()  # the compile cache follows the data directory
     if getattr(args, "redis_url", None):
         os.environ["REDIS_URL"] = args.redis_url
     if getattr(args, "database_url", None):
@@ -70,8 +73,9 @@ def main(args: argparse.Namespace) -> int:
     os.environ.setdefault("REMAP_SIGTERM", "SIGQUIT")
     if "numba" in __import__("sys").modules:  # a programming error: the pool must fork before Numba
         raise RuntimeError("numba was imported before the worker forked its pool")
+    from contract.tasks import QUEUE
     from nacrelab.config import data_dir, redis_url
-    from worker.celery_app import QUEUE, app
+    from worker.celery_app import app
 
     data_dir()  # create it
     queues = args.queues or QUEUE

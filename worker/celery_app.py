@@ -1,8 +1,9 @@
 """The Celery application of the NacreLab workers (and of anyone who enqueues a job by name).
 
-This module imports neither the engine nor Numba, so the prefork parent of `nacrelab worker` and the
-API process can both import it: the parent must never start Numba's threads before it forks its
-child (see `nacrelab/cmd_worker.py`), and the API enqueues by task name only.
+This module imports no Numba (of the engine only `engine.paths`, through `contract.config`), so the
+prefork parent of `nacrelab worker` and the API process can both import it: the parent must never
+start Numba's threads before it forks its child (see `nacrelab/cmd_worker.py`), and the API
+enqueues by task name only.
 
 Choices, after Celery's user guide (`tasks.rst`, `optimizing.rst`):
 
@@ -13,11 +14,11 @@ Choices, after Celery's user guide (`tasks.rst`, `optimizing.rst`):
   after its outcome is on disk, a child killed mid-job puts its message back at once, and a busy
   worker never holds a second job that an idle worker could run.
 - One explicit queue, `jobs`, and `task_create_missing_queues=False`: a typo in a queue name is an
-  error, not a queue that nobody consumes.
-- `visibility_timeout` above the longest allowed job: the Redis transport redelivers a message that
-  has not been acknowledged within the visibility timeout, so it must exceed the hard time limit,
-  or a long healthy job would be run twice. A job lost with its whole worker host (no child left to
-  report the loss) is requeued by the backend's reaper when its heartbeat key expires, long before.
+  error, not a queue that nobody consumes. These and the serializers are `contract.tasks.celery_conf`,
+  the settings the API's producer app shares.
+- `visibility_timeout` above the longest allowed job (`contract.tasks.visibility_timeout_s`): a
+  long healthy job is never delivered twice. A job lost with its whole worker host (no child left
+  to report the loss) is requeued by the backend's reaper when its heartbeat key expires, long before.
 - The broker is Redis (`REDIS_URL`); the worker reconnects forever, so a restarted Redis is a pause,
   not an outage. Messages are sent to the anonymous exchange with the queue name as routing key
   (Celery does so for a `direct` queue named without an explicit routing key), so no binding
@@ -30,45 +31,29 @@ import os
 from typing import Any
 
 from celery import Celery
-from kombu import Queue
 
-from nacrelab.config import redis_url
+from contract import tasks
+from contract.config import redis_url
+from contract.tasks import QUEUE, TASK_NAME
 
-TASK_NAME = "nacrelab.run_job"
-QUEUE = "jobs"
-
-#: The longest wall time any job may run [s]: the same variable as the backend's `max_wall_time_s`
-#: (a user's own limit may be lower; the backend sends it per message as Celery's time limits).
-MAX_JOB_WALL_S = float(os.environ.get("NACRELAB_MAX_WALL_TIME_S") or os.environ.get("NACRELAB_MAX_JOB_WALL_S")
-                       or 24 * 3600)
-#: Grace between the soft limit (the task writes a "failed: wall time" outcome) and the hard kill [s]
-#: (the backend's `hard_time_limit_grace_s`).
-HARD_LIMIT_GRACE_S = float(os.environ.get("NACRELAB_HARD_TIME_LIMIT_GRACE_S") or 60.0)
-#: Redis redelivers an unacknowledged message after this many seconds: above the hard time limit.
-VISIBILITY_TIMEOUT_S = int(MAX_JOB_WALL_S + HARD_LIMIT_GRACE_S + 3600)
+#: The longest wall time any job may run [s] and the grace between the soft limit (the task writes a
+#: "failed: wall time" outcome) and the hard kill [s]: the variables the backend's settings read.
+MAX_JOB_WALL_S = tasks.max_wall_time_s()
+HARD_LIMIT_GRACE_S = tasks.hard_limit_grace_s()
 
 
 def make_app(broker: str | None = None) -> Celery:
     """Build the Celery app (broker: `REDIS_URL` unless given)."""
     app = Celery("nacrelab", broker=broker or redis_url(), include=["worker.tasks"])
     app.conf.update(
-        accept_content=["json"],
-        task_serializer="json",
-        result_serializer="json",
+        **tasks.celery_conf(MAX_JOB_WALL_S, HARD_LIMIT_GRACE_S),
         event_serializer="json",
-        task_ignore_result=True,
         result_backend=None,
         task_acks_late=True,
         task_reject_on_worker_lost=True,
         worker_prefetch_multiplier=1,
-        task_queues=(Queue(QUEUE, routing_key=QUEUE),),
-        task_default_queue=QUEUE,
-        task_create_missing_queues=False,
-        task_routes={TASK_NAME: {"queue": QUEUE}},
         task_soft_time_limit=MAX_JOB_WALL_S,
         task_time_limit=MAX_JOB_WALL_S + HARD_LIMIT_GRACE_S,
-        broker_transport_options={"visibility_timeout": VISIBILITY_TIMEOUT_S},
-        broker_connection_retry_on_startup=True,
         broker_connection_max_retries=None,
         # On SIGTERM (serve's Ctrl-C, `docker compose stop`) wait a little for the running job, then
         # stop it and put its message back (Celery >= 5.5 "soft shutdown"): the next worker resumes
@@ -90,8 +75,5 @@ def enqueue_job(job_id: str, time_limit_s: float | None = None, celery_app: Cele
     `time_limit_s` is the job's wall time limit (the user's); the soft limit makes the task write a
     failed outcome, the hard limit, a minute later, kills the child.
     """
-    options: dict[str, Any] = {}
-    if time_limit_s is not None:
-        options["soft_time_limit"] = float(time_limit_s)
-        options["time_limit"] = float(time_limit_s) + HARD_LIMIT_GRACE_S
+    options = {} if time_limit_s is None else tasks.time_limits(time_limit_s, HARD_LIMIT_GRACE_S)
     return (celery_app or app).send_task(TASK_NAME, args=[job_id], queue=QUEUE, **options)

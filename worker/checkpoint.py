@@ -8,12 +8,16 @@ equals an uninterrupted one.
 Layout: a dict is an HDF5 group, a numpy array a dataset (dtype and shape kept, 0-d included), a
 scalar or string a 0-d dataset or attribute tagged with its kind (`int`, `float`, `bool`, `str`,
 `none`, `complex`, `json` for lists of plain values, `str_array` for numpy unicode arrays). Keys are
-escaped (`%` and `/`) so any string is a key. The root holds `format` and the SHA-256 of the spec the
-state belongs to: a checkpoint of another spec is ignored, never resumed.
+escaped (`%` and `/`) so any string is a key. The root holds `format`, the SHA-256 of the spec the
+state belongs to and the code key (`engine.provenance.code_key()`: package version and hash of the
+engine sources and calibration table) of the code that wrote it: a checkpoint of another spec, or
+one written by other engine code, or one without a code key (nothing shows which code wrote it), is
+ignored, never resumed; the job starts afresh and its next save replaces the file.
 
-Atomicity: `save` writes `.<name>.<pid>.tmp` in the same directory, flushes and fsyncs it, then
-`os.replace`s it over the previous checkpoint: a crash at any moment leaves the old checkpoint or
-the new one, never half of one.
+Atomicity: `save` writes the file with `contract.atomic.atomic_write` (a uniquely named temp file in
+the same folder, fsynced, then `os.replace`d over the previous checkpoint): a crash at any moment
+leaves the old checkpoint or the new one, never half of one, and two copies of a job that save at
+once never write into one temp file.
 """
 
 from __future__ import annotations
@@ -27,6 +31,8 @@ from typing import Any
 
 import h5py
 import numpy as np
+
+from contract.atomic import atomic_write
 
 log = logging.getLogger(__name__)
 
@@ -131,31 +137,26 @@ def _read(node: h5py.Group | h5py.Dataset) -> Any:
     raise ValueError(f"unknown checkpoint kind {kind!r} at {node.name}")
 
 
-def _fsync_dir(path: Path) -> None:
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
 class HDF5Checkpoint:
     """Checkpoint store of one job: `load() -> dict | None`, `save(state)`, `interval_s` [s].
 
-    `spec_sha256` ties the checkpoint to its spec; `load` ignores (and logs) a checkpoint of another
-    spec, a file of another format, or a file it cannot read, and returns None: the job then starts
-    afresh, which is always correct, only slower.
+    `spec_sha256` ties the checkpoint to its spec and `code_key` (default: this process's
+    `engine.provenance.code_key()`) to the code that runs it; `load` ignores (and logs) a checkpoint
+    of another spec, one written by other code or without a code key, a file of another format, or a
+    file it cannot read, and returns None: the job then starts afresh, which is always correct, only
+    slower (a state saved by other code may not even mean the same thing).
     """
 
-    def __init__(self, path: str | os.PathLike[str], interval_s: float = 30.0, spec_sha256: str = "") -> None:
+    def __init__(self, path: str | os.PathLike[str], interval_s: float = 30.0, spec_sha256: str = "",
+                 code_key: str | None = None) -> None:
         self.path = Path(path)
         self.interval_s = float(interval_s)
         self.spec_sha256 = spec_sha256
+        if code_key is None:
+            from engine.provenance import code_key as current_code_key  # light: no Numba
+
+            code_key = current_code_key()
+        self.code_key = code_key
         self.loaded = False  # True once load() returned a state (the run was resumed)
         self.saves = 0
         #: Set by the job when its worker shuts down: the engine saves at its next chunk boundary
@@ -179,6 +180,13 @@ class HDF5Checkpoint:
                 if self.spec_sha256 and sha != self.spec_sha256:
                     log.warning("checkpoint %s belongs to another spec, starting afresh", self.path)
                     return None
+                key = f.attrs.get("code_key", "")
+                if isinstance(key, bytes):
+                    key = key.decode()
+                if key != self.code_key:
+                    log.warning("checkpoint %s was written by other code (code key %r, this worker runs %r): "
+                                "refused, starting afresh", self.path, key or None, self.code_key)
+                    return None
                 state = _read(f["state"])
         except (OSError, KeyError, ValueError) as exc:
             log.warning("checkpoint %s unreadable (%s), starting afresh", self.path, exc)
@@ -189,23 +197,18 @@ class HDF5Checkpoint:
 
     def save(self, state: Mapping[str, Any]) -> None:
         self.save_now = False
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
-        try:
+
+        def write(tmp: Path) -> None:
             with h5py.File(tmp, "w") as f:
                 f.attrs["format"] = FORMAT
                 f.attrs["spec_sha256"] = self.spec_sha256
+                f.attrs["code_key"] = self.code_key
                 grp = f.create_group("state")
                 grp.attrs[KIND] = "dict"
                 for k, v in state.items():
                     _write(grp, k, v)
-            with open(tmp, "rb") as fh:
-                os.fsync(fh.fileno())
-            os.replace(tmp, self.path)
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
-        _fsync_dir(self.path.parent)
+
+        atomic_write(self.path, write)
         self.saves += 1
 
     def discard(self) -> None:

@@ -28,6 +28,8 @@ from types import TracebackType
 
 import redis
 
+from contract.redis_schema import heartbeat_key, lock_key
+
 log = logging.getLogger("nacrelab.heartbeat")
 
 # Refresh the lock's expiry only while it is ours; take it back if it vanished (a wiped Redis).
@@ -41,14 +43,6 @@ _RELEASE = """
 if redis.call('GET', KEYS[1]) == ARGV[1] then return redis.call('DEL', KEYS[1]) end
 return 0
 """
-
-
-def heartbeat_key(job_id: str) -> str:
-    return f"nacrelab:heartbeat:{job_id}"
-
-
-def lock_key(job_id: str) -> str:
-    return f"nacrelab:lock:{job_id}"
 
 
 def beat(r: redis.Redis, job_id: str, token: str, ttl_s: float, lock_ttl_s: float) -> int:

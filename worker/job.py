@@ -1,9 +1,13 @@
-"""One job run by a worker, at the service boundary of docs/CONTRACTS-internal.md (no Celery here).
+"""One job run by a worker, at the service boundary of docs/CONTRACTS-internal.md (no Celery here);
+the files, Redis keys and states it shares with the API are the `contract` package's.
 
 `execute(job_id)` reads `D/jobs/<id>/spec.json`, runs `engine.run` with a progress callback (Redis
 progress hash, cancel flag) and an HDF5 checkpoint, writes `D/results/<id>.h5` atomically and then,
 last, `D/jobs/<id>/outcome.json`. It returns the outcome. It is idempotent: a job whose outcome is
-already written is not run again, and a job whose checkpoint exists resumes from it.
+already written is not run again, and a job whose checkpoint exists resumes from it, unless that
+checkpoint was written by other engine code (its code key, `engine.provenance.code_key()`, differs):
+then the job starts afresh. The summary and the result file's root attributes carry the provenance
+of the run (`engine.provenance`: code_version, libraries, threads, host, spec_hash).
 
 Errors: input errors (`engine.errors.SpecError`, `SetupError`) and physics failures
 (`SimulationError`) end the job as `failed` with the message, at once. Anything else is an
@@ -15,13 +19,10 @@ restart (they are written again at the next call), and a Redis outage never fail
 
 from __future__ import annotations
 
-import datetime as _dt
 import hashlib
 import json
 import logging
-import math
 import os
-import re
 import socket
 import sys
 import time
@@ -31,14 +32,15 @@ from typing import Any
 
 import redis
 
-from nacrelab.config import data_dir, redis_url
+from contract.atomic import atomic_write
+from contract.config import data_dir, redis_url
+from contract.jobfiles import JobFiles, jsonable, read_outcome, read_spec, write_outcome
+from contract.redis_schema import cancel_key, encode_progress, heartbeat_key, lock_key, progress_key
+from contract.states import CANCELLED, FAILED, SUCCEEDED
 from worker.checkpoint import HDF5Checkpoint
-from worker.heartbeat import Sidecar, heartbeat_key, lock_key, release_lock
+from worker.heartbeat import Sidecar, release_lock
 
 log = logging.getLogger("nacrelab.worker")
-
-TERMINAL = ("succeeded", "failed", "cancelled")
-JOB_ID_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,127}$")
 
 
 def _env_float(name: str, default: float) -> float:
@@ -57,86 +59,10 @@ def settings() -> dict[str, float]:
     }
 
 
-def progress_key(job_id: str) -> str:
-    return f"nacrelab:progress:{job_id}"
-
-
-def cancel_key(job_id: str) -> str:
-    return f"nacrelab:cancel:{job_id}"
-
-
-class BadJobId(ValueError):
-    """A job id that is not a plain name: never turned into a path."""
-
-
-def job_paths(job_id: str, data: Path | None = None) -> dict[str, Path]:
-    if not isinstance(job_id, str) or not JOB_ID_RE.match(job_id):
-        raise BadJobId(f"invalid job id {job_id!r}")
-    d = data or data_dir()
-    job = d / "jobs" / job_id
-    return {
-        "dir": job,
-        "spec": job / "spec.json",
-        "outcome": job / "outcome.json",
-        "checkpoint": job / "checkpoint.h5",
-        "deliveries": job / "deliveries",
-        "result": d / "results" / f"{job_id}.h5",
-    }
-
-
-def write_json_atomic(path: Path, obj: Any, overwrite: bool = True) -> bool:
-    """Write JSON to a temp file in the same directory, fsync, then move it to `path` atomically:
-    `os.replace`, or with `overwrite=False` a hard link that fails if `path` exists (the first
-    writer wins; returns False when `path` was already there)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "w", encoding="utf-8") as fh:
-            json.dump(obj, fh, allow_nan=False, indent=1)
-            fh.flush()
-            os.fsync(fh.fileno())
-        if overwrite:
-            os.replace(tmp, path)
-            return True
-        try:
-            os.link(tmp, path)
-            return True
-        except FileExistsError:
-            return False
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
-def read_outcome(job_id: str, data: Path | None = None) -> dict[str, Any] | None:
-    """The job's outcome if one is written and terminal, else None."""
-    path = job_paths(job_id, data)["outcome"]
-    try:
-        outcome = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        return None
-    except (OSError, ValueError) as exc:
-        log.warning("job %s: unreadable outcome.json (%s): treated as absent", job_id, exc)
-        return None
-    return outcome if isinstance(outcome, dict) and outcome.get("status") in TERMINAL else None
-
-
-def jsonable(value: Any) -> Any:
-    """Plain JSON: numpy scalars and arrays to Python, NaN and infinities to null."""
-    if isinstance(value, dict):
-        return {str(k): jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [jsonable(v) for v in value]
-    if hasattr(value, "tolist") and not isinstance(value, str | bytes):
-        return jsonable(value.tolist())
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, bool | int | float | str) or value is None:
-        return value
-    return str(value)
-
-
-def _now() -> str:
-    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+def job_files(job_id: str, data: Path | None = None) -> JobFiles:
+    """The job's files in `data` (default: this installation's data directory); BadJobId for an id
+    that is not a plain name."""
+    return JobFiles.of(data or data_dir(), job_id)
 
 
 class Redis:
@@ -160,10 +86,10 @@ class Redis:
 class WorkerShutdown(SystemExit):  # noqa: N818 (a stop request, like KeyboardInterrupt, not an error)
     """Raised in the progress callback once this worker's pool child was told to stop (Celery's cold
     shutdown cancels the running job with billiard's terminate signal). It is billiard's own
-    `sys.exit` on that signal, deferred from the signal handler to a call where nothing swallows it.
-    Seen in CI: with the exit raised in the handler, the job ran on to success during the shutdown.
-    The probable cause (not proven) is that Python drops an exception raised while a finaliser or
-    weakref callback runs. The child exits, its message goes back to the queue
+    `sys.exit` on that signal, deferred from the signal handler to a call where nothing swallows it:
+    an exception raised in a signal handler surfaces wherever the main thread is, and Python drops
+    one raised while a finaliser or weakref callback runs, so the job could run on to success during
+    the shutdown. The child exits, its message goes back to the queue
     (`task_reject_on_worker_lost`, or the restore at shutdown), the lock is released and the
     checkpoint just saved is where the next worker resumes."""
 
@@ -209,8 +135,7 @@ class Progress:
 
     def publish(self, fields: dict[str, Any]) -> None:
         fields = {**fields, "attempt": self.attempt, "updated": time.time()}
-        mapping = {k: json.dumps(jsonable(v)) for k, v in fields.items()}
-        self.r.call("hset", progress_key(self.job_id), mapping=mapping)
+        self.r.call("hset", progress_key(self.job_id), mapping=encode_progress(fields))
 
     def __call__(self, info: dict[str, Any]) -> None:
         self.calls += 1
@@ -272,15 +197,16 @@ PROGRAMMING_ERRORS = (ArithmeticError, LookupError, ValueError, TypeError, Attri
 
 def raised_by_engine_code(exc: BaseException) -> bool:
     """Whether the innermost frame of this repository's code in exc's traceback is in `engine/`
-    (numpy's own frames below it do not count; a frame in `worker/`, e.g. the checkpoint store or
-    the progress callback, makes it not the engine's)."""
+    (numpy's own frames below it do not count; a frame in `worker/` or `contract/`, e.g. the
+    checkpoint store or the progress callback, makes it not the engine's)."""
     root = Path(__file__).resolve().parents[1]
-    engine_dir, worker_dir = root / "engine", root / "worker"
+    engine_dir = root / "engine"
+    ours = (engine_dir, root / "worker", root / "contract")
     last = None
     tb = exc.__traceback__
     while tb is not None:
         f = Path(tb.tb_frame.f_code.co_filename).resolve()
-        if f.is_relative_to(engine_dir) or f.is_relative_to(worker_dir):
+        if any(f.is_relative_to(d) for d in ours):
             last = f
         tb = tb.tb_next
     return last is not None and last.is_relative_to(engine_dir)
@@ -312,10 +238,7 @@ def _bump_deliveries(path: Path) -> int:
     except (FileNotFoundError, ValueError):
         n = 0
     n += 1
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(f"{n}\n")
-    os.replace(tmp, path)
+    atomic_write(path, f"{n}\n")
     return n
 
 
@@ -323,21 +246,20 @@ def finish(job_id: str, status: str, summary: dict[str, Any] | None = None, erro
            attempt: int = 1, data: Path | None = None, r: Redis | None = None,
            **extra: Any) -> dict[str, Any]:
     """Write the terminal outcome (atomically, last) and the final progress status; return it."""
-    paths = job_paths(job_id, data)
-    outcome = {"status": status, "summary": jsonable(summary) if summary is not None else None,
-               "error": error, "attempt": int(attempt), "finished": _now(), **jsonable(extra)}
-    if not write_json_atomic(paths["outcome"], outcome, overwrite=False):
+    files = job_files(job_id, data)
+    outcome = write_outcome(files.outcome, status, summary=summary, error=error, attempt=attempt, **extra)
+    if outcome is None:
         # Someone decided first (the backend failed the job as lost, or another copy finished): a
         # job has exactly one terminal state, so theirs stands, and a result file exists only for
         # a succeeded outcome.
-        theirs = read_outcome(job_id, data) or {}
-        log.warning("job %s: outcome already written (%s); this %s is dropped", job_id, theirs.get("status"), status)
-        if theirs.get("status") != "succeeded" and status == "succeeded":
-            paths["result"].unlink(missing_ok=True)
-        return theirs or outcome
+        theirs = read_outcome(files.outcome) or {"status": "duplicate"}  # (the folder was purged meanwhile)
+        log.warning("job %s: outcome already written (%s); this %s is dropped", job_id, theirs["status"], status)
+        if theirs["status"] != SUCCEEDED and status == SUCCEEDED:
+            files.result.unlink(missing_ok=True)
+        return theirs
     r = r or Redis(redis_url())
     fields = {"status": status, "error": error, "attempt": attempt, "updated": time.time()}
-    r.call("hset", progress_key(job_id), mapping={k: json.dumps(v) for k, v in fields.items()})
+    r.call("hset", progress_key(job_id), mapping=encode_progress(fields))
     r.call("delete", heartbeat_key(job_id))
     log.info("job %s %s (attempt %d)%s", job_id, status, attempt, f": {error}" if error else "")
     return outcome
@@ -354,15 +276,15 @@ def execute(job_id: str, worker: str | None = None, data: Path | None = None,
     `deadline` (time.monotonic() value): the job's wall time limit; past it the progress callback
     raises `WallTimeLimitExceeded` (the caller ends the job `failed`). Celery's soft time limit
     raises the same kind of error asynchronously, from a signal handler, and Python drops an
-    exception raised while a weakref callback or finaliser runs (seen in CI: the job went on to
-    succeed), so the limit is also checked here, where nothing can swallow it.
+    exception raised while a weakref callback or finaliser runs, so that job would run on to
+    success; the progress callback checks the limit too, where nothing can swallow the exception.
 
     Returns `{"status": "duplicate"}` (and writes nothing) when another live worker runs the job.
     Raises on infrastructure errors (the caller retries); the checkpoint survives for the retry.
     """
     cfg = settings()
-    paths = job_paths(job_id, data)
-    done = read_outcome(job_id, data)
+    files = job_files(job_id, data)
+    done = read_outcome(files.outcome)
     if done is not None:
         log.info("job %s already %s: nothing to do", job_id, done["status"])
         return done
@@ -370,29 +292,29 @@ def execute(job_id: str, worker: str | None = None, data: Path | None = None,
     url = url or redis_url()
     r = Redis(url)
     token = f"{worker or socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
-    got = _acquire_lock(r, job_id, token, cfg["lock_ttl_s"], paths["outcome"])
+    got = _acquire_lock(r, job_id, token, cfg["lock_ttl_s"], files.outcome)
     if got == "done":
-        return read_outcome(job_id, data) or {"status": "duplicate"}
+        return read_outcome(files.outcome) or {"status": "duplicate"}
     if got == "busy":
         log.warning("job %s is running on another worker: this delivery is a duplicate", job_id)
         return {"status": "duplicate"}
 
     try:
-        done = read_outcome(job_id, data)  # finished while we waited for the lock
+        done = read_outcome(files.outcome)  # finished while we waited for the lock
         if done is not None:
             return done
         # First beat at once (the sidecar starts a moment later): a redelivered job's heartbeat must
         # not lapse while its new process gets going, or the reaper would requeue it needlessly.
         r.call("set", heartbeat_key(job_id), f"{time.time():.3f} {token}", px=int(cfg["heartbeat_ttl_s"] * 1000))
-        attempt = _bump_deliveries(paths["deliveries"])
+        attempt = _bump_deliveries(files.deliveries)
         if r.call("exists", cancel_key(job_id)):
-            return finish(job_id, "cancelled", attempt=attempt, data=data, r=r, resumed=False)
+            return finish(job_id, CANCELLED, attempt=attempt, data=data, r=r, resumed=False)
         if attempt > cfg["max_deliveries"]:
-            return finish(job_id, "failed", attempt=attempt, data=data, r=r,
+            return finish(job_id, FAILED, attempt=attempt, data=data, r=r,
                           error=f"the job was started {attempt - 1} times without finishing "
                                 "(its worker died each time); giving up")
-        spec = json.loads(paths["spec"].read_text(encoding="utf-8"))  # OSError: infrastructure
-        return _run(job_id, spec, paths, r, token, attempt, cfg, url, data, deadline)
+        spec = read_spec(files.spec)  # OSError: infrastructure
+        return _run(job_id, spec, files, r, token, attempt, cfg, url, data, deadline)
     finally:
         release_lock_quietly(r, job_id, token)
 
@@ -404,13 +326,17 @@ def release_lock_quietly(r: Redis, job_id: str, token: str) -> None:
         pass
 
 
-def _run(job_id: str, spec: Any, paths: dict[str, Path], r: Redis, token: str, attempt: int,
+def _run(job_id: str, spec: Any, files: JobFiles, r: Redis, token: str, attempt: int,
          cfg: dict[str, float], url: str, data: Path | None, deadline: float | None = None) -> dict[str, Any]:
     import engine  # here, not at import: the prefork parent must never import Numba
+    from engine import provenance
+    from engine.results_io import write_with_attrs
 
     errors = engine_errors()
-    ckpt = HDF5Checkpoint(paths["checkpoint"], interval_s=cfg["checkpoint_interval_s"],
-                          spec_sha256=spec_sha256(spec))
+    # the key of the code this process imported (hashed once per process, at its first job): a
+    # checkpoint written by other engine code is refused, and the run starts afresh
+    ckpt = HDF5Checkpoint(files.checkpoint, interval_s=cfg["checkpoint_interval_s"],
+                          spec_sha256=spec_sha256(spec), code_key=provenance.code_key())
     progress = Progress(r, job_id, token, attempt, errors.Cancelled, deadline=deadline, checkpoint=ckpt)
     progress.publish({"status": "running", "step": 0, "fraction": 0.0, "broken_bonds": 0,
                       "strain": 0.0, "eta_s": None, "direction": None})
@@ -421,18 +347,18 @@ def _run(job_id: str, spec: Any, paths: dict[str, Path], r: Redis, token: str, a
         try:
             result = engine.run(spec, progress=progress, checkpoint=ckpt)
         except errors.Cancelled:
-            status, error, summary = "cancelled", None, None
+            status, error, summary = CANCELLED, None, None
         except (errors.SpecError, errors.SetupError) as exc:
-            status, error, summary = "failed", f"invalid input: {exc}", None
+            status, error, summary = FAILED, f"invalid input: {exc}", None
         except errors.SimulationError as exc:
-            status, error, summary = "failed", f"simulation failed: {exc}", None
+            status, error, summary = FAILED, f"simulation failed: {exc}", None
         except LockLost as exc:
             log.warning("%s: stopping this copy", exc)
             return {"status": "duplicate"}
         except PROGRAMMING_ERRORS as exc:
             if not raised_by_engine_code(exc):
                 raise  # infrastructure (disk, Redis, checkpoint file): the task retries it
-            if ckpt.loaded:  # the saved state (e.g. of an older engine) may be what fails: retry afresh
+            if ckpt.loaded:  # the saved state may be what fails (one the engine cannot resume): retry afresh
                 log.warning("job %s: engine error on a resumed run (%s); checkpoint discarded, retrying",
                             job_id, exc)
                 ckpt.discard()
@@ -440,19 +366,15 @@ def _run(job_id: str, spec: Any, paths: dict[str, Path], r: Redis, token: str, a
             # a defect of the engine on an accepted spec: deterministic, so a retry would only
             # repeat it; the job fails at once with the reason instead of 5 retries as "infrastructure"
             log.exception("job %s: internal engine error", job_id)
-            status, summary = "failed", None
+            status, summary = FAILED, None
             error = f"internal engine error ({type(exc).__name__}: {exc}); the spec was valid: please report it"
         else:
-            result_path = paths["result"]
-            result_path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = result_path.with_name(f".{result_path.name}.{os.getpid()}.tmp")
-            try:
-                result.write_hdf5(tmp)
-                os.replace(tmp, result_path)
-            except BaseException:
-                tmp.unlink(missing_ok=True)
-                raise
-            status, error, summary = "succeeded", None, jsonable(result.summary)  # with timings.io
+            # provenance (code version, libraries, threads, host, spec hash) in the summary and as
+            # root attributes of the result file, written to a temp file and moved into place
+            prov = provenance.provenance(spec)
+            result.summary.update(prov)
+            write_with_attrs(result, files.result, provenance.hdf5_attrs(prov))
+            status, error, summary = SUCCEEDED, None, jsonable(result.summary)  # with timings.io
     numba = sys.modules.get("numba")
     outcome = finish(job_id, status, summary=summary, error=error, attempt=attempt, data=data, r=r,
                      resumed=ckpt.loaded, checkpoints_saved=ckpt.saves,

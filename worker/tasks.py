@@ -26,8 +26,13 @@ from billiard.common import EX_SOFTWARE, TERM_SIGNAL
 from celery import Task
 from celery.exceptions import SoftTimeLimitExceeded
 
+from contract.config import redis_url
+from contract.jobfiles import BadJobId
+from contract.redis_schema import heartbeat_key
+from contract.states import FAILED
+from contract.tasks import TASK_NAME
 from worker import job
-from worker.celery_app import TASK_NAME, app
+from worker.celery_app import app
 
 log = logging.getLogger("nacrelab.worker")
 
@@ -54,7 +59,8 @@ class StopAtNextChunk:
     job to stop (`job.request_shutdown`): the engine saves a checkpoint at its next chunk boundary
     and the progress callback raises `job.WorkerShutdown`, billiard's own exit, where Python cannot
     drop it. A job that does not reach a chunk boundary within `NACRELAB_SHUTDOWN_GRACE_S` (default
-    30 s; e.g. still packing) is ended by `os._exit` as before, and a second signal ends it at once.
+    30 s; e.g. still packing) is ended by `os._exit`, so a stuck job never holds up the shutdown, and a
+    second signal ends it at once.
     Outside a job the child keeps billiard's handler."""
 
     def __init__(self) -> None:
@@ -96,29 +102,29 @@ def run_job(self: Task, job_id: str) -> dict[str, Any]:
 def _run_job(self: Task, job_id: str, deadline: float | None) -> dict[str, Any]:
     try:
         return _brief(job_id, job.execute(job_id, worker=self.request.hostname, deadline=deadline))
-    except job.BadJobId as exc:
+    except BadJobId as exc:
         log.error("rejected message: %s", exc)  # never a path, never retried
         return {"status": "rejected", "error": str(exc)}
     except (SoftTimeLimitExceeded, job.WallTimeLimitExceeded):
         limit = self.request.timelimit[1] if self.request.timelimit else None
-        return _brief(job_id, job.finish(job_id, "failed", attempt=_attempt(job_id),
+        return _brief(job_id, job.finish(job_id, FAILED, attempt=_attempt(job_id),
                                          error=f"wall time limit exceeded ({limit or 'default'} s)"))
     except Exception as exc:
         reason = f"{type(exc).__name__}: {exc}"
         retries = self.request.retries
         if retries >= self.max_retries:
             log.exception("job %s: infrastructure error, giving up after %d retries", job_id, retries)
-            return _brief(job_id, job.finish(job_id, "failed", attempt=_attempt(job_id),
+            return _brief(job_id, job.finish(job_id, FAILED, attempt=_attempt(job_id),
                                              error=f"infrastructure error after {retries + 1} tries: {reason}"))
         delay = backoff_s(retries)
         log.warning("job %s: infrastructure error (%s); retry %d/%d in %.1f s", job_id, reason, retries + 1,
                     self.max_retries, delay)
-        r = job.Redis(job.redis_url())
+        r = job.Redis(redis_url())
         job.Progress(r, job_id, "", _attempt(job_id), Exception).publish(
             {"status": "queued", "error": f"retrying in {delay:.0f} s after: {reason}"})
         # This worker holds the retry (an ETA message): keep the job alive for the reaper until then.
         ttl = job.settings()["heartbeat_ttl_s"]
-        r.call("set", job.heartbeat_key(job_id), f"retry in {delay:.1f} s", px=int((delay + ttl) * 1000))
+        r.call("set", heartbeat_key(job_id), f"retry in {delay:.1f} s", px=int((delay + ttl) * 1000))
         raise self.retry(exc=exc, countdown=delay) from exc
 
 
@@ -129,6 +135,6 @@ def _brief(job_id: str, outcome: dict[str, Any]) -> dict[str, Any]:
 
 def _attempt(job_id: str) -> int:
     try:
-        return int(job.job_paths(job_id)["deliveries"].read_text().strip())
+        return int(job.job_files(job_id).deliveries.read_text().strip())
     except (OSError, ValueError):
         return 1

@@ -1,6 +1,6 @@
 """The one settings class of the service (pydantic-settings).
 
-Locations agree with every other subcommand through `nacrelab.config`: `NACRELAB_DATA_DIR`,
+Locations agree with the workers and every subcommand through `contract.config`: `NACRELAB_DATA_DIR`,
 `REDIS_URL`, `DATABASE_URL`. Everything else is `NACRELAB_<FIELD>` (e.g. `NACRELAB_MAX_PARTICLES`).
 The service has no secret of its own: tokens are random and stored hashed, so no field is required.
 """
@@ -13,17 +13,17 @@ from pathlib import Path
 from pydantic import AliasChoices, Field, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from nacrelab import config as _paths
+from contract import config as _paths
+from contract import tasks
+from contract.jobfiles import JobFiles
 
 API_PREFIX = "/api/v1"
-TASK_NAME = "nacrelab.run_job"  # the worker's task, sent by name (the API never imports worker code)
-QUEUE = "jobs"
 
 
 class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="NACRELAB_", extra="ignore", populate_by_name=True)
 
-    # Locations (None: the shared defaults of nacrelab.config).
+    # Locations (None: the shared defaults of contract.config).
     data_dir: Path | None = Field(None, validation_alias=AliasChoices("NACRELAB_DATA_DIR", "data_dir"))
     redis_url: str | None = Field(None, validation_alias=AliasChoices("REDIS_URL", "redis_url"))
     database_url: str | None = Field(None, validation_alias=AliasChoices("DATABASE_URL", "database_url"))
@@ -33,10 +33,12 @@ class Settings(BaseSettings):
     max_particles: int = Field(200_000, ge=1, description="discretization.particles per job")
     max_sweep_size: int = Field(500, ge=1, description="jobs in one study (product of the sweep lists)")
     max_wall_time_s: float = Field(
-        24 * 3600.0, gt=0, description="Celery soft time limit per job [s]",
-        # NACRELAB_MAX_JOB_WALL_S is what the worker sizes its visibility timeout by: one variable for both
-        validation_alias=AliasChoices("NACRELAB_MAX_WALL_TIME_S", "NACRELAB_MAX_JOB_WALL_S", "max_wall_time_s"))
-    hard_time_limit_grace_s: float = Field(60.0, ge=0, description="hard limit = soft limit + this [s]")
+        tasks.DEFAULT_MAX_WALL_TIME_S, gt=0, description="Celery soft time limit per job [s]",
+        # the variables the workers size their time limits and visibility timeout by: one value for both
+        validation_alias=AliasChoices(*tasks.MAX_WALL_TIME_ENV, "max_wall_time_s"))
+    hard_time_limit_grace_s: float = Field(
+        tasks.DEFAULT_HARD_LIMIT_GRACE_S, ge=0, description="hard limit = soft limit + this [s]",
+        validation_alias=AliasChoices(tasks.HARD_LIMIT_GRACE_ENV, "hard_time_limit_grace_s"))
     max_body_bytes: int = Field(1_000_000, ge=1024, description="request body size limit [bytes]")
 
     # The dashboard's static files (served at / when the folder has an index.html).
@@ -62,14 +64,9 @@ class Settings(BaseSettings):
         assert self.data_dir is not None
         return self.data_dir
 
-    def job_dir(self, job_id: str) -> Path:
-        return self.data / "jobs" / job_id
-
-    def result_path(self, job_id: str) -> Path:
-        return self.data / "results" / f"{job_id}.h5"
-
-    def outcome_path(self, job_id: str) -> Path:
-        return self.job_dir(job_id) / "outcome.json"
+    def files(self, job_id: str) -> JobFiles:
+        """The job's files in the data directory (spec, outcome, result...)."""
+        return JobFiles.of(self.data, job_id)
 
     @classmethod
     def from_overrides(cls, data: str | Path | None = None, redis_url: str | None = None,

@@ -1,6 +1,7 @@
 """The console script exists and lists the subcommands of DESIGN.md."""
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -59,7 +60,7 @@ def test_simulate_bad_spec_names_the_field_and_range(tmp_path):
 
 def test_a_bad_output_path_is_refused_before_the_run(tmp_path):
     """-o pointing at a folder, or under a path that cannot be created, fails at once with a message
-    naming -o (it used to fail with a traceback after the whole run, losing the summary)."""
+    naming -o, not with a traceback after the whole run, which would lose the summary."""
     spec = {"name": "cli bulk", "geometry": {"type": "bulk", "box_aspect": [3, 1, 1]},
             "tablet": {"young_modulus": 1.0e11, "poisson_ratio": 0.2, "strength": 1.0e9},
             "loading": {"directions": ["axial"]}, "discretization": {"particles": 400, "seed": 4},
@@ -84,3 +85,40 @@ def test_configuration_flags_work_before_and_after_the_subcommand():
     assert p.parse_args(["worker", "--redis-url", "redis://h:1/0"]).redis_url == "redis://h:1/0"
     assert p.parse_args(["--database-url", "sqlite://", "submit", "s.json"]).database_url == "sqlite://"
     assert p.parse_args(["simulate", "s.json", "-o", "o.h5"]).data is None  # unset: the environment decides
+
+
+def test_simulate_stamps_provenance_in_the_summary_and_the_file(tmp_path):
+    """code_version, libraries, threads, host and spec_hash in the summary and as HDF5 root
+    attributes; spec_hash is the canonical spec without its name, so two runs of one physics under
+    two names share it."""
+    from engine import ENGINE_VERSION, provenance
+
+    spec = {"geometry": {"type": "bulk", "box_aspect": [3, 1, 1]},
+            "tablet": {"young_modulus": 1.0e11, "poisson_ratio": 0.2, "strength": 1.0e9},
+            "loading": {"directions": ["axial"]}, "discretization": {"particles": 400, "seed": 4},
+            "solver": {"mode": "moduli"}}
+    got = {}
+    for name in ("first name", "second name"):
+        (tmp_path / "s.json").write_text(json.dumps({"name": name, **spec}))
+        out = tmp_path / f"{name.split()[0]}.h5"
+        r = subprocess.run([str(BIN), "simulate", str(tmp_path / "s.json"), "-o", str(out), "--json"],
+                           capture_output=True, text=True, timeout=600, env={**os.environ, "NUMBA_NUM_THREADS": "1"})
+        assert r.returncode == 0, r.stderr
+        summary = json.loads(r.stdout)
+        with h5py.File(out) as f:
+            attrs = dict(f.attrs)
+            assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temp file left
+        for key in ("spec", "summary", "status", "engine_version", "created", "finished"):
+            assert key in attrs, key
+        cv = summary["code_version"]
+        assert cv["package"] == ENGINE_VERSION == attrs["engine_version"]
+        assert cv["key"] == f"{ENGINE_VERSION}+{cv['numbers_hash'][:16]}"
+        assert json.loads(attrs["code_version"]) == cv and json.loads(attrs["summary"])["code_version"] == cv
+        assert summary["libraries"] == json.loads(attrs["libraries"])
+        assert set(summary["libraries"]) >= {"numpy", "numba", "scipy", "pyamg", "h5py"}
+        assert summary["threads"] == int(attrs["threads"]) == 1
+        assert summary["host"] == attrs["host"] and summary["host"]
+        assert summary["spec_hash"] == attrs["spec_hash"]
+        got[name] = summary
+    a, b = got.values()
+    assert a["spec_hash"] == b["spec_hash"] == provenance.spec_hash({"name": "x", **spec})

@@ -16,16 +16,10 @@ from test_api_support import (
     write_outcome,
 )
 
-from backend.dispatcher import dispatch_once
 from backend.models import Job
 from backend.sync import sync_active
 
 pytest_plugins = ["test_api_support"]  # the shared fixtures
-
-
-def dispatch(api: Api) -> list[str]:
-    with api.session() as s:
-        return dispatch_once(s, api.settings, api.state.redis, api.state.celery)
 
 
 def test_submit_returns_202_with_id_and_writes_spec_file(api: Api) -> None:
@@ -34,7 +28,7 @@ def test_submit_returns_202_with_id_and_writes_spec_file(api: Api) -> None:
     job = r.json()
     assert len(job["id"]) == 32 and job["status"] == "queued" and job["deduplicated"] is False
     assert job["owner"] == "alice" and job["attempts"] == 0 and job["particles"] == 500
-    spec = json.loads((api.settings.job_dir(job["id"]) / "spec.json").read_text())
+    spec = json.loads(api.settings.files(job["id"]).spec.read_text())
     assert spec["discretization"]["seed"] == 3 and spec["friction"] == 0.5  # defaults filled
     assert spec == job["spec"]
     assert job["links"]["result"] == f"/api/v1/jobs/{job['id']}/result.h5"
@@ -46,7 +40,7 @@ def test_identical_spec_is_not_computed_twice(api: Api) -> None:
     assert (first.status_code, again.status_code) == (202, 202)  # DESIGN: POST /jobs answers 202
     assert again.json()["id"] == first.json()["id"] and again.json()["deduplicated"] is True
     job_id = first.json()["id"]
-    dispatch(api)
+    api.dispatch()
     write_outcome(api.settings, job_id)
     assert api.req("GET", f"/jobs/{job_id}").json()["status"] == "succeeded"
     third = api.req("POST", "/jobs", json=bulk(seed=5))  # the stored result, at once
@@ -55,6 +49,52 @@ def test_identical_spec_is_not_computed_twice(api: Api) -> None:
     # another user's identical spec is that user's own job
     assert api.req("POST", "/jobs", "bob", json=bulk(seed=5)).status_code == 202
     assert api.req("GET", "/jobs").json()["count"] == 1
+
+
+def test_deduplication_is_keyed_on_the_code_that_decides_the_numbers(api: Api, tmp_path, monkeypatch) -> None:
+    """An engine source change makes an identical spec a fresh job (its old result may be of other
+    numbers); a docs-only change keeps the stored result. The API process runs in this test
+    (TestClient), so the engine it hashes is pointed at a copy of the real tree that the test edits."""
+    import shutil
+
+    from engine import ENGINE_VERSION, provenance
+
+    code = tmp_path / "checkout"
+    engine_copy = code / "engine"
+    shutil.copytree(provenance.ENGINE_DIR, engine_copy, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(provenance, "ENGINE_DIR", engine_copy)
+    provenance.numbers_hash.cache_clear()
+    key = provenance.code_key()
+    assert key.startswith(f"{ENGINE_VERSION}+") and len(key) <= 32  # fits the engine_version column
+
+    first = api.submit(bulk(seed=8))
+    assert first["deduplicated"] is False and first["engine_version"] == key
+    api.dispatch()
+    write_outcome(api.settings, first["id"])
+    assert api.req("GET", f"/jobs/{first['id']}").json()["status"] == "succeeded"
+
+    # a commit that changes only docs: the same code key, the stored result
+    (code / "README.md").write_text("docs only\n")
+    (code / "docs").mkdir()
+    (code / "docs" / "spec.md").write_text("more docs\n")
+    provenance.numbers_hash.cache_clear()  # as a restarted API process would hash again
+    assert provenance.code_key() == key
+    again = api.submit(bulk(seed=8))
+    assert again["deduplicated"] is True and again["id"] == first["id"]
+
+    # an engine change: a new code key, a fresh job for the identical spec
+    runner = engine_copy / "runner.py"
+    runner.write_bytes(runner.read_bytes() + b"\n# the physics changed\n")
+    provenance.numbers_hash.cache_clear()
+    new_key = provenance.code_key()
+    assert new_key != key
+    fresh = api.submit(bulk(seed=8))
+    assert fresh["deduplicated"] is False and fresh["id"] != first["id"]
+    assert fresh["status"] == "queued" and fresh["engine_version"] == new_key
+    assert fresh["spec_hash"] != first["spec_hash"]
+    # ...which is then the one identical submissions get
+    assert api.submit(bulk(seed=8))["id"] == fresh["id"]
+    provenance.numbers_hash.cache_clear()
 
 
 def test_failed_or_cancelled_spec_can_be_submitted_again(api: Api) -> None:
@@ -66,7 +106,7 @@ def test_failed_or_cancelled_spec_can_be_submitted_again(api: Api) -> None:
 
 def test_lifecycle_progress_result_downloads_and_plots(api: Api) -> None:
     job_id = api.submit(bulk(seed=2, name="nacre run"))["id"]
-    assert dispatch(api) == [job_id]
+    assert api.dispatch() == [job_id]
     start_running(api.state.redis, job_id, strain=0.0012)
     got = api.req("GET", f"/jobs/{job_id}").json()
     assert got["status"] == "running" and got["attempts"] == 1 and got["started"] is not None
@@ -109,7 +149,7 @@ def test_lifecycle_progress_result_downloads_and_plots(api: Api) -> None:
 
 def test_failed_outcome_is_synced_with_its_error(api: Api) -> None:
     job_id = api.submit(bulk(seed=7))["id"]
-    dispatch(api)
+    api.dispatch()
     write_outcome(api.settings, job_id, "failed", error="SimulationError: non-finite force (step 12, bond 3)")
     got = api.req("GET", f"/jobs/{job_id}").json()
     assert got["status"] == "failed" and got["error"] == "SimulationError: non-finite force (step 12, bond 3)"
@@ -134,7 +174,7 @@ def test_list_filters_and_paging(api: Api) -> None:
 
 def test_other_users_job_is_404_and_admin_sees_it(api: Api) -> None:
     job_id = api.submit(bulk(seed=8))["id"]
-    dispatch(api)
+    api.dispatch()
     write_outcome(api.settings, job_id)
     for path in ("", "/result.h5", "/curves.csv", "/summary.json", "/plots/stress_strain"):
         r = api.req("GET", f"/jobs/{job_id}{path}", "bob")
@@ -156,7 +196,7 @@ def test_cancel_queued_is_immediate_and_running_sets_the_redis_flag(api: Api) ->
 
     running = api.submit(bulk(seed=10))["id"]
     sent = api.submit(bulk(seed=11))["id"]
-    assert set(dispatch(api)) == {running, sent}
+    assert set(api.dispatch()) == {running, sent}
     start_running(r, running)
     got = api.req("DELETE", f"/jobs/{running}")
     assert got.status_code == 202 and got.json()["status"] == "running" and got.json()["cancel_requested"]
@@ -251,6 +291,6 @@ def test_summary_for_is_consistent() -> None:
 
 def test_attempts_count_redeliveries_the_worker_reports(api: Api) -> None:
     job_id = api.submit(bulk(seed=12))["id"]
-    dispatch(api)
+    api.dispatch()
     write_outcome(api.settings, job_id, attempt=3)  # the broker redelivered it twice by itself
     assert api.req("GET", f"/jobs/{job_id}").json()["attempts"] == 3

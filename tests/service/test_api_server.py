@@ -15,14 +15,14 @@ from pathlib import Path
 
 import httpx
 import pytest
+from harness import wait_for
 from test_api_support import (
     REDIS_URL,
     ROOT,
     Server,
     bulk,
     start_running,
-    wait_for,
-    write_outcome,  # noqa: I001
+    write_outcome,
 )
 
 from backend.core.config import Settings

@@ -11,8 +11,6 @@ from test_api_support import (
     write_outcome,
 )
 
-from backend.dispatcher import dispatch_once
-
 pytest_plugins = ["test_api_support"]  # the shared fixtures
 
 
@@ -37,8 +35,7 @@ def test_study_2_values_x_2_seeds_fans_out_and_aggregates(api: Api) -> None:
     listed = api.req("GET", "/jobs", params={"study": st["id"]}).json()
     assert listed["count"] == 4
 
-    with api.session() as s:
-        dispatch_once(s, api.settings, api.state.redis, api.state.celery)
+    api.dispatch()
     sigma = {(4.0e8, 1): 2.0e8, (4.0e8, 2): 2.2e8, (6.0e8, 1): 3.0e8, (6.0e8, 2): 3.4e8}
     regime = {4.0e8: 2, 6.0e8: 1}
     for job_id, p in jobs.items():

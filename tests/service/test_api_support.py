@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -23,8 +22,11 @@ import h5py
 import numpy as np
 import pytest
 import redis
+from harness import free_port
 
 from backend.core.config import Settings
+from contract import jobfiles
+from contract.atomic import atomic_write
 
 ROOT = Path(__file__).resolve().parents[2]
 REDIS_DB = 12
@@ -129,6 +131,23 @@ class Api:
     def session(self):  # noqa: ANN201
         return self.state.db.session()
 
+    def dispatch(self) -> list[str]:
+        """One dispatcher round: the ids sent to the broker."""
+        from backend.dispatcher import dispatch_once
+
+        with self.session() as s:
+            return dispatch_once(s, self.settings, self.state.redis, self.state.celery)
+
+    def tick(self) -> list[str]:
+        """One scheduler round, as the background loop runs it (sync, reap, dispatch): the ids sent."""
+        from backend.reaper import reap
+        from backend.sync import sync_active
+
+        with self.session() as s:
+            sync_active(s, self.settings, self.state.redis)
+            reap(s, self.settings, self.state.redis)
+        return self.dispatch()
+
     def close(self) -> None:
         self.client.__exit__(None, None, None)
 
@@ -160,9 +179,11 @@ def summary_for(seed: int = 1, sigma_max: float = 3.0e8, regime: int | None = 1,
 
 
 def write_result(path: Path, spec: dict[str, Any], summary: dict[str, Any], n: int = 40, m: int = 60) -> None:
-    """A small real result file with the DESIGN.md keys (h5py, written then renamed)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
+    """A small real result file with the DESIGN.md keys, written atomically as a worker's is."""
+    atomic_write(path, lambda tmp: _fill_result(tmp, spec, summary, n, m))
+
+
+def _fill_result(tmp: Path, spec: dict[str, Any], summary: dict[str, Any], n: int, m: int) -> None:
     rng = np.random.default_rng(0)
     with h5py.File(tmp, "w") as f:
         f.attrs["spec"] = json.dumps(spec)
@@ -193,23 +214,21 @@ def write_result(path: Path, spec: dict[str, Any], summary: dict[str, Any], n: i
         at = np.full(m - 1, np.nan)
         at[:5] = 0.001
         b["broken_at_strain"] = at
-    os.replace(tmp, path)
 
 
 def write_outcome(settings: Settings, job_id: str, status: str = "succeeded",
                   summary: dict[str, Any] | None = None, error: str | None = None, attempt: int = 1,
                   result: bool = True) -> None:
     """What a worker leaves when a job ends: the result file (if succeeded), then outcome.json, atomically."""
-    spec = json.loads((settings.job_dir(job_id) / "spec.json").read_text())
+    files = settings.files(job_id)
+    spec = jobfiles.read_spec(files.spec)
     if status == "succeeded":
         summary = summary or summary_for(spec["discretization"]["seed"])
         if result:
-            write_result(settings.result_path(job_id), spec, summary)
-    out = settings.outcome_path(job_id)
-    tmp = out.with_suffix(".tmp")
-    tmp.write_text(json.dumps({"status": status, "summary": summary if status == "succeeded" else None,
-                               "error": error, "attempt": attempt}))
-    os.replace(tmp, out)
+            write_result(files.result, spec, summary)
+    written = jobfiles.write_outcome(files.outcome, status, summary=summary if status == "succeeded" else None,
+                                     error=error, attempt=attempt)
+    assert written is not None, f"job {job_id} already has an outcome"
 
 
 def start_running(r: redis.Redis, job_id: str, strain: float = 0.001, fraction: float = 0.25) -> None:
@@ -228,12 +247,6 @@ def broker_messages(r: redis.Redis, queue: str = "jobs") -> list[dict[str, Any]]
 
 
 # ---- the real HTTP server -------------------------------------------------------------------------
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 class Server:
     """`uvicorn backend.main:app` in a subprocess on a free loopback port."""
 
@@ -272,14 +285,3 @@ class Server:
             self.proc.wait(timeout=30)
         if getattr(self, "log", None):
             self.log.close()
-
-
-def wait_for(predicate, timeout: float = 30.0, interval: float = 0.2, what: str = "condition"):  # noqa: ANN001, ANN201
-    deadline = time.monotonic() + timeout
-    while True:
-        value = predicate()
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(interval)

@@ -8,7 +8,7 @@ machine's Redis on 6379 is never touched), the API (uvicorn), Celery workers.
 - the API killed (-9) and restarted mid-job: nothing is lost;
 - every accepted job ends in exactly one terminal state, the same in the registry and on disk.
 
-Timings are shortened for the test (heartbeat TTL 6 s, checkpoints every 1 s: worker/testing.py).
+Timings are shortened for the test (heartbeat TTL 6 s, checkpoints every 1 s: harness.py).
 """
 
 from __future__ import annotations
@@ -19,8 +19,7 @@ import signal
 from pathlib import Path
 
 import pytest
-
-from worker.testing import RedisServer, Service, bulk_spec, curves_of, reference_curves, wait_for
+from harness import RedisServer, Service, bulk_spec, curves_of, reference_curves, wait_for
 
 needs_engine = pytest.mark.e2e  # the real engine runs every job
 pytestmark = [pytest.mark.e2e, needs_engine]
@@ -88,8 +87,8 @@ def test_sigterm_mid_job_requeues_it_and_the_next_worker_resumes(service: Servic
     """`docker compose stop` / serve's Ctrl-C: a soft shutdown gives the job a few seconds (2 s here),
     then stops it and puts its message back; the next worker resumes from the checkpoint (no reaper
     needed). The job needs ~20 s of loading on this machine, so it cannot end inside the 2 s: the
-    stopped worker must leave no outcome (in CI it once ran the job on to success, because the
-    cancel signal was ignored in the pool child; worker/tasks.py now catches it)."""
+    stopped worker must leave no outcome: the pool child must act on the cancel signal
+    (worker/tasks.py `StopAtNextChunk`), not run the job on to success."""
     with service.client("carol") as http:
         job_id = submit(http, bulk_spec(2000, seed=35, name="sigterm",
                                      loading={"directions": ["axial", "transverse"], "max_strain": None}))

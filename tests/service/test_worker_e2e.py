@@ -14,8 +14,7 @@ from pathlib import Path
 import h5py
 import pytest
 import redis
-
-from worker.testing import PY, ROOT, Service, bulk_spec, wait_for
+from harness import PY, ROOT, Service, bulk_spec, wait_for
 
 REDIS_DB = int(os.environ.get("NACRELAB_TEST_REDIS_DB", "14"))
 URL = f"redis://127.0.0.1:6379/{REDIS_DB}"
@@ -44,7 +43,7 @@ def service(tmp_path_factory: pytest.TempPathFactory):
 def test_single_job_progress_result_downloads(service: Service) -> None:
     with service.client("alice") as http:
         # 1,500 particles: a solve of several 1-second chunks, so a progress report stands while the job
-        # still runs (at 400 the only report came with the last chunk and a poll could miss it: CI flake)
+        # still runs (a job of one chunk reports only with its end, which a poll can miss)
         r = http.post("/jobs", json=bulk_spec(1500, seed=21, name="e2e single"))
         assert r.status_code == 202, r.text
         job_id = r.json()["id"]

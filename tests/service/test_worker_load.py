@@ -10,8 +10,7 @@ import json
 import subprocess
 
 import pytest
-
-from worker.testing import PY, ROOT
+from harness import PY, ROOT
 
 pytestmark = [pytest.mark.e2e]
 

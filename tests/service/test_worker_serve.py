@@ -14,8 +14,7 @@ from pathlib import Path
 
 import httpx
 import pytest
-
-from worker.testing import PY, ROOT, bulk_spec, free_port, service_env, wait_for
+from harness import PY, ROOT, bulk_spec, free_port, service_env, wait_for
 
 pytestmark = [pytest.mark.e2e]
 

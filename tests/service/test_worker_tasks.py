@@ -25,10 +25,7 @@ import h5py
 import numpy as np
 import pytest
 import redis
-
-from worker.celery_app import enqueue_job, make_app
-from worker.checkpoint import HDF5Checkpoint
-from worker.testing import (
+from harness import (
     bulk_spec,
     curves_of,
     reference_curves,
@@ -36,6 +33,9 @@ from worker.testing import (
     start_worker,
     wait_for,
 )
+
+from worker.celery_app import enqueue_job, make_app
+from worker.checkpoint import HDF5Checkpoint
 
 pytestmark = pytest.mark.e2e
 
@@ -84,22 +84,45 @@ def test_checkpoint_round_trip_is_exact(tmp_path: Path) -> None:
     assert HDF5Checkpoint(tmp_path / "bad.h5").load() is None
 
 
+def test_a_checkpoint_of_other_code_or_without_a_code_key_is_refused(tmp_path: Path) -> None:
+    """Checkpoints are keyed on the code key (package version + hash of the engine sources and
+    calibration table): a state saved by other engine code is never resumed, nor one that records
+    no key (written before keys were recorded)."""
+    from engine.provenance import code_key
+
+    path = tmp_path / "checkpoint.h5"
+    state = {"x": np.arange(4.0), "n": 3}
+    HDF5Checkpoint(path, spec_sha256="abc", code_key="0.0.0+0123456789abcdef").save(state)
+    with h5py.File(path, "r") as f:
+        assert f.attrs["code_key"] == "0.0.0+0123456789abcdef"
+    same = HDF5Checkpoint(path, spec_sha256="abc", code_key="0.0.0+0123456789abcdef")
+    assert same.load()["n"] == 3 and same.loaded
+    ours = HDF5Checkpoint(path, spec_sha256="abc")  # the default: this process's code key
+    assert ours.code_key == code_key()
+    assert ours.load() is None and not ours.loaded
+    ours.save(state)  # the next save replaces the refused file with one of this code
+    assert HDF5Checkpoint(path, spec_sha256="abc").load()["n"] == 3
+    with h5py.File(path, "r+") as f:
+        del f.attrs["code_key"]
+    assert HDF5Checkpoint(path, spec_sha256="abc").load() is None
+
+
 def test_the_first_terminal_outcome_stands(tmp_path: Path) -> None:
     """The backend may fail a job as lost while a late copy still finishes it: the first outcome
     written stays, and a result file is left only beside a succeeded outcome."""
     from worker import job
 
     job_id = "a" * 32
-    paths = job.job_paths(job_id, tmp_path)
-    paths["dir"].mkdir(parents=True)
+    files = job.job_files(job_id, tmp_path)
+    files.dir.mkdir(parents=True)
     backend = {"status": "failed", "summary": None, "error": "worker lost", "attempt": 3, "written_by": "backend"}
-    paths["outcome"].write_text(json.dumps(backend))
-    paths["result"].parent.mkdir(parents=True)
-    paths["result"].write_bytes(b"late result")
+    files.outcome.write_text(json.dumps(backend))
+    files.result.parent.mkdir(parents=True)
+    files.result.write_bytes(b"late result")
     got = job.finish(job_id, "succeeded", summary={"x": 1}, attempt=4, data=tmp_path, r=job.Redis(URL))
-    assert got["status"] == "failed" and json.loads(paths["outcome"].read_text()) == backend
-    assert not paths["result"].exists()
-    assert sorted(p.name for p in paths["dir"].iterdir()) == ["outcome.json"]  # no temp file left
+    assert got["status"] == "failed" and json.loads(files.outcome.read_text()) == backend
+    assert not files.result.exists()
+    assert sorted(p.name for p in files.dir.iterdir()) == ["outcome.json"]  # no temp file left
 
 
 # ---- a real worker ----------------------------------------------------------------------------
@@ -255,6 +278,18 @@ def test_job_runs_with_progress_heartbeat_and_result(worker, celery_app, data: P
     with h5py.File(data / "results" / f"{job_id}.h5", "r") as f:
         assert f.attrs["status"] == "succeeded"
         assert f["curves/axial/stress"].shape[1] == 6
+        attrs = dict(f.attrs)
+    # provenance, stamped by the worker: in the summary and as root attributes of the result
+    from engine import provenance
+
+    s = out["summary"]
+    assert s["code_version"]["key"] == provenance.code_key() == json.loads(attrs["code_version"])["key"]
+    assert s["code_version"]["numbers_hash"] == provenance.numbers_hash()
+    assert s["libraries"] == json.loads(attrs["libraries"]) and s["libraries"]["numba"]
+    assert s["threads"] == int(attrs["threads"]) == 1  # the worker's --threads
+    assert s["host"] == attrs["host"] and s["host"]
+    assert s["spec_hash"] == attrs["spec_hash"] == provenance.spec_hash(bulk_spec(300, seed=11, name="other"))
+    assert json.loads(attrs["summary"])["spec_hash"] == s["spec_hash"]
     p = progress(rdb, job_id)
     assert p["status"] == "succeeded"
     assert {"status", "updated", "attempt"} <= set(p)
@@ -331,8 +366,8 @@ def test_kill9_pool_child_resumes_from_checkpoint_exactly(worker, celery_app, da
 
 def test_progress_callback_enforces_the_wall_time_deadline() -> None:
     """The job's wall time limit is also checked in the progress callback, where no finaliser or
-    weakref callback can swallow it (Celery's soft limit arrives as a signal; in one CI run it fired
-    inside a weakref callback, Python dropped the exception and the job went on to succeed)."""
+    weakref callback can swallow it (Celery's soft limit arrives as a signal: raised while a weakref
+    callback runs, Python drops the exception and the job would go on to succeed)."""
     from worker import job
 
     r = job.Redis(URL)
@@ -341,7 +376,7 @@ def test_progress_callback_enforces_the_wall_time_deadline() -> None:
     late = job.Progress(r, "deadline-test", "t", 1, job.JobCancelled, deadline=time.monotonic() - 1e-3)
     with pytest.raises(job.WallTimeLimitExceeded, match="wall time limit exceeded"):
         late({"step": 2, "fraction": 0.2})
-    redis.Redis.from_url(URL).delete(job.progress_key("deadline-test"))
+    redis.Redis.from_url(URL).delete("nacrelab:progress:deadline-test")
 
 
 @needs_engine
@@ -367,7 +402,7 @@ def test_engine_defects_are_told_from_infrastructure_faults():
     else:
         raise AssertionError("fracture_metrics of an empty curve should raise")
     try:
-        job.job_paths("../not-an-id")  # raised by worker code
+        job.job_files("../not-an-id")  # raised by worker code
     except Exception as exc:  # noqa: BLE001 - whatever it raises, it is not the engine's
         assert not job.raised_by_engine_code(exc)
     try:
@@ -392,3 +427,28 @@ def test_a_checkpoint_the_engine_cannot_resume_is_discarded_and_the_job_reruns(w
     assert out["status"] == "succeeded", out
     assert out["attempt"] == 2  # the first delivery hit the bad state, the retry started afresh
     assert f"job {job_id}: engine error on a resumed run" in worker.output()
+
+
+@needs_engine
+def test_a_checkpoint_of_other_code_is_refused_and_the_job_restarts(worker, celery_app, data: Path) -> None:
+    """After an engine change a job delivered again must not resume the old code's state: a real,
+    resumable checkpoint of this very spec, saved under another code key, is refused by the worker
+    (a warning in its log) and the job runs from the start."""
+    import engine
+    from worker.job import spec_sha256
+
+    spec = bulk_spec(300, seed=16)
+    job_id = new_job(data, spec)
+    path = data / "jobs" / job_id / "checkpoint.h5"
+    other = "0.0.0+0123456789abcdef"
+    writer = HDF5Checkpoint(path, interval_s=0.0, spec_sha256=spec_sha256(spec), code_key=other)
+    engine.run(spec, checkpoint=writer)  # saves at every chunk; the last save stays on disk
+    assert writer.saves > 0 and path.exists()
+    assert HDF5Checkpoint(path, spec_sha256=spec_sha256(spec), code_key=other).load() is not None
+    enqueue_job(job_id, celery_app=celery_app)
+    out = outcome(data, job_id, 600)
+    assert out["status"] == "succeeded", out
+    assert out["resumed"] is False and out["attempt"] == 1, out
+    assert out["summary"]["resumed_from_checkpoint"] is False
+    assert f"checkpoint {path} was written by other code (code key '{other}'" in worker.output()
+    assert not path.exists()  # the job is final: its checkpoint is gone

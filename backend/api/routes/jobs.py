@@ -12,14 +12,15 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from backend.api.deps import CurrentUser, RedisDep, SessionDep, SettingsDep, owned, visible_job
-from backend.broker import decode_progress, progress_key
 from backend.core.config import API_PREFIX, Settings
-from backend.models import ACTIVE, STATUSES, SUCCEEDED, Job, StudyPoint, User
+from backend.models import Job, StudyPoint, User
 from backend.plots import JOB_PLOTS, job_figure
 from backend.results import curves_csv, read_summary_attr
 from backend.schemas import JobDetail, JobPublic, JobsPublic, JobSubmitted, Message, job_public
 from backend.services import submit_job
 from backend.sync import cancel, sync_job
+from contract.redis_schema import decode_progress, progress_key
+from contract.states import ACTIVE, STATUSES, SUCCEEDED
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 
@@ -112,7 +113,7 @@ def _result_path(session: Session, settings: Settings, r: redis.Redis, user: Use
                  ) -> tuple[Job, PathLib]:
     job = visible_job(session, user, job_id)
     sync_job(session, settings, r, job)
-    path = settings.result_path(job.id)  # built from the registry's id, never from the request
+    path = settings.files(job.id).result  # built from the registry's id, never from the request
     if job.status != SUCCEEDED or not path.is_file():
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"{RESULT_NOT_AVAILABLE} (job {job.status})")
     return job, path

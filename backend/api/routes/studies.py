@@ -12,7 +12,7 @@ from backend.aggregate import SEED, aggregate, flatten_numeric, overall_status, 
 from backend.api.deps import CurrentUser, RedisDep, SessionDep, SettingsDep, owned, visible_study
 from backend.api.routes.jobs import ERRORS, INPUT_ERRORS
 from backend.errors import input_error
-from backend.models import ACTIVE, Study
+from backend.models import Study
 from backend.plots import regime_map_figure, sweep_figure
 from backend.schemas import (
     Message,
@@ -25,6 +25,7 @@ from backend.schemas import (
 from backend.services import submit_study
 from backend.sync import cancel, sync_job
 from backend.timeutil import aware
+from contract.states import ACTIVE
 
 router = APIRouter(prefix="/studies", tags=["studies"])
 STUDY_BODY = {"requestBody": {"required": True, "description": "a spec plus `sweep`",

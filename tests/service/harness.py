@@ -1,6 +1,7 @@
 """Real processes for the service tests and the load benchmark: Redis, Celery workers, the API.
 
-No eager mode, no fake Redis: every helper starts a real process in its own session (so a test can
+Imported as `harness` by the tests of this folder (pytest puts the folder on `sys.path`) and by
+`bench/api_load.py`. No eager mode, no fake Redis: every helper starts a real process in its own session (so a test can
 `kill -9` its whole process group) and every start has a matching stop that the tests call from
 fixture finalizers. Nothing here touches a Redis it did not start, except the one DB it is given.
 """
@@ -22,7 +23,9 @@ from typing import Any
 import httpx
 import redis
 
-ROOT = Path(__file__).resolve().parents[1]
+from contract.states import TERMINAL
+
+ROOT = Path(__file__).resolve().parents[2]
 PY = sys.executable
 
 #: Short timings so a fault test takes seconds (production defaults: worker/job.py).
@@ -46,7 +49,7 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def wait_for(predicate: Callable[[], Any], timeout_s: float, interval_s: float = 0.1, what: str = "") -> Any:
+def wait_for(predicate: Callable[[], Any], timeout_s: float = 30.0, interval_s: float = 0.1, what: str = "") -> Any:
     """Poll `predicate` until it returns something truthy; its value, or TimeoutError."""
     deadline = time.monotonic() + timeout_s
     while True:
@@ -229,9 +232,6 @@ class RedisServer:
 
 def read_json(path: Path) -> Any:
     return json.loads(path.read_text())
-
-
-TERMINAL = ("succeeded", "failed", "cancelled")
 
 
 class Service:
