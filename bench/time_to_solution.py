@@ -2,17 +2,19 @@
 
 Cases (brick-and-mortar cells of ρ = 6, k = 0.5, φ = 0.75, 3 layers, Σ_t/E_t = 3e-3 unless said):
 - `nacre`: E_i/E_t = 0.1, Σ_i/Σ_t = 1/6 (the cell of tests/engine/test_runner.py);
-- `soft`: E_i/E_t = 1e-3, Σ_t/E_t = 5e-4, Σ_i/Σ_t = 1/6 (issue 23's soft interface, Σ_i/E_i = 0.083).
+- `soft`: E_i/E_t = 1e-3, Σ_t/E_t = 5e-4, Σ_i/Σ_t = 1/6 (issue 23's soft interface, Σ_i/E_i = 0.083);
+- `mid`: E_i/E_t = 1e-2, the strengths of `soft`.
 
 Each case runs on the routes asked (`--routes`): `explicit` (solver.mode full at the default Eq 8
 tolerance), `explicit_tight` (tolerance 1e-8: the reference of Σ_max, W and friction), `implicit`,
-and `sequential_linear` (the reference of Σ_init). For each: particles, bonds, steps (explicit) or
-linear solves (implicit, sequential), the wall time split into packing, compile, static check and
-solve, the cost of one intact explicit step on the same packing (median over 5 chunks of 100 steps,
-same thread count, measured in this run), the run in step-equivalents = (wall − packing − compile) ÷
-that step cost, and the errors of E_x, Σ_init, Σ_max, W, friction work against the references and
-the regime. Results are cached in bench/results/time_to_solution.json (a row per case, route and n);
-`--refresh` recomputes.
+`sequential_linear` (the reference of Σ_init), and `implicit_half`, `implicit_quarter` (the implicit
+route at half and a quarter of its default strain increment: its convergence). For each: particles,
+bonds, steps (explicit) or linear solves (implicit, sequential), the wall time split into packing,
+compile, static check and solve, the cost of one intact explicit step on the same packing (median
+over 5 chunks of 100 steps, same thread count, measured in this run), the run in step-equivalents =
+(wall − packing − compile) ÷ that step cost, and the errors of E_x, Σ_init, Σ_max, W, friction work
+against the references and the regime. Results are cached in bench/results/time_to_solution.json (a
+row per case, route and n); `--refresh` recomputes.
 
     python bench/time_to_solution.py --particles 1500 --cases nacre,soft --routes explicit,implicit,sequential_linear
 """
@@ -42,6 +44,8 @@ def case_spec(case: str, n: int, seed: int = 1) -> dict[str, Any]:
         st, ei = 3.0e8, 1.0e10
     elif case == "soft":
         st, ei = 5.0e-4 * et, 1.0e-3 * et
+    elif case == "mid":
+        st, ei = 5.0e-4 * et, 1.0e-2 * et
     else:
         raise SystemExit(f"unknown case {case!r}")
     return {"name": f"time to solution: {case}",
@@ -54,7 +58,10 @@ def case_spec(case: str, n: int, seed: int = 1) -> dict[str, Any]:
 
 
 ROUTE_SOLVER = {"explicit": {"mode": "full"}, "explicit_tight": {"mode": "full", "kinetic_energy_tolerance": 1e-8},
-                "implicit": {"mode": "implicit"}, "sequential_linear": {"mode": "sequential_linear"}}
+                "implicit": {"mode": "implicit"}, "sequential_linear": {"mode": "sequential_linear"},
+                # the implicit route's convergence in its load increment (default 1e-4, halved twice)
+                "implicit_half": {"mode": "implicit", "strain_increment": 5e-5},
+                "implicit_quarter": {"mode": "implicit", "strain_increment": 2.5e-5}}
 
 
 def step_cost(spec: dict[str, Any]) -> float:
@@ -93,7 +100,7 @@ def run_route(case: str, route: str, n: int) -> dict[str, Any]:
             "slope": (d["slope"] or [None])[0], "sigma_init": d["sigma_init"], "sigma_max": d["sigma_max"],
             "dissipated_energy": d["dissipated_energy"], "friction_work": d["friction_work"], "regime": s["regime"],
             "end_reason": d["end_reason"], "energy_balance_error": s["energy_balance_error"],
-            "max_equilibrium_residual": float(np.max(c["ke_normalized"])) if route == "implicit" else None,
+            "max_equilibrium_residual": float(np.max(c["ke_normalized"])) if route.startswith("implicit") else None,
             "broken": int(sum(d["broken_bonds"].values())), "threads": int(os.environ.get("NUMBA_NUM_THREADS", 0))}
 
 
@@ -110,16 +117,14 @@ def table(rows: dict[str, Any], costs: dict[str, float]) -> str:
     out = [head, "|" + "---|" * (head.count("|") - 1)]
     for key in sorted(rows):
         r = rows[key]
-        if key.startswith("cost:"):
-            continue
-        case, n = r["case"], r["particles"]
+        case, route, n = key.split(":")  # n: the requested particle count (the packing gives a few more)
         ref = rows.get(f"{case}:explicit_tight:{n}")
         seq = rows.get(f"{case}:sequential_linear:{n}")
         t = r["timings"]
         cost = costs.get(f"{case}:{n}")
         net = r["wall_s"] - t.get("packing", 0.0) - t.get("compile", 0.0)
         out.append("| " + " | ".join([
-            case, r["route"], str(n), str(r["bonds"]), str(r["steps"]), f"{r['wall_s']:.1f}",
+            case, route, str(r["particles"]), str(r["bonds"]), str(r["steps"]), f"{r['wall_s']:.1f}",
             f"{t.get('packing', 0):.1f}", f"{t.get('compile', 0):.1f}", f"{t.get('static_check', 0):.1f}",
             f"{t.get('solve', 0):.1f}", f"{1e3 * cost:.3f}" if cost else "",
             f"{net / cost:,.0f}" if cost else "",

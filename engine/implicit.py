@@ -46,20 +46,17 @@ import os
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from engine import config
+from engine.assembly import FluctuationStiffness
 from engine.bond_law import beam_area
-from engine.static_solve import _bond_operators, amg_hierarchy, bond_stiffnesses, minimum_image, rigid_body_modes
+from engine.static_solve import amg_hierarchy
 
 _DEBUG = bool(os.environ.get("NACRELAB_IMPLICIT_DEBUG"))
 _AXIS = {"x": 0, "y": 1, "z": 2}
 #: bond states
 INTACT, OPEN, STICK, SLIP = 0, 1, 2, 3
-#: regularisation of the fluctuation stiffness relative to its mean diagonal (the uniform translation
-#: and any cluster cut loose); 1e-12 moves no force visibly (engine.sequential_linear)
-REGULARIZATION = 1e-12
 #: relative residual of each CG solve of a Newton correction
 CG_TOLERANCE = 1e-10
 #: Newton iterations per equilibrium before the state is refused
@@ -130,34 +127,14 @@ class ImplicitRun:
         self.pairs = pairs
         self.axis = _AXIS[self.direction]
         self._free_e = list(FREE_STRAINS[self.lateral][self.axis])
-        self._r0 = float(rad.mean())
-        self._s0 = float(np.max(self.sigma_n))
-        l = minimum_image(pos, np.asarray(self.box, float), pairs) / self._r0
-        ri, rj = rad[pairs[:, 0]] / self._r0, rad[pairs[:, 1]] / self._r0
-        k = bond_stiffnesses(ri, rj, np.asarray(self.sigma_n, float) / self._s0,
-                             np.asarray(self.sigma_t, float) / self._s0)
-        self._B, self._D0 = _bond_operators(l, ri, rj, k, "scaled")
-        self._kn, self._kt, self._kb = k["k_n"], k["k_t"], k["k_bend"]
-        self._nrm = l / np.linalg.norm(l, axis=1)[:, None]
+        net = FluctuationStiffness(pos, rad, self.box, pairs, self.sigma_n, self.sigma_t)
+        self._net = net
+        self._r0, self._s0 = net.r0, net.s0
+        self._B, self._D0, self._nrm, self._dof, self._vol = net.B, net.D, net.normal, net.dof, net.vol
+        self._kn, self._kt, self._kb = net.k["k_n"], net.k["k_t"], net.k["k_bend"]
         # Eq 7 in force units: a bond breaks when |T|² = s² − s N, s = σ_Rc · 4πR*² (scaled)
-        self._s_break = np.asarray(self.strength, float) / self._s0 * beam_area(k["r_star"])
-        self._vol = float(np.prod(self.box)) / self._r0**3
-        self._dof = np.concatenate([6 * pairs[:, 0:1] + np.arange(6), 6 * pairs[:, 1:2] + np.arange(6)], axis=1)
-        Kb = np.einsum("bki,bkl,blj->bij", self._B, self._D0, self._B)  # (nb, 18, 18)
-        rows = np.repeat(self._dof, 12, axis=1).ravel()
-        cols = np.tile(self._dof, (1, 12)).ravel()
-        A = sp.csr_matrix((Kb[:, 6:, 6:].ravel(), (rows, cols)), shape=(6 * n, 6 * n))
-        A.sum_duplicates()
-        reg = REGULARIZATION * float(A.diagonal().mean())
-        A = (A + reg * sp.identity(6 * n, format="csr")).tocsr()
-        A.sort_indices()
-        self._A = A
-        self._n6 = 6 * n
-        self._keys = np.repeat(np.arange(6 * n, dtype=np.int64), np.diff(A.indptr)) * (6 * n) + A.indices
-        self._Kqe = np.zeros((6 * n, 6))
-        np.add.at(self._Kqe, self._dof.ravel(), Kb[:, 6:, 0:6].reshape(-1, 6))
-        self._Kee = Kb[:, 0:6, 0:6].sum(axis=0)
-        self._near_null = rigid_body_modes(pos / self._r0)
+        self._s_break = np.asarray(self.strength, float) / self._s0 * beam_area(net.k["r_star"])
+        self._A, self._Kqe, self._n6 = net.A, net.Kqe, net.n6
         self._build_preconditioner()
         # state: macroscopic strain e (6,) and fluctuations q (6n,), the committed bond states
         self._e = np.zeros(6)
@@ -191,7 +168,7 @@ class ImplicitRun:
             self._M = spla.LinearOperator(self._A.shape, matvec=lu.solve)
             self._rebuild_after = REBUILD_ITERATIONS_LU
         else:
-            ml = amg_hierarchy(self._A, self._near_null, max_coarse=2000, coarse_solver="splu")
+            ml = amg_hierarchy(self._A, self._net.near_null, max_coarse=2000, coarse_solver="splu")
             self._M = ml.aspreconditioner(cycle="V")
             self._rebuild_after = REBUILD_ITERATIONS
         self.factorizations += 1
@@ -289,13 +266,7 @@ class ImplicitRun:
         return D
 
     def _add_block(self, b: int, dD: np.ndarray) -> None:
-        Bb = self._B[b]
-        dK = Bb.T @ dD @ Bb
-        dof = self._dof[b]
-        keys = np.repeat(dof, 12) * self._n6 + np.tile(dof, 12)
-        np.add.at(self._A.data, np.searchsorted(self._keys, keys), dK[6:, 6:].ravel())
-        np.add.at(self._Kqe, dof, dK[6:, 0:6])
-        self._Kee += dK[0:6, 0:6]
+        self._net.add(b, self._net.bond_block(b, dD))
 
     def _break(self, bonds: np.ndarray) -> None:
         """Intact bonds become broken: their intact block leaves the assembly (the contact block, if
@@ -340,7 +311,7 @@ class ImplicitRun:
                     Y[:, c] = self._cg(self._Kqe[:, a], x0=x0)
                 self._Y, self._Y_valid = Y, True
             Kf = self._Kqe[:, F]
-            S = self._Kee[np.ix_(F, F)] - Kf.T @ self._Y
+            S = self._net.Kee[np.ix_(F, F)] - Kf.T @ self._Y
             de_f = np.linalg.solve(S, -Re[F] - Kf.T @ dq)
             dq -= self._Y @ de_f
             de[F] = de_f

@@ -53,12 +53,14 @@ class RunResult:
     created: str = ""
     extra: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
 
-    def write_hdf5(self, path: Any) -> Any:
-        """Write the result file; `summary.timings.io` (in the file and here) is the write time."""
+    def write_hdf5(self, path: Any, attrs: Mapping[str, Any] | None = None) -> Any:
+        """Write the result file (with extra root attributes `attrs`, e.g. the provenance); its
+        `summary.timings.io` (in the file and here) is the write time."""
         self.summary.setdefault("timings", {})
         return write_result(path, spec=self.spec, summary=self.summary, curves=self.curves,
                             particles=self.particles, bonds=self.bonds, status="succeeded",
-                            engine_version=ENGINE_VERSION, created=self.created or None, extra_groups=self.extra)
+                            engine_version=ENGINE_VERSION, created=self.created or None, extra_groups=self.extra,
+                            attrs=attrs)
 
 
 # ----------------------------------------------------------------------------------------------

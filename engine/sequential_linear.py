@@ -32,19 +32,16 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from engine.assembly import FluctuationStiffness
 from engine.bond_law import rankine_stress
-from engine.static_solve import _bond_operators, amg_hierarchy, bond_stiffnesses, minimum_image, rigid_body_modes
+from engine.static_solve import amg_hierarchy
 
 _AXIS = {"x": 0, "y": 1, "z": 2}
 #: relative residual of every CG solve (at 4,000 particles 1e-6 and 1e-9 give the same break strains to 6
 #: digits at 60 % of the iterations)
 CG_TOLERANCE = 1e-6
-#: regularisation of the fluctuation stiffness (relative to its mean diagonal): removes the uniform
-#: translation null space and that of a cluster cut loose by breaks; 1e-12 moves no force visibly
-REGULARIZATION = 1e-12
 #: the run ends when the network's stiffness along the loaded axis has fallen below this share of
 #: the intact one (failure: cut through), or at `max_breaks`
 FAILURE_STRESS_SHARE = 0.05
@@ -86,35 +83,15 @@ class SequentialLinearRun:
         n, nb = len(rad), len(pairs)
         self.pairs = pairs
         self.axis = _AXIS[self.direction]
-        self._r0 = float(rad.mean())
-        self._s0 = float(np.max(self.sigma_n))
-        l = minimum_image(pos, np.asarray(self.box, float), pairs) / self._r0
-        ri, rj = rad[pairs[:, 0]] / self._r0, rad[pairs[:, 1]] / self._r0
-        k = bond_stiffnesses(ri, rj, np.asarray(self.sigma_n, float) / self._s0,
-                             np.asarray(self.sigma_t, float) / self._s0)
-        self._B, self._D = _bond_operators(l, ri, rj, k, "scaled")
-        self._n = l / np.linalg.norm(l, axis=1)[:, None]
-        self._r_star = k["r_star"]  # scaled; Eq 7's beam area is 4π R*²
+        net = FluctuationStiffness(pos, rad, self.box, pairs, self.sigma_n, self.sigma_t)
+        self._net = net
+        self._r0, self._s0 = net.r0, net.s0
+        self._B, self._D, self._n, self._dof = net.B, net.D, net.normal, net.dof
+        self._r_star = net.k["r_star"]  # scaled; Eq 7's beam area is 4π R*²
         self._strength = np.asarray(self.strength, float) / self._s0
-        self._vol = float(np.prod(self.box)) / self._r0**3
-        Kb = np.einsum("bki,bkl,blj->bij", self._B, self._D, self._B)  # (nb, 18, 18)
-        self._Kb = Kb
-        # fluctuation dofs: 6 per particle (w, θ); global index of each bond's 12 particle dofs
-        self._dof = np.concatenate([6 * pairs[:, 0:1] + np.arange(6), 6 * pairs[:, 1:2] + np.arange(6)], axis=1)
-        rows = np.repeat(self._dof, 12, axis=1).ravel()
-        cols = np.tile(self._dof, (1, 12)).ravel()
-        A = sp.csr_matrix((Kb[:, 6:, 6:].ravel(), (rows, cols)), shape=(6 * n, 6 * n))
-        A.sum_duplicates()
-        A.sort_indices()
-        reg = REGULARIZATION * float(A.diagonal().mean())
-        A = (A + reg * sp.identity(6 * n, format="csr")).tocsr()
-        A.sort_indices()
-        self._A = A
-        self._keys = np.repeat(np.arange(6 * n, dtype=np.int64), np.diff(A.indptr)) * (6 * n) + A.indices
-        self._Kqe = np.zeros((6 * n, 6))
-        np.add.at(self._Kqe, self._dof.ravel(), Kb[:, 6:, 0:6].reshape(-1, 6))
-        self._Kee = Kb[:, 0:6, 0:6].sum(axis=0)
-        ml = amg_hierarchy(A, rigid_body_modes(pos / self._r0), max_coarse=2000, coarse_solver="splu")
+        self._vol = net.vol
+        self._A, self._Kqe = net.A, net.Kqe
+        ml = amg_hierarchy(net.A, net.near_null, max_coarse=2000, coarse_solver="splu")
         self._M = ml.aspreconditioner(cycle="V")
         self._x = np.zeros(6 * n)
         self._intact = np.ones(nb, bool)
@@ -144,7 +121,7 @@ class SequentialLinearRun:
 
     def stress_per_strain(self) -> np.ndarray:
         """(6,) Love stress (Eq 9, Voigt) of the current network per unit imposed strain, scaled."""
-        return (self._Kee[:, self.axis] + self._Kqe.T @ self._x) / self._vol
+        return (self._net.Kee[:, self.axis] + self._Kqe.T @ self._x) / self._vol
 
     def critical_strains(self) -> np.ndarray:
         """(nb,) strain at which each intact bond reaches σ_Rc under the current network (inf: broken
@@ -164,13 +141,7 @@ class SequentialLinearRun:
         return out
 
     def _remove(self, b: int) -> None:
-        dof = self._dof[b]
-        n6 = self._A.shape[0]
-        keys = (np.repeat(dof, 12) * n6 + np.tile(dof, 12))
-        idx = np.searchsorted(self._keys, keys)
-        np.subtract.at(self._A.data, idx, self._Kb[b, 6:, 6:].ravel())
-        np.subtract.at(self._Kqe, dof, self._Kb[b, 6:, 0:6])
-        self._Kee -= self._Kb[b, 0:6, 0:6]
+        self._net.add(b, -self._net.bond_block(b))
         self._intact[b] = False
 
     # -- the loading ------------------------------------------------------------------------

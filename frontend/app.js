@@ -754,7 +754,7 @@ function summaryPanel(s) {
     if (typeof s[key] !== "number") continue;
     dl.append(h("dt", { text: label }), h("dd", { dataset: { key }, text: `${fmtNum(s[key] / scale, 4)} ${unit}` }));
   }
-  const err = s.elastic_route_error; // solver.elastic_check = "static": explicit moduli vs the static solve
+  const err = s.elastic_route_error; // solver.elastic_check = "static": explicit slopes vs the static solve
   if (err && typeof err === "object" && (typeof err.E_x === "number" || typeof err.E_y === "number")) {
     const pct = (v) => (typeof v === "number" ? `${v >= 0 ? "+" : ""}${fmtNum(100 * v, 2)} %` : "n/a");
     dl.append(h("dt", { text: "Explicit moduli vs static solve" }),
@@ -786,9 +786,10 @@ function analyticPanel(s) {
   for (const [simKey, modelKey, label, unit, scale] of ANALYTIC_ROWS) {
     const model = a[modelKey];
     if (typeof model !== "number") continue;
-    // a full run that did not load this direction still has the modulus of its static check
-    const fromStatic = typeof s[simKey] !== "number" && typeof s[`${simKey}_static`] === "number";
-    const sim = fromStatic ? s[`${simKey}_static`] : s[simKey];
+    // E_x, E_y are the static solve's (moduli_source "static"), also for a direction the run did not load
+    const fromStatic = typeof s[`${simKey}_static`] === "number"
+      && (s.moduli_source === "static" || typeof s[simKey] !== "number");
+    const sim = typeof s[simKey] === "number" ? s[simKey] : s[`${simKey}_static`];
     const printed = a[`${modelKey}_printed`];
     body.append(h("tr", { dataset: { model: modelKey } },
       h("td", { text: fromStatic ? `${label} (static solve)` : label }),
@@ -815,7 +816,9 @@ function costPanel(job) {
     ["Particles", s.particles ?? job.particles], ["Bonds", s.bonds], ["Bond coordination Z_b", s.bond_coordination],
     ["Density D", s.density], ["Interface thickness", s.interface_thickness_diameters !== undefined
       ? `${fmtNum(s.interface_thickness_diameters, 3)} particle diameters` : undefined],
-    ["Steps", s.steps], ["Wall time", fmtDuration(s.wall_time_s ?? job.wall_time_s)],
+    ["Route", s.route ? (s.route_reason ? `${s.route}: ${s.route_reason}` : s.route) : undefined],
+    [s.route === "implicit" || s.route === "sequential_linear" ? "Linear solves" : "Steps", s.steps],
+    ["Wall time", fmtDuration(s.wall_time_s ?? job.wall_time_s)],
     ["Timings", Object.keys(t).length ? Object.entries(t).map(([k, v]) => `${k} ${fmtDuration(v)}`).join(" · ") : undefined],
     ["Engine", s.engine_version ?? job.engine_version], ["Attempts", job.attempts],
   ];

@@ -27,7 +27,7 @@ def alumina(n: int, s_i_over_s_t: float, seed: int = 1, **solver) -> dict:
             "tablet": {"young_modulus": E_T, "poisson_ratio": 0.2, "strength": S_T},
             "interface": {"young_modulus": 0.1 * E_T, "poisson_ratio": 0.2, "strength": s_i_over_s_t * S_T},
             "loading": {"directions": ["axial"]}, "discretization": {"particles": n, "seed": seed},
-            "solver": {"kinetic_energy_tolerance": 1e-6, **solver}}
+            "solver": {"mode": "full", "kinetic_energy_tolerance": 1e-6, **solver}}
 
 
 def rho10(n: int, rho0: float, e_ratio: float, seed: int = 1) -> dict:
@@ -37,7 +37,7 @@ def rho10(n: int, rho0: float, e_ratio: float, seed: int = 1) -> dict:
             "tablet": {"young_modulus": 1e11, "poisson_ratio": 0.2, "strength": 2e7},
             "interface": {"young_modulus": e_ratio * 1e11, "poisson_ratio": 0.2, "strength": 2e7 / 6},
             "loading": {"directions": ["axial"]}, "discretization": {"particles": n, "seed": seed},
-            "solver": {"kinetic_energy_tolerance": 1e-6}}
+            "solver": {"mode": "full", "kinetic_energy_tolerance": 1e-6}}
 
 
 def report(case: str, **values) -> None:
@@ -112,8 +112,8 @@ def test_stiffness_contrast_1e_3() -> None:
     interface relaxes ~30x slower per step and the explicit route needs that many more steps; the
     static route (AMG-CG: ~5x the iterations of E_i/E_t = 0.1) gives the moduli. At 80,000 particles
     (the interface 3.3 particle diameters thick) E_y is within 10 % of corrected Eq 27 and E_x within
-    25 % of the continuum FE of the same cell (the DEM interface of a few particles is stiffer than
-    a continuum: +18 % at 20,000, docs/validation.md). The static solve's energy balance is its
+    −1 % to +9 % of the continuum FE of the same cell (the DEM interface of a few particles is stiffer
+    than a continuum: +18 % at 20,000, docs/validation.md). The static solve's energy balance is its
     relative residual (stored energy = work exactly for a linear solve): below 1e-8."""
     from engine.continuum import cell_moduli
     from engine.rve import rve_sizing
@@ -131,7 +131,10 @@ def test_stiffness_contrast_1e_3() -> None:
            E_y=sm["E_y"], E_y_Eq27=sm["analytic"]["E_y_bertoldi"], dt_ratio=dt_soft / dt_ref,
            wall_s=sm["timings"]["solve"], static_residual=sm.get("static_residual", float("nan")))
     assert sm["E_y"] == pytest.approx(sm["analytic"]["E_y_bertoldi"], rel=0.10)
-    assert sm["E_x"] / 1e11 == pytest.approx(fe.E_x, rel=0.25)
+    # Measured (not re-run with this window): seed 1 +2.5 % (0.0652 vs FE 0.0637, docs/benchmarks.md
+    # "Hard cases"); the same cell at 80,000, seeds 1-3, +4.1 % ± 1.5 % (docs/validation.md, soft
+    # interface; per seed +2.4, +4.9, +4.9 %): mean ± 3 std is −0.3 % to +8.4 %, so [−1 %, +9 %].
+    assert 0.99 * fe.E_x < sm["E_x"] / 1e11 < 1.09 * fe.E_x
     assert dt_soft == pytest.approx(dt_ref, rel=1e-9)
     if sm.get("static_residual") is not None:
         assert sm["static_residual"] < 1e-8

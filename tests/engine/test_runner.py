@@ -76,11 +76,14 @@ def test_bulk_run_summary_and_hdf5(tmp_path):
     assert s["regime"] is None  # bulk has no regime
     # D: the packing is densified affinely to exactly D_final = 0.65 (Fig. 3c); rel 1e-9 is rounding
     assert s["density"] == pytest.approx(0.65, rel=1e-9)
-    # The calibrated engine must return the requested modulus; 600 particles is a coarse sample,
-    # so the tolerance (20%) is sized to its seed-to-seed scatter, not to the calibration's 3%.
-    assert s["E"] == pytest.approx(1.0e11, rel=0.2)
-    # A brittle bulk sample fails near its calibrated tensile strength (coarse n: 35%).
-    assert s["sigma_max"] == pytest.approx(1.0e9, rel=0.35)
+    # The calibrated engine must return the requested modulus. Measured on this spec, seeds 1-20:
+    # E = (1.002 ± 0.029) × requested (0.963-1.069; seed 1: 1.021), so 9% = mean offset + 3 std.
+    assert s["E"] == pytest.approx(1.0e11, rel=0.09)
+    # A brittle bulk sample fails near its calibrated tensile strength. Measured, seeds 1-20:
+    # Σ_max = (1.048 ± 0.060) × requested (0.883-1.128; seed 1: 1.078; seeds 1-3 alone scatter only
+    # 0.007, too few to size it): the window is mean ± 3 std about that mean, which lies 5% above
+    # the request at 600 particles (the calibration's strength is measured at 7,000).
+    assert 0.87e9 < s["sigma_max"] < 1.23e9
     assert s["steps"] > 0 and s["wall_time_s"] > 0
     out = res.write_hdf5(tmp_path / "r.h5")
     with h5py.File(out) as f:
@@ -255,8 +258,9 @@ def test_a_run_stopped_before_its_second_record_still_gives_a_summary(loading, s
     assert c["steps"] == s["steps"] and np.isfinite(c["sigma_max"]) and c["sigma_max"] > 0
     assert s["E"] is not None and s["E"] > 0
     if "max_strain" in loading and loading["max_strain"]:
-        # 36 steps of 2e-6 at most: far inside the elastic range, E within the 600-particle scatter
-        assert s["E"] == pytest.approx(1.0e11, rel=0.2)
+        # 36-40 steps: far inside the elastic range. Measured on this spec, seeds 1-10: E = (1.001 ±
+        # 0.041) × requested (0.928-1.047; seed 1: 1.039): 13% = mean offset + 3 std at 400 particles.
+        assert s["E"] == pytest.approx(1.0e11, rel=0.13)
 
 
 def test_bulk_without_an_axial_test_reports_null_E_and_nu():

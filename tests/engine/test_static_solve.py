@@ -245,8 +245,10 @@ def test_rve_moduli_of_homogeneous_sample_are_plane_strain(network: BondNetwork)
 def test_first_break_is_a_fraction_of_the_strength(network: BondNetwork) -> None:
     out = first_break_stress(network, strength=1.0e7)
     # The most loaded bond breaks first: the macroscopic stress is below the bond strength and
-    # of the order of the paper's Σ/σ_Rc = 1/2.12 (the peak comes later, after some damage).
-    assert 0.1e7 < out["stress"] < 0.6e7
+    # below the paper's peak Σ/σ_Rc = 1/2.12 = 0.47 (the peak comes later, after some damage).
+    # Measured at n = 1000, seeds 1-20: (0.407 ± 0.029) σ_Rc (0.350-0.451; this packing, seed 2:
+    # 0.428); the first break is an extreme over the bonds, so the window is mean ± 3 std.
+    assert 0.32e7 < out["stress"] < 0.49e7
 
 
 # ---------------------------------------------------------------------------------------------

@@ -46,9 +46,12 @@ def test_static_route_matches_corrected_eq27_on_a_small_rve() -> None:
     particles the interface is ~2.3 particle diameters thick, so one particle layer more or less
     per band would move φ by ~±0.2 and E_y by ~±25 %; the measured agreement at this size is 0.2 %
     (docs/validation.md), and the issue's own acceptance is 10 %: the test uses that 10 %. E_x is
-    checked only for the right side of the Voigt/Reuss bounds (2,000 particles resolve the shear
-    lag too coarsely for Eq 24's 15 %: the overlap is ~20 particle diameters).
+    checked against the plane-strain FE continuum of the same cell (`engine.continuum`, the DEM's
+    one-diameter end gap), not Eq 24 (Eq 24 fails at φ = 0.5: "What limits the accuracy").
     """
+    from engine.continuum import cell_moduli
+    from engine.rve import rve_sizing
+
     s = vr.spec(20.0, 0.25, 0.5, 2000, 1)
     sm = _summary(s)
     et, ei_ratio, phi = vr.E_T, 0.1, 0.5
@@ -57,9 +60,12 @@ def test_static_route_matches_corrected_eq27_on_a_small_rve() -> None:
     ey = sm["E_y"] / et
     ey_a = sm["analytic"]["E_y_bertoldi_normalized"]
     assert ey == pytest.approx(ey_a, rel=vr.TOL_EY)
-    reuss = 1.0 / (phi + (1 - phi) / ei_ratio)  # E/E_t bounds of the two-phase mixture
-    voigt = phi + (1 - phi) * ei_ratio
-    assert reuss * 0.9 < sm["E_x"] / et < voigt / (1 - vr.NU**2)
+    gap = 1.0 / rve_sizing(20.0, phi, 4, 2000, overlap_ratio=0.25).tablet_thickness_d
+    fe = cell_moduli(20.0, 0.25, phi, 1.0, vr.NU, ei_ratio, vr.NU, gap_width=gap).E_x  # 0.4232
+    # The DEM sits below the continuum by the first-order boundary error of Eq 2 (E∞ − B/√n). Its
+    # documented −4.5 % from 10,000 to 40,000 (6 seeds) gives −9 % at 10,000 and −20 % at 2,000;
+    # measured here, seeds 1-10: −21.1 % ± 3.1 % (seed 1: −22.8 %), so the window is mean ± 3 std.
+    assert 0.69 * fe < sm["E_x"] / et < 0.89 * fe
     assert sm["steps"] == 0 and sm["sigma_max"] is None  # no time stepping on the static route
 
 

@@ -133,6 +133,9 @@ def test_alumina_job_live_then_result(page: Page, service, console) -> None:
     # watch the bar move); the field sits in the solver group's advanced controls
     page.click("summary:has-text('More solver controls')")
     fill(page, {"solver.kinetic_energy_tolerance": "1e-7"})
+    # the explicit route, to watch it run: under "auto" this strain cap (below the first break) is
+    # answered by one static solve, with no progress to show
+    page.select_option("#f-solver-mode", "full")
     shot(page, "submit")
     with page.expect_response(re.compile(r"/api/v1/jobs$")) as resp:
         page.click("#submit-button")
@@ -141,7 +144,7 @@ def test_alumina_job_live_then_result(page: Page, service, console) -> None:
     sent = json.loads(resp.value.request.post_data or "{}")
     assert sent["tablet"]["young_modulus"] == 4.0e11 and sent["interface"]["strength"] == 5.3e8  # SI
     assert sent["geometry"]["aspect_ratio"] == 14 and sent["loading"]["max_strain"] == 0.0008
-    assert sent["solver"]["kinetic_energy_tolerance"] == 1e-7
+    assert sent["solver"]["kinetic_energy_tolerance"] == 1e-7 and sent["solver"]["mode"] == "full"
     job_id = body["id"]
     expect(page.locator("#page-job")).to_have_attribute("data-id", job_id)
 
