@@ -9,6 +9,8 @@ rotation θ (6); bond b's relative motion is δ_b = B_b [e, w_i, θ_i, w_j, θ_j
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -17,6 +19,24 @@ from engine.static_solve import _bond_operators, bond_stiffnesses, minimum_image
 #: regularisation of the fluctuation stiffness (relative to its mean diagonal): removes the uniform
 #: translation null space and that of a cluster cut loose by breaks; 1e-12 moves no force visibly
 REGULARIZATION = 1e-12
+
+
+@dataclass
+class NetworkLoadingInput:
+    """The inputs every route without time stepping takes [SI]: positions (n, 3) [m], radii (n,) [m],
+    box (3,) [m], pairs (nb, 2), per-bond σ_N*, σ_T*, σ_Rc (nb,) [Pa], bond phases (nb,) (0 tablet,
+    1 interface, 2 mixed), the loaded `direction` ('x', 'y') and `max_strain` (None: to failure)."""
+
+    position: np.ndarray
+    radius: np.ndarray
+    box: np.ndarray
+    pairs: np.ndarray
+    sigma_n: np.ndarray
+    sigma_t: np.ndarray
+    strength: np.ndarray
+    bond_phase: np.ndarray
+    direction: str = "x"
+    max_strain: float | None = None
 
 
 class FluctuationStiffness:

@@ -49,7 +49,7 @@ import numpy as np
 import scipy.sparse.linalg as spla
 
 from engine import config
-from engine.assembly import FluctuationStiffness
+from engine.assembly import FluctuationStiffness, NetworkLoadingInput
 from engine.bond_law import beam_area
 from engine.static_solve import amg_hierarchy
 
@@ -78,35 +78,24 @@ FREE_STRAINS = {"fixed": {0: (), 1: (), 2: ()}, "free_3d": {0: (1, 2), 1: (0, 2)
 
 
 @dataclass
-class ImplicitRun:
+class ImplicitRun(NetworkLoadingInput):
     """Quasi-static tension along `direction` solved state by state (see the module docstring).
 
-    Inputs [SI]: positions (n, 3) [m], radii (n,) [m], box (3,) [m], pairs (nb, 2), per-bond σ_N*,
-    σ_T*, σ_Rc (nb,) [Pa], bond phases (nb,) (0 tablet, 1 interface, 2 mixed), `friction` μ,
-    `lateral` ('fixed', 'free_3d', 'free_plane'), `max_strain` (None: to failure or the safe cap),
-    `strain_increment` (largest strain step between two states), `breaks_per_solve`, `tol`
-    (equilibrium residual), `max_solves` (None: no cap).
+    Inputs: those of `engine.assembly.NetworkLoadingInput` (`max_strain` None: to failure or the safe
+    cap), and `friction` μ, `lateral` ('fixed', 'free_3d', 'free_plane'), `strain_increment` (largest
+    strain step between two states), `breaks_per_solve`, `tol` (equilibrium residual), `max_solves`
+    (None: no cap).
 
     Outputs: `curve` (the explicit route's curve keys), `broken_at_strain` (nb,) [-] (NaN: intact),
     `steps` (linear solves), `reason`, `residual` (worst accepted equilibrium residual),
     `iterations` (CG iterations, all solves), `energies` [J] (work, stored, friction, released).
     """
 
-    position: np.ndarray
-    radius: np.ndarray
-    box: np.ndarray
-    pairs: np.ndarray
-    sigma_n: np.ndarray
-    sigma_t: np.ndarray
-    strength: np.ndarray
-    bond_phase: np.ndarray
-    direction: str = "x"
     lateral: str = "fixed"
     friction: float = config.DEFAULT_FRICTION
-    max_strain: float | None = None
-    strain_increment: float = 1e-4
-    breaks_per_solve: int = 1
-    tol: float = 1e-6
+    strain_increment: float = config.IMPLICIT_STRAIN_INCREMENT
+    breaks_per_solve: int = config.BREAKS_PER_SOLVE
+    tol: float = config.EQUILIBRIUM_TOLERANCE
     max_solves: int | None = None
     finish_fraction: float = config.FINISH_FRACTION
     arrest_strain_fraction: float | None = config.ARREST_STRAIN_FRACTION

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse.linalg as spla
 
-from engine.assembly import FluctuationStiffness
+from engine.assembly import FluctuationStiffness, NetworkLoadingInput
 from engine.bond_law import rankine_stress
 from engine.static_solve import amg_hierarchy
 
@@ -48,7 +48,7 @@ FAILURE_STRESS_SHARE = 0.05
 
 
 @dataclass
-class SequentialLinearRun:
+class SequentialLinearRun(NetworkLoadingInput):
     """Event-driven elastic-brittle loading of a periodic bond network along one axis.
 
     Inputs as `engine.simulation.Simulation`: positions, radii [m], box [m], bonded pairs, per-bond
@@ -59,17 +59,7 @@ class SequentialLinearRun:
     `residual` (worst relative CG residual), `iterations` (CG iterations, all events).
     """
 
-    position: np.ndarray
-    radius: np.ndarray
-    box: np.ndarray
-    pairs: np.ndarray
-    sigma_n: np.ndarray
-    sigma_t: np.ndarray
-    strength: np.ndarray
-    bond_phase: np.ndarray
-    direction: str = "x"
     max_breaks: int = 1000
-    max_strain: float | None = None
     tol: float = CG_TOLERANCE
     steps: int = field(init=False, default=0)
     reason: str = field(init=False, default="")

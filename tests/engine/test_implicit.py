@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_runner import rve_spec as runner_rve_spec
 
 import engine
 from engine.implicit import ImplicitRun
@@ -22,17 +23,11 @@ from engine.static_solve import BondNetwork
 
 
 def rve_spec(n: int = 600) -> dict:
-    """ρ = 6, k = 0.5, φ = 0.75, 3 layers, E_i/E_t = 0.1, Σ/E = 3e-3 (tests/engine/test_runner.py)."""
-    return {
-        "name": "implicit RVE",
-        "geometry": {"type": "brick_and_mortar", "aspect_ratio": 6, "overlap_ratio": 0.5,
-                     "tablet_fraction": 0.75, "thickness_layers": 3},
-        "tablet": {"young_modulus": 1.0e11, "poisson_ratio": 0.2, "strength": 3.0e8},
-        "interface": {"young_modulus": 1.0e10, "poisson_ratio": 0.2, "strength": 5.0e7},
-        "loading": {"directions": ["axial"], "max_strain": None},
-        "discretization": {"particles": n, "seed": 1},
-        "solver": {"mode": "implicit"},
-    }
+    """ρ = 6, k = 0.5, φ = 0.75, 3 layers, E_i/E_t = 0.1, Σ/E = 3e-3: the cell of test_runner, axial only."""
+    spec = runner_rve_spec(n)
+    spec.update(name="implicit RVE", loading={"directions": ["axial"], "max_strain": None},
+                solver={"mode": "implicit"})
+    return spec
 
 
 @pytest.fixture(scope="module")
