@@ -42,7 +42,6 @@ the mean radius and stresses by the largest σ_N, as in `engine.static_solve.Bon
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -53,7 +52,6 @@ from engine.assembly import FluctuationStiffness, NetworkLoadingInput
 from engine.bond_law import beam_area
 from engine.static_solve import amg_hierarchy
 
-_DEBUG = bool(os.environ.get("NACRELAB_IMPLICIT_DEBUG"))
 _AXIS = {"x": 0, "y": 1, "z": 2}
 #: bond states
 INTACT, OPEN, STICK, SLIP = 0, 1, 2, 3
@@ -348,10 +346,6 @@ class ImplicitRun(NetworkLoadingInput):
                     break
                 alpha *= 0.5
             q, e, f, trial, Rq, Re, res = q1, e1, f1, trial1, Rq1, Re1, res1
-            if _DEBUG:
-                st = trial["status"]
-                print(f"newton res {res:.3e} alpha {alpha:.3g} open {np.sum(st == OPEN)} stick {np.sum(st == STICK)} "
-                      f"slip {np.sum(st == SLIP)}")
         raise RuntimeError(f"implicit route: no equilibrium in {MAX_NEWTON} Newton iterations at strain "
                            f"{e_axis * 1.0:.4g} (residual {res:.2e})")
 
