@@ -8,7 +8,6 @@ from sqlalchemy import Engine, create_engine, event, text
 from sqlalchemy.orm import Session, sessionmaker
 
 from backend.core.config import Settings
-from backend.models import Base
 
 
 def make_engine(settings: Settings) -> Engine:
@@ -29,15 +28,22 @@ def make_engine(settings: Settings) -> Engine:
 
 
 class Database:
-    """The engine, a session factory, and schema creation (create_all: the registry is self-migrating
-    only by adding tables; a column change needs a migration tool)."""
+    """The engine, a session factory, and the schema's migrations (`migrate`: Alembic, to head)."""
 
     def __init__(self, settings: Settings) -> None:
         self.engine = make_engine(settings)
         self.sessionmaker = sessionmaker(self.engine, expire_on_commit=False)
 
+    def migrate(self) -> None:
+        """Bring the registry to the newest schema (`backend.migrations`): creates a fresh one, stamps
+        one written by a release before migrations, waits for another process migrating the same one."""
+        from backend.migrations import upgrade
+
+        upgrade(self.engine)
+
     def create_all(self) -> None:
-        Base.metadata.create_all(self.engine)
+        """The previous releases' name of `migrate` (it never creates tables beside the migrations)."""
+        self.migrate()
 
     def session(self) -> Session:
         return self.sessionmaker()

@@ -65,7 +65,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        db.create_all()
+        db.migrate()
         scheduler = Scheduler(settings, db, state.redis, state.celery)
         if settings.scheduler_enabled:
             scheduler.start()

@@ -11,4 +11,6 @@ Numba. docs/CONTRACTS-internal.md describes the boundary in prose.
 - `contract.redis_schema`: Redis key names and the progress hash's encoding.
 - `contract.states`: job states; `TERMINAL`, the ones an outcome file holds.
 - `contract.tasks`: the Celery task name, its queue, time limits and the shared broker options.
+- `contract.table`: a study as a table (one row per job, the summary flattened), for the API's
+  `table.csv` / `table.json` and so for the Python client's `Study.table()`.
 """

@@ -135,7 +135,7 @@ def admin_token(env: dict[str, str]) -> str:
                         database_url=env.get("DATABASE_URL") or None)
     db = Database(settings)
     try:
-        db.create_all()
+        db.migrate()
         with db.session() as s:
             admin = s.scalar(select(User).where(User.is_admin.is_(True)).order_by(User.id))
             return ensure_user_token(s, admin.name if admin else "admin", admin=True)

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -20,12 +19,7 @@ from typing import Any
 import httpx
 
 from contract.states import RUNNING, SUCCEEDED, TERMINAL
-
-
-class ClientError(Exception):
-    def __init__(self, message: str, code: int = 1) -> None:
-        super().__init__(message)
-        self.code = code
+from nacrelab.client import APIError, AuthenticationError, Client, ConnectionFailed, InputRejected, Job, Study
 
 
 def error_text(resp: httpx.Response) -> str:
@@ -47,23 +41,16 @@ def error_text(resp: httpx.Response) -> str:
     return detail if isinstance(detail, str) else json.dumps(detail)
 
 
-class Client:
-    def __init__(self, url: str, token: str | None, timeout_s: float = 30.0) -> None:
-        headers = {"Authorization": f"Bearer {token}"} if token else {}
-        self.http = httpx.Client(base_url=url.rstrip("/") + "/api/v1", headers=headers, timeout=timeout_s)
-
-    def request(self, method: str, path: str, **kwargs: Any) -> Any:
-        try:
-            resp = self.http.request(method, path, **kwargs)
-        except httpx.HTTPError as exc:
-            raise ClientError(f"cannot reach {self.http.base_url}: {exc}") from None
-        if resp.status_code in (401, 403):
-            raise ClientError(f"{resp.status_code}: {error_text(resp)} (set NACRELAB_TOKEN)")
-        if resp.status_code == 422:
-            raise ClientError(f"the spec was refused:\n{error_text(resp)}", code=2)
-        if resp.status_code >= 400:
-            raise ClientError(f"{resp.status_code}: {error_text(resp)}")
-        return resp.json()
+def failure(exc: Exception) -> tuple[str, int]:
+    """What `nacrelab submit` prints for a client error, and its exit code (2: the spec was refused)."""
+    if isinstance(exc, ConnectionFailed):
+        return f"cannot reach {exc.base_url}: {exc.reason}", 1
+    assert isinstance(exc, APIError)
+    if isinstance(exc, AuthenticationError):
+        return f"{exc.status_code}: {error_text(exc.response)} (set NACRELAB_TOKEN)", 1
+    if isinstance(exc, InputRejected) and exc.status_code == 422:
+        return f"the spec was refused:\n{error_text(exc.response)}", 2
+    return f"{exc.status_code}: {error_text(exc.response)}", 1
 
 
 def _fmt_eta(eta: Any) -> str:
@@ -106,20 +93,6 @@ def _draw(line: str, tty: bool, last: list, status: str = "") -> None:
         last[:] = [line, status, time.monotonic()]
 
 
-def wait_job(client: Client, job_id: str, poll_s: float = 1.0) -> dict[str, Any]:
-    tty = sys.stderr.isatty()
-    last: list = []
-    while True:
-        job = client.request("GET", f"/jobs/{job_id}")
-        status = job.get("status", "?")
-        _draw(progress_line(status, job.get("progress")), tty, last, status)
-        if status in TERMINAL:
-            if tty:
-                sys.stderr.write("\n")
-            return job
-        time.sleep(poll_s)
-
-
 def _study_counts(study: dict[str, Any]) -> dict[str, int]:
     counts = study.get("counts")
     if isinstance(counts, dict):
@@ -131,23 +104,37 @@ def _study_counts(study: dict[str, Any]) -> dict[str, int]:
     return out
 
 
-def wait_study(client: Client, study_id: str, poll_s: float = 1.0) -> dict[str, Any]:
+def wait_job(job: Job, poll_s: float = 1.0) -> dict[str, Any]:
+    """`Job.wait` drawing this command's own progress line (kept as it was before the client)."""
     tty = sys.stderr.isatty()
     last: list = []
-    while True:
-        study = client.request("GET", f"/studies/{study_id}")
-        counts = _study_counts(study)
-        total = sum(counts.values()) or int(study.get("n_jobs") or 0) or 1
-        done = sum(counts.get(s, 0) for s in TERMINAL)
-        status = study.get("status") or (SUCCEEDED if done == total else RUNNING)
+
+    def draw(j: Job) -> None:
+        _draw(progress_line(j.status, j.progress), tty, last, j.status)
+
+    job.wait(progress=False, poll_s=poll_s, callback=draw)
+    if tty:
+        sys.stderr.write("\n")
+    return job.record
+
+
+def wait_study(study: Study, poll_s: float = 1.0) -> dict[str, Any]:
+    tty = sys.stderr.isatty()
+    last: list = []
+
+    def draw(s: Study) -> None:
+        counts = _study_counts(s.record)
+        total = sum(counts.values()) or int(s.record.get("n_jobs") or 0) or 1
+        done = sum(counts.get(k, 0) for k in TERMINAL)
+        status = s.record.get("status") or (SUCCEEDED if done == total else RUNNING)
         bar = "#" * int(round(30 * done / total))
         text = ", ".join(f"{k} {v}" for k, v in sorted(counts.items()) if v)
         _draw(f"[{bar:.<30}] {done}/{total} jobs  {status:<9}  {text}", tty, last, f"{status} {done}")
-        if done >= total:
-            if tty:
-                sys.stderr.write("\n")
-            return study
-        time.sleep(poll_s)
+
+    study.wait(progress=False, poll_s=poll_s, callback=draw)
+    if tty:
+        sys.stderr.write("\n")
+    return study.record
 
 
 def print_summary(job: dict[str, Any]) -> None:
@@ -161,8 +148,6 @@ def print_summary(job: dict[str, Any]) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    url = getattr(args, "url", None) or os.environ.get("NACRELAB_URL") or "http://127.0.0.1:8000"
-    token = getattr(args, "token", None) or os.environ.get("NACRELAB_TOKEN")
     try:
         spec = json.loads(Path(args.spec).read_text())
     except FileNotFoundError:
@@ -171,11 +156,13 @@ def main(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"nacrelab submit: {args.spec} is not valid JSON: {exc}", file=sys.stderr)
         return 2
-    client = Client(url, token)
+    # --url, --token, else $NACRELAB_URL, $NACRELAB_TOKEN (the client's own defaults)
+    client = Client(getattr(args, "url", None) or None, getattr(args, "token", None) or None)
     study = isinstance(spec, dict) and "sweep" in spec
     try:
-        created = client.request("POST", "/studies" if study else "/jobs", json=spec)
-        ident = created.get("id")
+        submitted = client.submit(spec)
+        created = submitted.record
+        ident = submitted.id
         kind = "study" if study else "job"
         # with --json, stdout is the JSON document alone (this line goes to stderr)
         print(f"{kind} {ident}: {created.get('status', 'accepted')}", flush=True,
@@ -184,13 +171,16 @@ def main(args: argparse.Namespace) -> int:
             if getattr(args, "json", False):
                 print(json.dumps(created, indent=1))
             return 0
-        final = wait_study(client, ident) if study else wait_job(client, ident)
-    except ClientError as exc:
-        print(f"nacrelab submit: {exc}", file=sys.stderr)
-        return exc.code
+        final = wait_study(submitted) if isinstance(submitted, Study) else wait_job(submitted)
+    except (APIError, ConnectionFailed) as exc:
+        message, code = failure(exc)
+        print(f"nacrelab submit: {message}", file=sys.stderr)
+        return code
     except KeyboardInterrupt:
         print("\nnacrelab submit: stopped waiting (the job keeps running)", file=sys.stderr)
         return 130
+    finally:
+        client.close()
     if getattr(args, "json", False):
         print(json.dumps(final, indent=1))
     elif study:

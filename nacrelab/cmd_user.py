@@ -27,7 +27,7 @@ def main(args: argparse.Namespace) -> int:
         return 2
     db = Database(settings)
     try:
-        db.create_all()
+        db.migrate()
         with db.session() as session:
             try:
                 _, token = create_user(session, name, admin=bool(args.admin))

@@ -6,6 +6,7 @@ import re
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Body, Path, Query, Response, status
+from pydantic import BaseModel, Field
 from sqlalchemy import func, select
 
 from backend.aggregate import SEED, aggregate, flatten_numeric, overall_status, parameters, status_counts
@@ -26,6 +27,7 @@ from backend.services import submit_study
 from backend.sync import cancel, sync_job
 from backend.timeutil import aware
 from contract.states import ACTIVE
+from contract.table import study_rows, to_csv
 
 router = APIRouter(prefix="/studies", tags=["studies"])
 STUDY_BODY = {"requestBody": {"required": True, "description": "a spec plus `sweep`",
@@ -94,6 +96,51 @@ def cancel_study(session: SessionDep, settings: SettingsDep, r: RedisDep, user: 
     for job in {p.job_id: p.job for p in study.points if p.job.status in ACTIVE}.values():
         cancel(session, settings, r, job)
     return study_public(study)
+
+
+class StudyTable(BaseModel):
+    """A study as a table (the Python client's `Study.table()`): one row per job."""
+
+    id: str = Field(description="the study's id")
+    columns: list[str] = Field(description="point, job_id, the swept paths but the seed, seed, status, then "
+                                           "the summary flattened to dotted keys (SI units, as in the summary)")
+    data: list[dict[str, Any]] = Field(description="one object per job, keyed by `columns` (null: no value)")
+    count: int = Field(description="jobs (rows)")
+
+
+def study_table(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
+                study_id: str) -> tuple[Study, list[str], list[dict[str, Any]]]:
+    study = visible_study(session, user, study_id)
+    _sync_points(session, settings, r, study)
+    base_seed = (study.spec.get("discretization") or {}).get("seed")
+    points = [{"point": p.index, "job_id": p.job_id, "params": p.params, "status": p.job.status,
+               "seed": p.params.get(SEED, (p.job.spec.get("discretization") or {}).get("seed", base_seed)),
+               "summary": p.job.summary} for p in study.points]
+    columns, rows = study_rows(study.sweep, points)
+    return study, columns, rows
+
+
+@router.get("/{study_id}/table.json", response_model=StudyTable, responses=ERRORS,
+            summary="The study as a table (JSON): one row per job, the summary flattened")
+def study_table_json(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
+                     study_id: StudyId) -> StudyTable:
+    """Columns `point` (the index in the sweep), `job_id`, each swept path but the seed, `seed`,
+    `status`, then every summary value under its dotted key (`broken_bonds.tablet`,
+    `directions.axial.sigma_max`); a job without a summary yet has null there."""
+    study, columns, rows = study_table(session, settings, r, user, study_id)
+    return StudyTable(id=study.id, columns=columns, data=rows, count=len(rows))
+
+
+@router.get("/{study_id}/table.csv", response_class=Response,
+            responses={200: {"description": "the table as CSV",
+                             "content": {"text/csv": {"schema": {"type": "string"}}}}, **ERRORS},
+            summary="The study as a table (CSV): one row per job, the summary flattened")
+def study_table_csv(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
+                    study_id: StudyId) -> Response:
+    """The rows of `table.json` as CSV for a spreadsheet: an empty cell for no value, a list as JSON."""
+    study, columns, rows = study_table(session, settings, r, user, study_id)
+    return Response(to_csv(columns, rows), media_type="text/csv",
+                    headers={"Content-Disposition": f'attachment; filename="{study.id}-table.csv"'})
 
 
 @router.get("/{study_id}/plots/{name}", responses={**ERRORS, 422: INPUT_ERRORS[422]},

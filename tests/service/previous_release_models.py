@@ -1,0 +1,131 @@
+# The registry models of the last release before migrations, verbatim: `git show f5effb0:backend/models.py`
+# (unchanged up to 44e10aa). Frozen: tests/service/test_migrations.py builds a registry as that release
+# did (`Base.metadata.create_all`) and fills it with this ORM. Never edit it; a later release that needs
+# the same kind of test adds a frozen copy of its own.
+
+"""The job registry (SQLAlchemy 2): users, hashed tokens, jobs, studies and their points.
+
+The registry is the source of truth: Redis only carries the broker messages, progress, heartbeats
+and cancel flags, all of which can be lost and rebuilt (see `backend.dispatcher`, `backend.reaper`).
+"""
+
+from __future__ import annotations
+
+import uuid
+from datetime import UTC, datetime
+from typing import Any
+
+from sqlalchemy import JSON, Boolean, DateTime, Float, ForeignKey, Index, Integer, String, Text
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
+
+from contract.states import QUEUED, TERMINAL
+
+
+def utcnow() -> datetime:
+    return datetime.now(UTC)
+
+
+def new_id() -> str:
+    return uuid.uuid4().hex
+
+
+class Base(DeclarativeBase):
+    type_annotation_map = {dict[str, Any]: JSON, list[Any]: JSON}
+
+
+class User(Base):
+    __tablename__ = "users"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    name: Mapped[str] = mapped_column(String(100), unique=True)
+    is_admin: Mapped[bool] = mapped_column(Boolean, default=False)
+    created: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    # Per-user overrides of the Settings limits (None: the service default).
+    max_queued_jobs: Mapped[int | None] = mapped_column(Integer, default=None)
+    max_particles: Mapped[int | None] = mapped_column(Integer, default=None)
+    max_sweep_size: Mapped[int | None] = mapped_column(Integer, default=None)
+    max_wall_time_s: Mapped[float | None] = mapped_column(Float, default=None)
+
+    tokens: Mapped[list[Token]] = relationship(back_populates="user", cascade="all, delete-orphan")
+
+
+class Token(Base):
+    """An API token, stored as its SHA-256 hex digest only (the token itself is shown once)."""
+
+    __tablename__ = "tokens"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    user_id: Mapped[int] = mapped_column(ForeignKey("users.id", ondelete="CASCADE"), index=True)
+    token_hash: Mapped[str] = mapped_column(String(64), unique=True)
+    created: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+    user: Mapped[User] = relationship(back_populates="tokens")
+
+
+class Job(Base):
+    __tablename__ = "jobs"
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True, default=new_id)
+    owner_id: Mapped[int] = mapped_column(ForeignKey("users.id", ondelete="CASCADE"), index=True)
+    name: Mapped[str] = mapped_column(String(200), default="")
+    status: Mapped[str] = mapped_column(String(16), default=QUEUED, index=True)
+    spec: Mapped[dict[str, Any]] = mapped_column(JSON)
+    spec_hash: Mapped[str] = mapped_column(String(128), index=True)
+    engine_version: Mapped[str] = mapped_column(String(32))
+    particles: Mapped[int] = mapped_column(Integer, default=0)
+    # "<owner>:<engine version>:<spec hash>" while the job may still give a result; NULL once it
+    # failed or was cancelled. Unique, so concurrent identical submissions cannot both be accepted.
+    dedupe_key: Mapped[str | None] = mapped_column(String(200), unique=True, default=None)
+    wall_time_limit_s: Mapped[float] = mapped_column(Float)
+
+    progress: Mapped[dict[str, Any] | None] = mapped_column(JSON, default=None)
+    summary: Mapped[dict[str, Any] | None] = mapped_column(JSON, default=None)
+    error: Mapped[str | None] = mapped_column(Text, default=None)
+    attempts: Mapped[int] = mapped_column(Integer, default=0)  # deliveries sent to the broker
+    cancel_requested: Mapped[bool] = mapped_column(Boolean, default=False)
+
+    created: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow, index=True)
+    dispatched: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), default=None)
+    broker_epoch: Mapped[str | None] = mapped_column(String(32), default=None)
+    task_id: Mapped[str | None] = mapped_column(String(64), default=None)
+    started: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), default=None)
+    heartbeat_seen: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), default=None)
+    finished: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), default=None)
+    wall_time_s: Mapped[float | None] = mapped_column(Float, default=None)
+
+    owner: Mapped[User] = relationship()
+
+    __table_args__ = (Index("ix_jobs_status_dispatched", "status", "dispatched"),)
+
+    @property
+    def terminal(self) -> bool:
+        return self.status in TERMINAL
+
+
+class Study(Base):
+    __tablename__ = "studies"
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True, default=new_id)
+    owner_id: Mapped[int] = mapped_column(ForeignKey("users.id", ondelete="CASCADE"), index=True)
+    name: Mapped[str] = mapped_column(String(200), default="")
+    spec: Mapped[dict[str, Any]] = mapped_column(JSON)   # the base spec
+    sweep: Mapped[dict[str, Any]] = mapped_column(JSON)  # {"dotted.path": [values...]}
+    created: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow, index=True)
+
+    owner: Mapped[User] = relationship()
+    points: Mapped[list[StudyPoint]] = relationship(back_populates="study", order_by="StudyPoint.index",
+                                                    cascade="all, delete-orphan")
+
+
+class StudyPoint(Base):
+    """One point of a study's sweep and its job (a job may serve several points or studies)."""
+
+    __tablename__ = "study_points"
+
+    study_id: Mapped[str] = mapped_column(ForeignKey("studies.id", ondelete="CASCADE"), primary_key=True)
+    index: Mapped[int] = mapped_column(Integer, primary_key=True)
+    job_id: Mapped[str] = mapped_column(ForeignKey("jobs.id", ondelete="CASCADE"), index=True)
+    params: Mapped[dict[str, Any]] = mapped_column(JSON)  # {"dotted.path": value} of this point
+
+    study: Mapped[Study] = relationship(back_populates="points")
+    job: Mapped[Job] = relationship()
