@@ -3,7 +3,7 @@ PY ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: run test validation lint bench env
+.PHONY: run test validation lint bench env screenshots
 
 # Create the virtual environment once (re-run when pyproject.toml changes).
 $(BIN)/.installed: pyproject.toml
@@ -22,6 +22,10 @@ run: env
 test: env
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -m "not validation" tests
+
+# Re-take docs/screenshots (the dashboard tests; a plain test run writes its screenshots elsewhere).
+screenshots: env
+	NACRELAB_SCREENSHOTS=$(CURDIR)/docs/screenshots $(BIN)/python -m pytest -q tests/frontend/test_dashboard.py
 
 # The long physics checks against the paper (minutes to hours).
 validation: env

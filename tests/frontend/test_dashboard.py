@@ -3,7 +3,9 @@
 One session-scoped `nacrelab serve` on a free port with a temporary data directory. The tests wait
 on page content, never on fixed sleeps, and each ends by asserting that the console holds no error
 (the only ones allowed are the HTTP statuses a test provokes on purpose: a 422 for a bad value, a 401
-for a wrong token). Screenshots of every page at laptop and phone widths go to docs/screenshots/.
+for a wrong token). Screenshots of every page at laptop and phone widths go to a temporary folder
+(a test run leaves the tracked files alone), or to NACRELAB_SCREENSHOTS: `make screenshots` re-takes
+docs/screenshots/.
 
 The job is the nacre-like alumina preset (Sec. 5) at small n. The API refuses φ = 0.9 below about
 9,400 particles (the interface must be at least one particle diameter thick; the bad-value test
@@ -17,7 +19,9 @@ The study sweeps the interface modulus × 2 seeds, both directions loaded to 0.0
 from __future__ import annotations
 
 import json
+import os
 import re
+import tempfile
 from pathlib import Path
 
 import httpx
@@ -26,8 +30,7 @@ from playwright.sync_api import Page, expect
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(300)]  # a hung page fails its test, fixtures still stop
 
-ROOT = Path(__file__).resolve().parents[2]
-SHOTS = ROOT / "docs" / "screenshots"
+SHOTS = Path(os.environ.get("NACRELAB_SCREENSHOTS") or tempfile.mkdtemp(prefix="nacrelab-screenshots-"))
 JOB_TIMEOUT_MS = 150_000  # the first job of a machine may also pay the Numba compile
 LAPTOP = {"width": 1366, "height": 900}
 PHONE = {"width": 390, "height": 844}
