@@ -366,17 +366,14 @@ def _tqdm(enabled: bool, **kwargs: Any) -> Any:
     return tqdm(file=sys.stderr, dynamic_ncols=True, **kwargs)
 
 
-class Job:
-    """One job of the service. `record` is the API's last answer about it (``GET /jobs/{id}``);
-    `refresh()` fetches it again; `status` and `progress` are read from it, without a request."""
+class _Remote:
+    """A job or a study of the service: the client it came from and the API's last answer about it
+    (`record`), read without a request."""
 
     def __init__(self, client: Client, record: Mapping[str, Any]) -> None:
         self.client = client
         self.record: dict[str, Any] = dict(record)
         self.id: str = str(self.record["id"] if "id" in self.record else self.record["job_id"])
-
-    def __repr__(self) -> str:
-        return f"<Job {self.id} {self.name!r} {self.status}>"
 
     @property
     def name(self) -> str:
@@ -384,8 +381,17 @@ class Job:
 
     @property
     def status(self) -> str:
-        """queued, running, succeeded, failed or cancelled, as of the last `refresh()`."""
+        """As of the last `refresh()`: a job is queued, running, succeeded, failed or cancelled; a study
+        is running while a job runs, queued while one waits, then failed, cancelled or succeeded."""
         return str(self.record.get("status", "?"))
+
+
+class Job(_Remote):
+    """One job of the service. `record` is the API's last answer about it (``GET /jobs/{id}``);
+    `refresh()` fetches it again; `status` and `progress` are read from it, without a request."""
+
+    def __repr__(self) -> str:
+        return f"<Job {self.id} {self.name!r} {self.status}>"
 
     @property
     def done(self) -> bool:
@@ -519,6 +525,19 @@ def _unit(column: str) -> str | None:
     return None
 
 
+def progress_parts(progress: Mapping[str, Any]) -> list[str]:
+    """What a progress report says, as short texts: direction, strain, broken bonds (absent ones left out)."""
+    p = progress
+    parts = []
+    if p.get("direction"):
+        parts.append(str(p["direction"]))
+    if isinstance(p.get("strain"), int | float):
+        parts.append(f"strain {p['strain']:.3e}")
+    if isinstance(p.get("broken_bonds"), int | float):
+        parts.append(f"broken {int(p['broken_bonds'])}")
+    return parts
+
+
 def _draw_job(bar: Any, job: Job) -> None:
     p = job.progress or {}
     frac = p.get("fraction")
@@ -527,39 +546,19 @@ def _draw_job(bar: Any, job: Job) -> None:
     elif not isinstance(frac, int | float):
         frac = 0.0
     bar.n = round(100 * min(max(float(frac), 0.0), 1.0), 1)
-    parts = [job.status]
-    if p.get("direction"):
-        parts.append(str(p["direction"]))
-    if isinstance(p.get("strain"), int | float):
-        parts.append(f"strain {p['strain']:.3e}")
-    if isinstance(p.get("broken_bonds"), int | float):
-        parts.append(f"broken {int(p['broken_bonds'])}")
+    parts = [job.status, *progress_parts(p)]
     if isinstance(p.get("eta_s"), int | float) and p["eta_s"] >= 0 and not job.done:
         parts.append(f"ETA {int(p['eta_s'])} s")
     bar.set_postfix_str("  ".join(parts), refresh=False)
     bar.refresh()
 
 
-class Study:
+class Study(_Remote):
     """A spec with a sweep: one job per point. `record` is the API's last answer about it
     (``GET /studies/{id}``: counts, jobs and their summaries, aggregates over seeds)."""
 
-    def __init__(self, client: Client, record: Mapping[str, Any]) -> None:
-        self.client = client
-        self.record: dict[str, Any] = dict(record)
-        self.id: str = str(self.record["id"])
-
     def __repr__(self) -> str:
         return f"<Study {self.id} {self.name!r} {self.status} {self.counts}>"
-
-    @property
-    def name(self) -> str:
-        return str(self.record.get("name", ""))
-
-    @property
-    def status(self) -> str:
-        """running while a job runs, queued while one waits, then failed, cancelled or succeeded."""
-        return str(self.record.get("status", "?"))
 
     @property
     def counts(self) -> dict[str, int]:

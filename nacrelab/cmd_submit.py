@@ -19,7 +19,16 @@ from typing import Any
 import httpx
 
 from contract.states import RUNNING, SUCCEEDED, TERMINAL
-from nacrelab.client import APIError, AuthenticationError, Client, ConnectionFailed, InputRejected, Job, Study
+from nacrelab.client import (
+    APIError,
+    AuthenticationError,
+    Client,
+    ConnectionFailed,
+    InputRejected,
+    Job,
+    Study,
+    progress_parts,
+)
 
 
 def error_text(resp: httpx.Response) -> str:
@@ -68,13 +77,7 @@ def progress_line(status: str, progress: dict[str, Any] | None, width: int = 30)
     frac = p.get("fraction")
     frac = min(max(float(frac), 0.0), 1.0) if isinstance(frac, int | float) else (1.0 if status == SUCCEEDED else 0.0)
     bar = "#" * int(round(frac * width))
-    parts = [f"[{bar:.<{width}}] {frac * 100:3.0f}%", f"{status:<9}"]
-    if p.get("direction"):
-        parts.append(str(p["direction"]))
-    if isinstance(p.get("strain"), int | float):
-        parts.append(f"strain {p['strain']:.3e}")
-    if isinstance(p.get("broken_bonds"), int | float):
-        parts.append(f"broken {int(p['broken_bonds'])}")
+    parts = [f"[{bar:.<{width}}] {frac * 100:3.0f}%", f"{status:<9}", *progress_parts(p)]
     parts.append(f"ETA {_fmt_eta(p.get('eta_s'))}")
     return "  ".join(parts)
 
