@@ -224,7 +224,9 @@ def run(spec: dict[str, Any]) -> dict[str, Any]:
     steps = int(sm.get("steps") or 0)
     elastic_s = sum(first_break[d] - start[d] for d in first_break)
     row = {"spec": spec, "wall_s": wall, "timings": tm, "steps": steps, "particles": sm["particles"],
-           "bonds": sm["bonds"], "E_x": sm.get("E_x"), "E_y": sm.get("E_y"), "sigma_init": sm.get("sigma_init"),
+           # the explicit route's own slopes (its summary's E_x, E_y are the static solve's)
+           "bonds": sm["bonds"], "E_x": sm.get("E_x_explicit", sm.get("E_x")),
+           "E_y": sm.get("E_y_explicit", sm.get("E_y")), "sigma_init": sm.get("sigma_init"),
            "sigma_max": sm.get("sigma_max"), "regime": sm.get("regime"),
            "energy_balance_error": sm.get("energy_balance_error"), "elastic_s": elastic_s,
            "fracture_s": max(float(tm.get("solve", 0.0)) - elastic_s, 0.0),
