@@ -19,8 +19,10 @@ run: env
 	$(BIN)/nacrelab serve
 
 # The full fast test suite (engine, service end to end, browser); fails if any test fails or none ran.
+# tests/provision.sh starts (installing if missing) Redis, PostgreSQL and Chromium when none answers.
 test: env
 	$(BIN)/ruff check .
+	bash tests/provision.sh
 	$(BIN)/python -m pytest -m "not validation" tests
 
 # Re-take docs/screenshots (the dashboard tests; a plain test run writes its screenshots elsewhere).

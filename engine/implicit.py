@@ -49,7 +49,7 @@ import scipy.sparse.linalg as spla
 
 from engine import config
 from engine.assembly import FluctuationStiffness, NetworkLoadingInput
-from engine.bond_law import beam_area
+from engine.bond_law import break_force, rankine_stress
 from engine.static_solve import amg_hierarchy
 
 _AXIS = {"x": 0, "y": 1, "z": 2}
@@ -120,7 +120,9 @@ class ImplicitRun(NetworkLoadingInput):
         self._B, self._D0, self._nrm, self._dof, self._vol = net.B, net.D, net.normal, net.dof, net.vol
         self._kn, self._kt, self._kb = net.k["k_n"], net.k["k_t"], net.k["k_bend"]
         # Eq 7 in force units: a bond breaks when |T|² = s² − s N, s = σ_Rc · 4πR*² (scaled)
-        self._s_break = np.asarray(self.strength, float) / self._s0 * beam_area(net.k["r_star"])
+        self._r_star = net.k["r_star"]
+        self._strength_s = np.asarray(self.strength, float) / self._s0
+        self._s_break = break_force(self._strength_s, self._r_star)
         self._A, self._Kqe, self._n6 = net.A, net.Kqe, net.n6
         self._build_preconditioner()
         # state: macroscopic strain e (6,) and fluctuations q (6n,), the committed bond states
@@ -358,8 +360,7 @@ class ImplicitRun(NetworkLoadingInput):
     def _ratios(self, f: np.ndarray) -> np.ndarray:
         """(nb,) Rankine stress over strength of intact bonds (0 for broken ones): Eq 7."""
         N, T = self._rankine_terms(f)
-        t2 = np.einsum("bi,bi->b", T, T)
-        out = 0.5 * (N + np.sqrt(N * N + 4.0 * t2)) / self._s_break  # Eq 7 in forces over σ_Rc · 4πR*²
+        out = rankine_stress(N, np.linalg.norm(T, axis=1), self._r_star) / self._strength_s  # Eq 7
         out[self._status != INTACT] = 0.0
         return out
 

@@ -50,6 +50,15 @@ class RouteOutcome:
     resumed: bool = False
 
 
+def progress_report(direction: str, step: int, strain: float, stress: float, broken_bonds: int, fraction: float,
+                    elapsed_s: float, **extra: Any) -> dict[str, Any]:
+    """A progress report of a route: direction, steps (or solves), strain [-], loaded stress [Pa],
+    broken bonds, fraction done, and the ETA [s] extrapolated from the fraction (None at the start)."""
+    eta = elapsed_s * (1 - fraction) / fraction if fraction > 1e-6 else None
+    return {"direction": direction, "step": int(step), "strain": float(strain), "stress": float(stress),
+            "broken_bonds": int(broken_bonds), "fraction": fraction, "eta_s": eta, **extra}
+
+
 def kernel_lateral(sd: Mapping[str, Any]) -> str:
     """The lateral boundary of the spec as the loading kernel's mode (`engine.loading`)."""
     from engine.loading import kernel_lateral as mapping

@@ -11,7 +11,14 @@ from typing import Any
 
 import numpy as np
 
-from engine.routes.base import DIRECTION_AXIS, RouteContext, RouteOutcome, kernel_lateral, static_moduli
+from engine.routes.base import (
+    DIRECTION_AXIS,
+    RouteContext,
+    RouteOutcome,
+    kernel_lateral,
+    progress_report,
+    static_moduli,
+)
 
 NAME = "explicit"
 NEEDS_COMPILE = True
@@ -102,9 +109,8 @@ def run(ctx: RouteContext) -> RouteOutcome:
             frac = (k + min(max(float(lr.fraction_done()), 0.0), 1.0)) / len(ctx.directions)
             if progress is not None:
                 elapsed = now - t_start
-                progress({"direction": direction, "step": int(lr.steps), "strain": float(lr.sim.eps[lr.axis]),
-                          "stress": float(lr.sim.stress_voigt()[lr.axis]), "broken_bonds": int(lr.sim.broken_count),
-                          "fraction": frac, "eta_s": elapsed * (1 - frac) / frac if frac > 1e-6 else None})
+                progress(progress_report(direction, lr.steps, lr.sim.eps[lr.axis], lr.sim.stress_voigt()[lr.axis],
+                                         lr.sim.broken_count, frac, elapsed))
             if checkpoint is not None and not finished and (
                     now - t_save >= interval or getattr(checkpoint, "save_now", False)):
                 state: dict[str, Any] = {"runner.done": ",".join(done), "runner.current": direction}

@@ -10,7 +10,15 @@ from typing import Any
 
 import numpy as np
 
-from engine.routes.base import DIRECTION_AXIS, DIRECTION_COL, RouteContext, RouteOutcome, kernel_lateral, static_moduli
+from engine.routes.base import (
+    DIRECTION_AXIS,
+    DIRECTION_COL,
+    RouteContext,
+    RouteOutcome,
+    kernel_lateral,
+    progress_report,
+    static_moduli,
+)
 
 NAME = "implicit"
 NEEDS_COMPILE = False
@@ -53,11 +61,9 @@ def run(ctx: RouteContext) -> RouteOutcome:
                 strain, stress = r.last_point
                 frac = (k + r.fraction_done()) / len(ctx.directions)
                 elapsed = time.perf_counter() - t_start
-                ctx.progress({"direction": direction, "step": int(r.steps), "strain": float(strain),
-                              "stress": float(stress[DIRECTION_COL[direction]]),
-                              "broken_bonds": int(np.isfinite(r.broken_at_strain).sum()), "fraction": frac,
-                              "eta_s": elapsed * (1 - frac) / frac if frac > 1e-6 else None,
-                              "equilibrium_residual": float(r.residual)})
+                ctx.progress(progress_report(direction, r.steps, strain, stress[DIRECTION_COL[direction]],
+                                             np.isfinite(r.broken_at_strain).sum(), frac, elapsed,
+                                             equilibrium_residual=float(r.residual)))
     curves = {d: {key: np.asarray(v) for key, v in r.curve.items()} for d, r in runs.items()}
     extra = {"curves_route": "implicit", "implicit": {
         d: {"solves": int(r.steps), "cg_iterations": int(r.iterations), "factorizations": int(r.factorizations),

@@ -7,7 +7,14 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from engine.routes.base import DIRECTION_AXIS, DIRECTION_COL, RouteContext, RouteOutcome, static_moduli
+from engine.routes.base import (
+    DIRECTION_AXIS,
+    DIRECTION_COL,
+    RouteContext,
+    RouteOutcome,
+    progress_report,
+    static_moduli,
+)
 
 NAME = "sequential_linear"
 NEEDS_COMPILE = False
@@ -38,9 +45,8 @@ def run(ctx: RouteContext) -> RouteOutcome:
                 strain, stress = r.last_point
                 frac = (k + r.steps / max_breaks) / len(ctx.directions)
                 elapsed = time.perf_counter() - t_start
-                ctx.progress({"direction": direction, "step": int(r.steps), "strain": float(strain),
-                              "stress": float(stress[DIRECTION_COL[direction]]), "broken_bonds": int(r.steps),
-                              "fraction": frac, "eta_s": elapsed * (1 - frac) / frac if frac > 1e-6 else None})
+                ctx.progress(progress_report(direction, r.steps, strain, stress[DIRECTION_COL[direction]], r.steps,
+                                             frac, elapsed))
     curves = {d: {key: np.asarray(v) for key, v in r.curve.items()} for d, r in runs.items()}
     extra = {"curves_route": "sequential_linear", "sequential_linear": {
         d: {"events": int(r.steps), "cg_iterations": int(r.iterations), "residual": float(r.residual),

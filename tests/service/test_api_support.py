@@ -72,7 +72,7 @@ def flushed_redis() -> Iterator[redis.Redis]:
 def pg_schema() -> Iterator[str]:
     """A fresh PostgreSQL schema, dropped afterwards; its SQLAlchemy URL."""
     if not _pg_available():
-        pytest.fail("no PostgreSQL at 127.0.0.1:5432 (it runs on every machine of this project)")
+        pytest.fail("no PostgreSQL at 127.0.0.1:5432 (`make test` starts one: tests/provision.sh)")
     import psycopg
 
     schema = f"nl_test_{uuid.uuid4().hex[:10]}"
