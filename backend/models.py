@@ -10,7 +10,7 @@ import uuid
 from datetime import UTC, datetime
 from typing import Any
 
-from sqlalchemy import JSON, Boolean, DateTime, Float, ForeignKey, Index, Integer, String, Text
+from sqlalchemy import JSON, Boolean, DateTime, Float, ForeignKey, Index, Integer, String, Text, false
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
 from contract.states import QUEUED, TERMINAL
@@ -40,6 +40,11 @@ class User(Base):
     max_particles: Mapped[int | None] = mapped_column(Integer, default=None)
     max_sweep_size: Mapped[int | None] = mapped_column(Integer, default=None)
     max_wall_time_s: Mapped[float | None] = mapped_column(Float, default=None)
+    # No token of a disabled user is accepted until the user is enabled again (`nacrelab user disable`).
+    # server_default: the rows of a registry from before revision 0002 are enabled users.
+    disabled: Mapped[bool] = mapped_column(Boolean, default=False, server_default=false())
+    # The last authenticated request, to the minute (backend.accounts.LAST_USED_RESOLUTION_S).
+    last_used: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), default=None)
 
     tokens: Mapped[list[Token]] = relationship(back_populates="user", cascade="all, delete-orphan")
 
@@ -53,6 +58,11 @@ class Token(Base):
     user_id: Mapped[int] = mapped_column(ForeignKey("users.id", ondelete="CASCADE"), index=True)
     token_hash: Mapped[str] = mapped_column(String(64), unique=True)
     created: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    # Not accepted from this instant on (None: never expires).
+    expires: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), default=None)
+    # Who issued it, where that matters: "serve" is `nacrelab serve`'s login token, replaced at every
+    # start (backend.accounts.SERVE_LABEL); None for the tokens of `nacrelab user add` / `user token`.
+    label: Mapped[str | None] = mapped_column(String(32), default=None)
 
     user: Mapped[User] = relationship(back_populates="tokens")
 

@@ -56,11 +56,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--name", default=None, help="Celery node name (default: nacrelab-<pid>@<host>)")
     s.add_argument("--loglevel", default="INFO", help="Celery log level")
 
-    s = sub.add_parser("user", help="manage users")
-    us = s.add_subparsers(dest="user_command", required=True)
-    a = _common(us.add_parser("add", help="create a user and print its token"))
-    a.add_argument("name")
-    a.add_argument("--admin", action="store_true")
+    from nacrelab.cmd_user import add_parser as add_user_parser  # add, token, list, revoke, disable, enable
+
+    add_user_parser(sub, _common)
 
     s = _common(sub.add_parser("submit", help="submit a spec to a running service ($NACRELAB_URL, $NACRELAB_TOKEN)"))
     s.add_argument("spec")

@@ -5,8 +5,9 @@
   restart of `serve`), `noeviction` (a broker must never drop messages to save memory).
 - The API: `uvicorn backend.main:app` on `--host`/`--port` (one process; it runs the scheduler).
 - Workers: `--workers` processes of `nacrelab worker`, the cores divided between them.
-- An admin user is created on the first start; every start issues it a fresh token and prints the
-  dashboard URL with it, like a notebook server: `http://127.0.0.1:8000/?token=...`.
+- An admin user is created on the first start; every start replaces its login token (the previous
+  start's stops working) and prints the dashboard URL with it, like a notebook server:
+  `http://127.0.0.1:8000/?token=...`.
 
 The children run in their own sessions, so Ctrl-C reaches this process only, which stops them in
 order: API and workers first (a worker gets a soft shutdown: its running job is put back in the
@@ -123,11 +124,12 @@ def start_redis(url: str, data: Path, env: dict[str, str]) -> Child:
 
 
 def admin_token(env: dict[str, str]) -> str:
-    """Create the admin user on the first start, and issue it a fresh token (printed in the URL)."""
+    """Create the admin user on the first start, and replace its login token (printed in the URL): the
+    token of the previous start stops working, the admin's other tokens (`nacrelab user add`) stay."""
     from sqlalchemy import select
 
+    from backend.accounts import replace_serve_token
     from backend.core.config import Settings
-    from backend.crud import ensure_user_token
     from backend.db import Database
     from backend.models import User
 
@@ -138,7 +140,7 @@ def admin_token(env: dict[str, str]) -> str:
         db.migrate()
         with db.session() as s:
             admin = s.scalar(select(User).where(User.is_admin.is_(True)).order_by(User.id))
-            return ensure_user_token(s, admin.name if admin else "admin", admin=True)
+            return replace_serve_token(s, admin.name if admin else "admin")
     finally:
         db.dispose()
 

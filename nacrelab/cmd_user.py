@@ -1,40 +1,124 @@
-"""`nacrelab user add NAME [--admin]`: create a user in the registry and print its token once.
+"""`nacrelab user ...`: accounts in the registry (the same `--data` / `--database-url`, or
+`NACRELAB_DATA_DIR` / `DATABASE_URL`, as `nacrelab serve` selects the same registry).
 
-The token is stored only as its SHA-256 digest; the same `--data` / `--database-url` (or
-`NACRELAB_DATA_DIR` / `DATABASE_URL`) as `nacrelab serve` selects the same registry.
+- `user add NAME [--admin] [--expires-days N]`: create a user and print its first token, once.
+- `user token NAME [--expires-days N]`: print one more token for an existing user (e.g. after a revoke).
+- `user list [--json]`: name, admin, created, last used, disabled, live tokens, expiry; never a token.
+- `user revoke NAME`: delete every token of that user (their jobs and studies stay).
+- `user disable NAME` / `user enable NAME`: no token of theirs is accepted until enabled again.
+
+Tokens are stored only as SHA-256 digests. Exit codes: 0 done, 1 no such user / already exists,
+2 bad arguments.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
+from collections.abc import Callable
+from datetime import datetime
 
-from backend.core.config import Settings
-from backend.crud import UserExists, create_user
-from backend.db import Database
+COMMANDS = ("add", "token", "list", "revoke", "disable", "enable")
+
+
+def add_parser(sub: argparse._SubParsersAction, common: Callable[[argparse.ArgumentParser], argparse.ArgumentParser]
+               ) -> None:
+    """The `user` subcommand and its own subcommands (cli.py calls this; `common` adds the config flags)."""
+    # nothing of the backend is imported to build the parser (every subcommand builds it)
+    expires = {"type": int, "default": None, "metavar": "N",
+               "help": "the token stops working after N days (1 to 3650; default: never)"}
+    s = sub.add_parser("user", help="manage users and their tokens")
+    us = s.add_subparsers(dest="user_command", required=True)
+    a = common(us.add_parser("add", help="create a user and print its token"))
+    a.add_argument("name")
+    a.add_argument("--admin", action="store_true")
+    a.add_argument("--expires-days", **expires)
+    t = common(us.add_parser("token", help="print a new token for an existing user"))
+    t.add_argument("name")
+    t.add_argument("--expires-days", **expires)
+    ls = common(us.add_parser("list", help="users, when they were last seen, disabled, token expiry"))
+    ls.add_argument("--json", action="store_true", help="one JSON list instead of a table")
+    for name, what in (("revoke", "delete every token of the user"),
+                       ("disable", "refuse every token of the user until enabled"),
+                       ("enable", "accept the user's tokens again")):
+        common(us.add_parser(name, help=what)).add_argument("name")
+
+
+def _when(d: datetime | None, never: str = "never") -> str:
+    return d.strftime("%Y-%m-%d %H:%M UTC") if d is not None else never
+
+
+def _table(users: list) -> str:  # noqa: ANN001 (backend.accounts.UserInfo)
+    head = ("name", "admin", "created", "last used", "disabled", "tokens", "expires")
+    rows = [(u.name, "yes" if u.is_admin else "", _when(u.created), _when(u.last_used),
+             "yes" if u.disabled else "", str(u.tokens), _when(u.expires, "never" if u.tokens else "-"))
+            for u in users]
+    widths = [max(len(r[i]) for r in (head, *rows)) for i in range(len(head))]
+    return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip() for r in (head, *rows))
+
+
+def _name(args: argparse.Namespace) -> str | None:
+    name = args.name.strip()
+    if not name or len(name) > 100:
+        print(f"nacrelab user {args.user_command}: NAME must be 1 to 100 characters", file=sys.stderr)
+        return None
+    return name
+
+
+def _check_expires(args: argparse.Namespace) -> bool:
+    from backend.crud import expiry
+
+    try:
+        expiry(getattr(args, "expires_days", None))
+    except ValueError as exc:
+        print(f"nacrelab user {args.user_command}: --expires-days = {exc}", file=sys.stderr)
+        return False
+    return True
+
+
+def _run(session, args: argparse.Namespace, name: str | None) -> int:  # noqa: ANN001 (Session)
+    from backend import accounts
+    from backend.crud import UserExists, create_user
+
+    cmd = args.user_command
+    try:
+        if cmd == "add":
+            print(create_user(session, name, admin=bool(args.admin), expires_days=args.expires_days)[1])
+        elif cmd == "token":
+            print(accounts.new_token(session, name, args.expires_days))
+        elif cmd == "list":
+            users = accounts.list_users(session)
+            print(json.dumps([u.as_json() for u in users], indent=1) if args.json else _table(users))
+        elif cmd == "revoke":
+            n = accounts.revoke_tokens(session, name)
+            print(f"revoked {n} token(s) of {name}")
+        else:
+            changed = accounts.set_disabled(session, name, cmd == "disable")
+            print(f"{name} {cmd}d" if changed else f"{name} was already {cmd}d")
+    except (UserExists, accounts.NoSuchUser) as exc:
+        print(f"nacrelab user {cmd}: {exc.args[0]}", file=sys.stderr)
+        return 1
+    return 0
 
 
 def main(args: argparse.Namespace) -> int:
+    from backend.core.config import Settings
+    from backend.db import Database
+
+    if args.user_command not in COMMANDS:
+        print(f"nacrelab user: unknown command {args.user_command!r}", file=sys.stderr)
+        return 2
+    name = _name(args) if hasattr(args, "name") else None
+    if (hasattr(args, "name") and name is None) or not _check_expires(args):
+        return 2
     settings = Settings.from_overrides(data=getattr(args, "data", None),
                                        redis_url=getattr(args, "redis_url", None),
                                        database_url=getattr(args, "database_url", None))
-    if args.user_command != "add":
-        print(f"nacrelab user: unknown command {args.user_command!r}", file=sys.stderr)
-        return 2
-    name = args.name.strip()
-    if not name or len(name) > 100:
-        print("nacrelab user add: NAME must be 1 to 100 characters", file=sys.stderr)
-        return 2
     db = Database(settings)
     try:
         db.migrate()
         with db.session() as session:
-            try:
-                _, token = create_user(session, name, admin=bool(args.admin))
-            except UserExists as exc:
-                print(f"nacrelab user add: {exc}", file=sys.stderr)
-                return 1
+            return _run(session, args, name)
     finally:
         db.dispose()
-    print(token)
-    return 0

@@ -11,15 +11,15 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy import Select
 from sqlalchemy.orm import InstrumentedAttribute, Session
 
+from backend.accounts import touch_last_used
 from backend.core.config import Settings
-from backend.crud import authenticate
+from backend.crud import check_token
 from backend.models import Job, Study, User
 from backend.state import AppState
 
 _bearer = HTTPBearer(auto_error=False, description="API token printed by `nacrelab user add NAME`")
 
 NOT_AUTHENTICATED = "Not authenticated"
-INVALID_TOKEN = "Invalid token"
 JOB_NOT_FOUND = "Job not found"
 STUDY_NOT_FOUND = "Study not found"
 
@@ -54,10 +54,11 @@ def get_current_user(session: SessionDep,
     if credentials is None or not credentials.credentials:
         raise HTTPException(status.HTTP_401_UNAUTHORIZED, NOT_AUTHENTICATED,
                             headers={"WWW-Authenticate": "Bearer"})
-    user = authenticate(session, credentials.credentials)
-    if user is None:
-        raise HTTPException(status.HTTP_401_UNAUTHORIZED, INVALID_TOKEN,
+    user, refused = check_token(session, credentials.credentials)
+    if user is None:  # unknown, expired, or its user disabled: the detail says which
+        raise HTTPException(status.HTTP_401_UNAUTHORIZED, refused,
                             headers={"WWW-Authenticate": "Bearer"})
+    touch_last_used(session, user)
     return user
 
 

@@ -273,6 +273,43 @@ def test_baseline_is_the_previous_release_schema_and_head_is_the_models(tmp_path
         engine.dispose()
 
 
+ACCOUNTS = "0002_accounts"
+
+
+def test_a_0001_registry_upgrades_to_0002_with_its_users_and_tokens(tmp_path: Path, db_url: str | None) -> None:
+    """Revision 0002 (accounts: users.disabled, users.last_used, tokens.expires, tokens.label) on a
+    registry at 0001 full of the last release's rows: every row stays, every user is enabled and
+    never seen, every token is unexpired and unlabelled (so it still works), and its downgrade gives
+    back the 0001 schema with the same rows."""
+    from alembic import command
+
+    from backend.crud import authenticate
+
+    settings = make_settings(tmp_path, db_url)
+    engine = make_engine(settings)
+    try:
+        migrations.upgrade(engine, migrations.BASELINE)
+        write_previous_release_registry(settings)  # its create_all finds the tables there: rows only
+        before = rows(engine)
+        migrations.upgrade(engine, ACCOUNTS)
+        assert revision_of(engine) == [ACCOUNTS] and rows(engine) == before
+        with engine.connect() as c:
+            assert [tuple(r) for r in c.execute(text("SELECT name, disabled, last_used FROM users ORDER BY id"))] == \
+                [("alice", False, None), ("bob", False, None), ("root", False, None)]
+            assert [tuple(r) for r in c.execute(text("SELECT expires, label FROM tokens"))] == [(None, None)] * 4
+        migrations.upgrade(engine)
+        assert schema_diff(engine, Base.metadata) == []  # head is the models, on both databases
+        with Session(engine) as s:
+            for name, n in (("alice", 0), ("alice", 1), ("bob", 0), ("root", 0)):
+                assert authenticate(s, token_of(name, n)).name == name
+        with migrations.migration_transaction(engine) as conn:
+            command.downgrade(migrations.alembic_config(conn), migrations.BASELINE)
+        assert revision_of(engine) == [migrations.BASELINE]
+        assert schema_diff(engine, old.Base.metadata) == [] and rows(engine) == before
+    finally:
+        engine.dispose()
+
+
 def test_the_models_differ_from_a_registry_missing_a_column(tmp_path: Path) -> None:
     """The check above can fail: a column the migrations do not make is reported."""
     engine = make_engine(make_settings(tmp_path))

@@ -1,0 +1,122 @@
+"""Managing accounts: list users, revoke their tokens, disable and enable them, `nacrelab serve`'s own
+login token, and `last_used` (the CLI's `nacrelab user ...` and the API's authentication call these).
+
+Creating users and checking tokens is `backend.crud`; nothing here ever returns a token's digest.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from datetime import datetime, timedelta
+
+from sqlalchemy import delete, or_, select, update
+from sqlalchemy.orm import Session
+from sqlalchemy.orm.attributes import set_committed_value
+
+from backend.crud import issue_token
+from backend.models import Token, User
+from backend.timeutil import aware, now
+
+#: `last_used` is written at most once per this many seconds per user: a busy dashboard polling every
+#: second costs one UPDATE a minute, not one per request, and a minute is enough to tell who is active.
+LAST_USED_RESOLUTION_S = 60.0
+#: The label of `nacrelab serve`'s login token (one per admin: each start replaces the previous one).
+SERVE_LABEL = "serve"
+
+
+class NoSuchUser(LookupError):
+    def __init__(self, name: str) -> None:
+        super().__init__(f"no user {name!r}")
+
+
+@dataclass(frozen=True)
+class UserInfo:
+    """What `nacrelab user list` shows of a user (never a token or its digest)."""
+
+    name: str
+    is_admin: bool
+    created: datetime
+    last_used: datetime | None
+    disabled: bool
+    tokens: int  # tokens not yet expired
+    expires: datetime | None  # when the last of them expires; None: one never does, or there are none
+
+    def as_json(self) -> dict[str, object]:
+        def iso(d: datetime | None) -> str | None:
+            return d.isoformat() if d is not None else None
+
+        return {"name": self.name, "is_admin": self.is_admin, "created": iso(self.created),
+                "last_used": iso(self.last_used), "disabled": self.disabled, "tokens": self.tokens,
+                "expires": iso(self.expires)}
+
+
+def get_user(session: Session, name: str) -> User:
+    user = session.scalar(select(User).where(User.name == name))
+    if user is None:
+        raise NoSuchUser(name)
+    return user
+
+
+def list_users(session: Session) -> list[UserInfo]:
+    """Every user in creation order, with the count and the latest expiry of their live tokens."""
+    t = now()
+    out = []
+    for user in session.scalars(select(User).order_by(User.id)):
+        live = [aware(k.expires) for k in user.tokens if k.expires is None or aware(k.expires) > t]
+        expires = None if not live or None in live else max(live)  # type: ignore[type-var]
+        out.append(UserInfo(user.name, user.is_admin, aware(user.created), aware(user.last_used), user.disabled,
+                            len(live), expires))
+    return out
+
+
+def revoke_tokens(session: Session, name: str) -> int:
+    """Delete every token of user `name` (committed); the number deleted. The user and their jobs stay."""
+    user = get_user(session, name)
+    n = session.execute(delete(Token).where(Token.user_id == user.id)).rowcount
+    session.commit()
+    session.expire(user, ["tokens"])
+    return int(n or 0)
+
+
+def set_disabled(session: Session, name: str, disabled: bool) -> bool:
+    """Disable (no token of theirs is accepted) or enable user `name`; whether it changed anything."""
+    user = get_user(session, name)
+    changed = user.disabled != disabled
+    user.disabled = disabled
+    session.commit()
+    return changed
+
+
+def new_token(session: Session, name: str, expires_days: int | None = None) -> str:
+    """One more token for an existing user (after a revoke, or for a second machine)."""
+    return issue_token(session, get_user(session, name), expires_days)
+
+
+def replace_serve_token(session: Session, name: str) -> str:
+    """`nacrelab serve`'s login token for admin `name` (created if missing): the token the previous
+    start printed is deleted and a fresh one issued, in one transaction; other tokens stay valid."""
+    user = session.scalar(select(User).where(User.name == name))
+    if user is None:
+        user = User(name=name, is_admin=True)
+        session.add(user)
+        session.flush()
+    session.execute(delete(Token).where(Token.user_id == user.id, Token.label == SERVE_LABEL))
+    return issue_token(session, user, label=SERVE_LABEL)  # commits the delete with it
+
+
+def touch_last_used(session: Session, user: User) -> bool:
+    """Record an authenticated request of `user`, at most once per LAST_USED_RESOLUTION_S (committed);
+    whether it wrote. The in-memory value decides without a query; the UPDATE's own condition keeps
+    concurrent API processes from writing it twice in the same minute."""
+    t = now()
+    window = timedelta(seconds=LAST_USED_RESOLUTION_S)
+    last = aware(user.last_used)
+    if last is not None and t - last < window:
+        return False
+    res = session.execute(update(User).where(User.id == user.id, or_(User.last_used.is_(None),
+                                                                       User.last_used < t - window))
+                          .values(last_used=t).execution_options(synchronize_session=False))
+    session.commit()
+    if res.rowcount:  # the loaded row agrees with the table, and no later flush writes it again
+        set_committed_value(user, "last_used", t)
+    return bool(res.rowcount)
