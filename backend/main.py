@@ -19,6 +19,7 @@ from backend.broker import make_celery, make_redis
 from backend.core.config import API_PREFIX, Settings, get_settings
 from backend.db import Database
 from backend.errors import BodyLimitMiddleware, install_exception_handlers
+from backend.log_redaction import install as mask_secrets_in_logs
 from backend.scheduler import Scheduler
 from backend.state import AppState
 from engine import ENGINE_VERSION
@@ -59,6 +60,7 @@ def _openapi(app: FastAPI) -> dict[str, Any]:
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
+    mask_secrets_in_logs()  # before anything logs: tokens, Authorization headers, URL passwords
     settings = settings or get_settings()
     db = Database(settings)
     state = AppState(settings=settings, db=db, redis=make_redis(settings), celery=make_celery(settings))

@@ -1,4 +1,4 @@
-// The REST client of the dashboard: the bearer token (from ?token= in the URL, kept in
+// The REST client of the dashboard: the bearer token (from #token= in the URL, kept in
 // localStorage) and fetch with JSON, errors as ApiError carrying the API's 422 items.
 
 export const API = "/api/v1";
@@ -17,14 +17,17 @@ export class ApiError extends Error {
   }
 }
 
-/** Take ?token= out of the address bar into localStorage (so it is not left in history). */
+/** Take the login link's token out of the address bar into localStorage (so it is not left in
+ *  history). `nacrelab serve` prints `/#token=...`: a fragment is never sent to a server, so the token
+ *  reaches no access log. `?token=` (links of earlier releases) is still taken, and removed. */
 export function captureToken() {
   const url = new URL(window.location.href);
-  const t = url.searchParams.get("token");
+  const fragment = new URLSearchParams(url.hash.replace(/^#\/?/, ""));
+  const t = fragment.get("token") || url.searchParams.get("token");
   if (t) {
     localStorage.setItem(KEY, t);
     url.searchParams.delete("token");
-    history.replaceState(null, "", url.pathname + url.search + url.hash);
+    history.replaceState(null, "", url.pathname + url.search + (fragment.has("token") ? "" : url.hash));
   }
   return getToken();
 }

@@ -7,7 +7,8 @@
 - Workers: `--workers` processes of `nacrelab worker`, the cores divided between them.
 - An admin user is created on the first start; every start replaces its login token (the previous
   start's stops working) and prints the dashboard URL with it, like a notebook server:
-  `http://127.0.0.1:8000/?token=...`.
+  `http://127.0.0.1:8000/#token=...` (a URL fragment: the browser never sends it, so no server
+  or proxy log sees the token).
 
 The children run in their own sessions, so Ctrl-C reaches this process only, which stops them in
 order: API and workers first (a worker gets a soft shutdown: its running job is put back in the
@@ -213,7 +214,7 @@ def main(args: argparse.Namespace) -> int:
             print("nacrelab serve: the API did not start (see its output above)", file=sys.stderr)
             return 1
         print("\n    NacreLab is running. Open the dashboard (this token logs you in as admin):\n"
-              f"\n        {base}/?token={token}\n"
+              f"\n        {base}/#token={token}\n"
               f"\n    API: {base}/api/v1  (OpenAPI: {base}/docs)   data: {data}\n"
               "    Press Ctrl-C to stop.\n", flush=True)
         while True:

@@ -5,7 +5,7 @@
   the fixture waits for the printed dashboard URL (never a fixed sleep) and stops the whole tree at
   the end. The Numba cache and the packing cache are the shared ones of the test data directory
   (`.pytest-data/`), so the compile and the packings are paid once per machine; the registry, the
-  results and Redis are this run's own. Set `NACRELAB_DASHBOARD_URL=http://127.0.0.1:P/?token=...`
+  results and Redis are this run's own. Set `NACRELAB_DASHBOARD_URL=http://127.0.0.1:P/#token=...`
   to test a service that is already running instead.
 - `browser`: Debian's Chromium (`apt-get install -y chromium`), never a downloaded browser.
 - `console`: every console error and uncaught page error of a page, for the closing assertion.
@@ -32,7 +32,7 @@ ROOT = Path(__file__).resolve().parents[2]
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
                  "--disable-component-update", "--no-first-run"]
-URL_RE = re.compile(r"(http://127\.0\.0\.1:\d+/\?token=\S+)")
+URL_RE = re.compile(r"(http://127\.0\.0\.1:\d+/#token=\S+)")
 START_TIMEOUT_S = 120.0
 LAPTOP = {"width": 1366, "height": 900}
 PHONE = {"width": 390, "height": 844}
@@ -46,7 +46,7 @@ def free_port() -> int:
 
 @dataclass
 class Service:
-    url: str  # the dashboard URL with ?token=
+    url: str  # the dashboard URL with #token= (the fragment: never sent to the server)
     base: str
     token: str
     data: Path | None
@@ -66,7 +66,7 @@ def service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Service]:
     given = os.environ.get("NACRELAB_DASHBOARD_URL")
     if given:
         u = urlparse(given)
-        yield Service(given, f"{u.scheme}://{u.netloc}", parse_qs(u.query)["token"][0], None)
+        yield Service(given, f"{u.scheme}://{u.netloc}", parse_qs(u.fragment)["token"][0], None)
         return
     data = tmp_path_factory.mktemp("nacrelab-data")
     (data / "packings").symlink_to(_shared_cache("packings"), target_is_directory=True)  # a cache, not state
@@ -100,7 +100,7 @@ def service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Service]:
                 break
         if not url:
             pytest.fail("nacrelab serve printed no dashboard URL:\n" + "\n".join(log[-40:]))
-        yield Service(url[0], f"http://127.0.0.1:{port}", parse_qs(urlparse(url[0]).query)["token"][0], data, log)
+        yield Service(url[0], f"http://127.0.0.1:{port}", parse_qs(urlparse(url[0]).fragment)["token"][0], data, log)
     finally:
         # serve stops its API, worker and Redis on SIGTERM; if it does not, SIGKILL it (its children
         # get SIGTERM from the kernel through PR_SET_PDEATHSIG).

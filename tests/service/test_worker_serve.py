@@ -48,7 +48,7 @@ class Serve:
             assert self.proc is not None
             if self.proc.poll() is not None:
                 raise RuntimeError(f"serve exited:\n{self.log.read_text()}")
-            m = re.search(r"(http://127\.0\.0\.1:\d+/\?token=(\S+))", self.log.read_text())
+            m = re.search(r"(http://127\.0\.0\.1:\d+/#token=(\S+))", self.log.read_text())
             return m.group(2) if m else None
 
         return wait_for(url, 120, 0.2, "the dashboard URL")
@@ -98,6 +98,8 @@ def test_serve_starts_everything_prints_a_token_and_stops_cleanly(tmp_path: Path
         r = httpx.get(f"http://127.0.0.1:{again.port}/api/v1/jobs/{job_id}",
                       headers={"Authorization": f"Bearer {token2}"})
         assert r.status_code == 200  # the registry (and admin) survived the restart
+        r = httpx.get(f"http://127.0.0.1:{again.port}/api/v1/me", headers={"Authorization": f"Bearer {token}"})
+        assert r.status_code == 401  # the restart replaced the previous start's login token
         assert again.interrupt() == 0
     finally:
         again.kill()
