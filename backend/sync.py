@@ -75,6 +75,39 @@ def _take_outcome(job: Job, outcome: dict[str, Any]) -> None:
     # the status is terminal: `read_outcome` reads any other as failed
     finish(job, outcome["status"], error=None if error is None else str(error), summary=summary,
            when=_parse_time(outcome.get("finished")))
+    job.progress = final_progress(job.progress, job.status)
+
+
+def final_progress(progress: dict[str, Any] | None, status: str) -> dict[str, Any] | None:
+    """The progress a terminal job keeps: its last report with the terminal status; a succeeded job's
+    fraction is 1 and its ETA 0 (its last report may predate the end: the routes report between
+    chunks). A job that never reported keeps none, unless it succeeded."""
+    if progress is None and status != SUCCEEDED:
+        return None
+    out = {**(progress or {}), "status": status}
+    if status == SUCCEEDED:
+        out.update(fraction=1.0, eta_s=0.0)
+    return out
+
+
+def _read_progress(r: redis.Redis, job: Job) -> bool:
+    """Store the job's progress hash in its row (and a later attempt number); whether its heartbeat
+    is alive. Redis errors read as no progress and no heartbeat."""
+    try:
+        pipe = r.pipeline(transaction=False)
+        pipe.hgetall(progress_key(job.id))
+        pipe.exists(heartbeat_key(job.id))
+        raw, alive = pipe.execute()
+    except redis.RedisError:
+        raw, alive = None, 0
+    if raw:
+        progress = decode_progress(raw)
+        if progress != job.progress:
+            job.progress = progress
+        attempt = progress.get("attempt")
+        if isinstance(attempt, int) and not isinstance(attempt, bool) and attempt > job.attempts:
+            job.attempts = attempt
+    return bool(alive)
 
 
 def _parse_time(value: Any) -> datetime | None:
@@ -94,6 +127,10 @@ def sync_job(session: Session, settings: Settings, r: redis.Redis | None, job: J
         return job
     outcome = read_outcome(settings.files(job.id).outcome)
     if outcome is not None:
+        if r is not None:
+            # the last progress report, read before the terminal state is taken: a job that ended
+            # between two polls would otherwise keep the report of the poll before (e.g. "0 %")
+            _read_progress(r, job)
         apply_outcome(job, outcome)
         if r is not None:
             try:  # the progress hash is not needed once the registry holds the outcome
@@ -102,20 +139,7 @@ def sync_job(session: Session, settings: Settings, r: redis.Redis | None, job: J
             except redis.RedisError:
                 pass
     elif r is not None:
-        try:
-            pipe = r.pipeline(transaction=False)
-            pipe.hgetall(progress_key(job.id))
-            pipe.exists(heartbeat_key(job.id))
-            raw, alive = pipe.execute()
-        except redis.RedisError:
-            raw, alive = None, 0
-        if raw:
-            progress = decode_progress(raw)
-            if progress != job.progress:
-                job.progress = progress
-            attempt = progress.get("attempt")
-            if isinstance(attempt, int) and not isinstance(attempt, bool) and attempt > job.attempts:
-                job.attempts = attempt
+        alive = _read_progress(r, job)
         if alive:
             t = now()
             job.heartbeat_seen = t
