@@ -52,6 +52,10 @@ class RunResult:
     bonds: dict[str, np.ndarray]
     created: str = ""
     extra: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
+    #: per direction, the particle states kept for export (`engine.snapshots`): /states in the file
+    states: dict[str, dict[str, dict[str, Any]]] = field(default_factory=dict)
+    #: (3,) [m] the reference cell: /cell/box
+    box: np.ndarray | None = None
 
     def write_hdf5(self, path: Any, attrs: Mapping[str, Any] | None = None) -> Any:
         """Write the result file (with extra root attributes `attrs`, e.g. the provenance); its
@@ -60,7 +64,7 @@ class RunResult:
         return write_result(path, spec=self.spec, summary=self.summary, curves=self.curves,
                             particles=self.particles, bonds=self.bonds, status="succeeded",
                             engine_version=ENGINE_VERSION, created=self.created or None, extra_groups=self.extra,
-                            attrs=attrs)
+                            attrs=attrs, states=self.states, box=self.box)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -197,7 +201,7 @@ def run(spec: Any, progress: Callable[[dict], None] | None = None, checkpoint: A
     summary["route"], summary["route_reason"] = route.NAME, reason
     particles, bonds = _particle_and_bond_arrays(scene, out.runs, directions)
     return RunResult(spec=sd, summary=summary, curves=out.curves, particles=particles, bonds=bonds,
-                     created=created)
+                     created=created, states=out.states, box=np.asarray(scene.box, float))
 
 
 def _principal_direction(runs: Mapping[str, Any], directions: list[str]) -> str:

@@ -41,13 +41,15 @@ class RouteContext:
 class RouteOutcome:
     """What a route gives back: per-direction run objects (each with `curve`, `steps`, `reason`,
     `broken_at_strain`), the curves, the static moduli (or None), summary entries of the route's
-    own (`extra`), and whether the run resumed from a checkpoint."""
+    own (`extra`), whether the run resumed from a checkpoint, and per direction the particle states
+    kept for export (`engine.snapshots`: name -> position, box, broken, strain, stress, record)."""
 
     runs: dict[str, Any]
     curves: dict[str, dict[str, np.ndarray]]
     static: dict[str, Any] | None = None
     extra: dict[str, Any] = field(default_factory=dict)
     resumed: bool = False
+    states: dict[str, dict[str, dict[str, Any]]] = field(default_factory=dict)
 
 
 def progress_report(direction: str, step: int, strain: float, stress: float, broken_bonds: int, fraction: float,

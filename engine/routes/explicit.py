@@ -13,12 +13,14 @@ import numpy as np
 
 from engine.routes.base import (
     DIRECTION_AXIS,
+    DIRECTION_COL,
     RouteContext,
     RouteOutcome,
     kernel_lateral,
     progress_report,
     static_moduli,
 )
+from engine.snapshots import StateCapture
 
 NAME = "explicit"
 NEEDS_COMPILE = True
@@ -76,7 +78,8 @@ def _static_check(ctx: RouteContext) -> tuple[dict[str, Any] | None, dict[str, A
 def run(ctx: RouteContext) -> RouteOutcome:
     """Load each direction of `ctx` to its end. The checkpoint state is a flat dict (str -> array,
     scalar or str): `runner.*` entries and, per direction, the `LoadingRun` state under
-    `<direction>::<key>`. It is saved every `checkpoint.interval_s` seconds, and at the next chunk
+    `<direction>::<key>`, and its state capture (`engine.snapshots`) under `<direction>.capture::<key>`.
+    It is saved every `checkpoint.interval_s` seconds, and at the next chunk
     boundary (~1 s) while the optional `checkpoint.save_now` is true (a stopping worker asks for it;
     `save` clears it)."""
     from engine.loading import LoadingRun
@@ -88,6 +91,7 @@ def run(ctx: RouteContext) -> RouteOutcome:
     # wall time of one compiled chunk between progress reports and checkpoint chances
     chunk_s = min(1.0, max(interval, 0.02))
     runs: dict[str, Any] = {}
+    captures: dict[str, StateCapture] = {}
     t_start = t_save = time.perf_counter()
     done = [str(d) for d in str(_scalar(saved.get("runner.done", ""))).split(",") if d] if saved else []
     current = str(_scalar(saved.get("runner.current", ""))) if saved else ""
@@ -95,16 +99,18 @@ def run(ctx: RouteContext) -> RouteOutcome:
     for k, direction in enumerate(ctx.directions):
         if direction in done:
             runs[direction] = LoadingRun.from_state(_unflatten(direction, saved))
+            captures[direction] = _capture(ctx, direction, saved)
             continue
         if saved is not None and current == direction:
             lr = LoadingRun.from_state(_unflatten(direction, saved))
         else:
             lr = make_loading(ctx.scene, ctx.sn, ctx.st, ctx.sr, sd, direction)
         runs[direction] = lr
+        capture = captures[direction] = _capture(ctx, direction, saved)
         finished = lr.finished
         while not finished:
             budget = None if max_steps is None else int(max_steps) - lr.steps
-            finished = lr.advance(max_steps=budget, max_wall_s=chunk_s) or (budget is not None and budget <= 0)
+            finished = _advance_observed(lr, capture, budget, chunk_s) or (budget is not None and budget <= 0)
             now = time.perf_counter()
             frac = (k + min(max(float(lr.fraction_done()), 0.0), 1.0)) / len(ctx.directions)
             if progress is not None:
@@ -116,11 +122,64 @@ def run(ctx: RouteContext) -> RouteOutcome:
                 state: dict[str, Any] = {"runner.done": ",".join(done), "runner.current": direction}
                 for d in done:
                     state.update(_flatten(d, runs[d].get_state()))
+                    state.update(_flatten(f"{d}.capture", captures[d].get_state()))
                 state.update(_flatten(direction, lr.get_state()))
+                state.update(_flatten(f"{direction}.capture", capture.get_state()))
                 checkpoint.save(state)
                 t_save = time.perf_counter()
         if max_steps is not None:
+            n_before = len(lr.curve["step"])
             lr.record_last()  # solver.max_steps may stop a run between two records
+            if len(lr.curve["step"]) > n_before:
+                _observe(lr, capture)
         done.append(direction)
     curves = {d: {key: np.asarray(v) for key, v in lr.curve.items()} for d, lr in runs.items()}
-    return RouteOutcome(runs=runs, curves=curves, static=static, extra=extra, resumed=saved is not None)
+    states = {}
+    for d, lr in runs.items():
+        if "final" not in captures[d].states:
+            sim = lr.sim
+            captures[d].finish(float(sim.eps[lr.axis]), sim.stress_voigt(), _broken(lr),
+                               sim.particles.position, sim.box, record=len(curves[d]["strain"]) - 1)
+        states[d] = captures[d].states
+    return RouteOutcome(runs=runs, curves=curves, static=static, extra=extra, resumed=saved is not None,
+                        states=states)
+
+
+def _broken(lr: Any) -> np.ndarray:
+    return ~np.isnan(lr.sim.bonds.broken_at_strain)
+
+
+def _capture(ctx: RouteContext, direction: str, saved: Mapping[str, Any] | None) -> StateCapture:
+    """The direction's state capture, resumed from the checkpoint where it holds one."""
+    flat = _unflatten(f"{direction}.capture", saved) if saved else {}
+    if flat:
+        return StateCapture.from_state(flat)
+    return StateCapture(DIRECTION_COL[direction], int(ctx.sd["solver"]["init_broken_bonds"]))
+
+
+def _observe(lr: Any, capture: StateCapture) -> None:
+    """Show the capture the state `lr` has just recorded (the curve's last point: the same state)."""
+    sim = lr.sim
+    capture.observe(float(sim.eps[lr.axis]), sim.stress_voigt(), lambda: _broken(lr),
+                    lambda: sim.particles.position, lambda: sim.box)
+
+
+def _advance_observed(lr: Any, capture: StateCapture, budget: int | None, chunk_s: float) -> bool:
+    """`lr.advance(max_steps=budget, max_wall_s=chunk_s)` one curve record at a time, so that the
+    capture sees every recorded state (the same chunks of steps: the trajectory is unchanged)."""
+    t0 = time.perf_counter()
+    done = 0
+    while not lr.finished:
+        n = lr.record_every - lr.steps % lr.record_every
+        if budget is not None:
+            n = min(n, budget - done)
+            if n <= 0:
+                break
+        if time.perf_counter() - t0 > chunk_s:
+            break
+        steps0 = lr.steps
+        lr.advance(max_steps=n)
+        done += lr.steps - steps0
+        if lr.steps % lr.record_every == 0 or lr.finished:  # `advance` recorded this state
+            _observe(lr, capture)
+    return lr.finished

@@ -19,6 +19,7 @@ from engine.routes.base import (
     progress_report,
     static_moduli,
 )
+from engine.snapshots import StateCapture, affine_positions, deformed_box
 
 NAME = "implicit"
 NEEDS_COMPILE = False
@@ -52,21 +53,61 @@ def run(ctx: RouteContext) -> RouteOutcome:
         static = static_moduli(sd, ctx.scene, ctx.sn, ctx.st)
         ctx.timings["static_check"] = time.perf_counter() - t0
     runs: dict[str, Any] = {}
+    states: dict[str, Any] = {}
     t_start = time.perf_counter()
+    n_init = int(sd["solver"]["init_broken_bonds"])
     for k, direction in enumerate(ctx.directions):
         r = make_run(ctx, direction)
         runs[direction] = r
-        while not r.advance(max_events=PROGRESS_EVERY_STATES):
-            if ctx.progress is not None:
+        capture = StateCapture(DIRECTION_COL[direction], n_init)
+        _observe(ctx, r, capture)  # the unloaded state, the curve's first point
+        events = 0
+        while not _advance_observed(ctx, r, capture):
+            events += 1
+            if ctx.progress is not None and events % PROGRESS_EVERY_STATES == 0:
                 strain, stress = r.last_point
                 frac = (k + r.fraction_done()) / len(ctx.directions)
                 elapsed = time.perf_counter() - t_start
                 ctx.progress(progress_report(direction, r.steps, strain, stress[DIRECTION_COL[direction]],
                                              np.isfinite(r.broken_at_strain).sum(), frac, elapsed,
                                              equilibrium_residual=float(r.residual)))
+        strain, stress = r.last_point
+        capture.finish(strain, stress, np.isfinite(r.broken_at_strain), positions(ctx, r), box(ctx, r))
+        states[direction] = capture.states
     curves = {d: {key: np.asarray(v) for key, v in r.curve.items()} for d, r in runs.items()}
     extra = {"curves_route": "implicit", "implicit": {
         d: {"solves": int(r.steps), "cg_iterations": int(r.iterations), "factorizations": int(r.factorizations),
             "equilibrium_residual": float(r.residual), "end_reason": str(r.reason)}
         for d, r in runs.items()}}
-    return RouteOutcome(runs=runs, curves=curves, static=static, extra=extra)
+    return RouteOutcome(runs=runs, curves=curves, static=static, extra=extra, states=states)
+
+
+def positions(ctx: RouteContext, r: Any) -> np.ndarray:
+    """(n, 3) [m] particle centres of the run's current state: x = (I + ε) X + w r0, from the
+    `ImplicitRun`'s state: `_e` the macroscopic Voigt strain (6,) [-], `_q` the fluctuations, 6 dofs
+    per particle [w (3) in units of the mean radius r0 = `_r0`, θ (3)]. (The run has no public
+    accessor for its displaced positions; these are its own state variables, read, never written.)"""
+    w = np.asarray(r._q, float).reshape(-1, 6)[:, :3] * float(r._r0)
+    return affine_positions(ctx.scene.position, np.asarray(r._e, float), w)
+
+
+def box(ctx: RouteContext, r: Any) -> np.ndarray:
+    """(3,) [m] the cell of the run's current macroscopic strain."""
+    return deformed_box(ctx.scene.box, np.asarray(r._e, float))
+
+
+def _observe(ctx: RouteContext, r: Any, capture: StateCapture) -> None:
+    strain, stress = r.last_point
+    capture.observe(strain, stress, lambda: np.isfinite(r.broken_at_strain), lambda: positions(ctx, r),
+                    lambda: box(ctx, r))
+
+
+def _advance_observed(ctx: RouteContext, r: Any, capture: StateCapture) -> bool:
+    """One accepted state (`advance(max_events=1)` records one curve point, or none once the run
+    ends), shown to the capture; True once the run is finished. A new point is a new stress array
+    in `last_point`."""
+    before = r.last_point[1]
+    finished = r.advance(max_events=1)
+    if r.last_point[1] is not before:
+        _observe(ctx, r, capture)
+    return finished

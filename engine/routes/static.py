@@ -17,6 +17,7 @@ from engine.routes.base import (
     kernel_lateral,
     static_moduli,
 )
+from engine.snapshots import StateCapture, affine_positions, deformed_box
 
 NAME = "static"
 NEEDS_COMPILE = False
@@ -65,4 +66,32 @@ def run(ctx: RouteContext) -> RouteOutcome:
     static = ctx.static if ctx.static is not None else static_moduli(ctx.sd, ctx.scene, ctx.sn, ctx.st)
     curves = static_curves(static["C"], ctx.directions, ctx.sd["loading"]["max_strain"], kernel_lateral(ctx.sd))
     runs: dict[str, Any] = {d: StaticRun(len(ctx.scene.pairs), curves[d]) for d in ctx.directions}
-    return RouteOutcome(runs=runs, curves=curves, static=static, extra={"curves_route": "static"})
+    states = {d: static_states(ctx, static, d, curves[d]) for d in ctx.directions}
+    return RouteOutcome(runs=runs, curves=curves, static=static, extra={"curves_route": "static"}, states=states)
+
+
+def static_states(ctx: RouteContext, static: dict[str, Any], direction: str,
+                  curve: dict[str, np.ndarray]) -> dict[str, dict[str, Any]]:
+    """The peak and final states of a static line (both its end: no bond breaks, no init state):
+    x = (I + ε) X + w, the strain e of the curve's end and the network's fluctuations w = X_f e
+    (`BondNetwork._X`, per unit Voigt strain over its free dofs, lengths in units of its mean radius
+    `_r0`: its own solution, read, never written) [m]."""
+    from engine.static_solve import loading_response
+
+    scene = ctx.scene
+    n = len(scene.radius)
+    eps = float(curve["strain"][-1])
+    e, _ = loading_response(np.nan_to_num(np.asarray(static["C"], float)), DIRECTION_AXIS[direction],
+                            STATIC_LATERAL[kernel_lateral(ctx.sd)])
+    e = e * eps
+    net = static["network"]
+    q = np.zeros(6 + 6 * n)
+    q[net._free] = net._X @ e
+    w = q[6:].reshape(n, 6)[:, :3] * float(net._r0)
+    capture = StateCapture(DIRECTION_COL[direction], int(ctx.sd["solver"]["init_broken_bonds"]))
+    capture.observe(0.0, curve["stress"][0], lambda: np.zeros(len(scene.pairs), bool), lambda: scene.position,
+                    lambda: scene.box)
+    x, cell = affine_positions(scene.position, e, w), deformed_box(scene.box, e)
+    capture.observe(eps, curve["stress"][-1], lambda: np.zeros(len(scene.pairs), bool), lambda: x, lambda: cell)
+    capture.finish(eps, curve["stress"][-1], np.zeros(len(scene.pairs), bool), x, cell)
+    return capture.states
