@@ -18,6 +18,8 @@ class JobLinks(BaseModel):
     curves: str
     summary: str
     plots: dict[str, str]
+    export_vtu: str = Field("", description="one particle state as VTU (?direction=&state=reference|init|peak|final)")
+    export_data: str = Field("", description="one particle state as a LAMMPS data file (same query)")
 
 
 class JobPublic(BaseModel):
@@ -125,7 +127,8 @@ def job_links(job_id: str, prefix: str) -> JobLinks:
     from backend.plots import JOB_PLOTS
 
     return JobLinks(self=base, result=f"{base}/result.h5", curves=f"{base}/curves.csv",
-                    summary=f"{base}/summary.json", plots={n: f"{base}/plots/{n}" for n in JOB_PLOTS})
+                    summary=f"{base}/summary.json", plots={n: f"{base}/plots/{n}" for n in JOB_PLOTS},
+                    export_vtu=f"{base}/export.vtu", export_data=f"{base}/export.data")
 
 
 def job_public(job: Job, prefix: str, progress: dict[str, Any] | None = None,

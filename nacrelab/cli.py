@@ -18,7 +18,31 @@ HANDLERS = {
     "worker": "nacrelab.cmd_worker:main",
     "user": "nacrelab.cmd_user:main",
     "submit": "nacrelab.cmd_submit:main",
+    "jobs": "nacrelab.cmd_jobs:main",
+    "show": "nacrelab.cmd_jobs:main",
+    "cancel": "nacrelab.cmd_jobs:main",
+    "download": "nacrelab.cmd_jobs:main",
 }
+
+
+def version_text() -> str:
+    """What `nacrelab --version` prints: the package version and the code key of the results this
+    installation makes (`engine.provenance.code_version()["key"]`), with the commit where known."""
+    from engine import provenance
+
+    cv = provenance.code_version()
+    commit = f", commit {cv['commit'][:12]}{' (modified)' if cv.get('dirty') else ''}" if cv.get("commit") else ""
+    return f"nacrelab {cv['package']} (code_version {cv['key']}{commit})"
+
+
+class _Version(argparse.Action):
+    def __init__(self, option_strings: Sequence[str], dest: str = argparse.SUPPRESS, **kw: object) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS,
+                         help="print the package version and the code_version key, and exit")
+
+    def __call__(self, parser: argparse.ArgumentParser, *args: object) -> None:
+        print(version_text())
+        parser.exit()
 
 
 def _common(s: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -35,6 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="nacrelab",
         description="DEM simulation of brick-and-mortar composites (Radi et al., JMPS 2019).",
     )
+    p.add_argument("--version", action=_Version)
     p.add_argument("--data", default=None, help="data directory (default: $NACRELAB_DATA_DIR)")
     p.add_argument("--redis-url", default=None, help="Redis URL (default: $REDIS_URL)")
     p.add_argument("--database-url", default=None, help="SQLAlchemy URL (default: $DATABASE_URL)")
@@ -66,6 +91,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--url", default=None, help="service URL (default: $NACRELAB_URL or http://127.0.0.1:8000)")
     s.add_argument("--token", default=None, help="API token (default: $NACRELAB_TOKEN)")
     s.add_argument("--json", action="store_true", help="print the final job (or study) as JSON")
+
+    from nacrelab.cmd_jobs import add_parsers
+
+    add_parsers(sub, _common)  # jobs, show ID, cancel ID, download ID
     return p
 
 

@@ -7,6 +7,7 @@
     >>> job.summary["sigma_max"]               # Pa
     >>> job.curves()["axial"].plot(x="strain", y="stress_xx")
     >>> job.download("rve.h5")
+    >>> job.download_export("crack.vtu", format="vtk", direction="axial", state="peak")  # ParaView
 
     >>> study = client.submit({**spec, "sweep": {"tablet.strength": [1e8, 2e8], "discretization.seed": [1, 2]}})
     >>> study.wait().table()                   # a DataFrame, one row per job
@@ -52,6 +53,7 @@ __all__ = [
     "AuthenticationError",
     "CURVE_UNITS",
     "Client",
+    "EXPORT_FORMATS",
     "ConnectionFailed",
     "FieldError",
     "InputRejected",
@@ -65,6 +67,9 @@ __all__ = [
 
 DEFAULT_URL = "http://127.0.0.1:8000"
 API_PREFIX = "/api/v1"
+
+#: `Job.download_export` formats and the file each asks for
+EXPORT_FORMATS = {"vtk": "export.vtu", "vtu": "export.vtu", "lammps": "export.data", "data": "export.data"}
 
 #: Units of the columns of `Job.curves()` ("1": dimensionless; counts are cumulative numbers of bonds).
 CURVE_UNITS: dict[str, str] = {
@@ -482,14 +487,47 @@ class Job(_Remote):
         """Save the HDF5 result file; its path. `path`: a file, or an existing folder (then
         ``<folder>/<job id>.h5``; default: the current folder). Written whole or not at all.
         `NotFound` unless the job succeeded."""
+        return self.save("result.h5", path)
+
+    def download_export(self, path: str | os.PathLike[str] | None = None, *, format: str = "vtk",
+                        direction: str | None = None, state: str = "final") -> Path:
+        """Save one particle state for ParaView or LAMMPS / OVITO; its path.
+
+        Args:
+            path: a file, or an existing folder (then ``<folder>/<job id>-<direction>-<state>.vtu``
+                or ``.data``; default: the current folder).
+            format: ``"vtk"`` (or ``"vtu"``: ``export.vtu``, meshio's VTU: particles with radius [m],
+                phase and broken-bond count, bonds as lines with ``broken`` and ``broken_at_strain``)
+                or ``"lammps"`` (or ``"data"``: ``export.data``, ``atom_style hybrid sphere bond``,
+                SI units).
+            direction: ``"axial"`` or ``"transverse"`` (default: the first loaded).
+            state: ``"reference"`` (alias ``"initial"``), ``"init"`` (Σ_init), ``"peak"`` (Σ_max)
+                or ``"final"``.
+
+        `NotFound` unless the job succeeded and holds that state (the message says which it holds).
+        """
+        what = EXPORT_FORMATS.get(format)
+        if what is None:
+            raise ValueError(f"format must be one of {', '.join(EXPORT_FORMATS)}, not {format!r}")
+        params = {"state": state, **({"direction": direction} if direction else {})}
+        suffix = f"-{direction}-{state}" if direction else f"-{state}"
+        return self.save(what, path, params=params, default_name=f"{self.id}{suffix}.{what.split('.')[1]}")
+
+    def save(self, what: str, path: str | os.PathLike[str] | None = None, *,
+             params: Mapping[str, Any] | None = None, default_name: str | None = None) -> Path:
+        """Save one of the job's files (``result.h5``, ``curves.csv``, ``summary.json``,
+        ``export.vtu``, ``export.data``; `params`: its query) to `path` (a file, or an existing folder,
+        then `default_name`, default ``<job id>.h5`` or ``<job id>-<what>``); its path. Streamed to a
+        temporary file, then renamed: written whole or not at all. Connection losses mid-file are
+        retried like any request."""
         target = Path(path) if path is not None else Path.cwd()
         if target.is_dir():
-            target = target / f"{self.id}.h5"
+            target = target / (default_name or (f"{self.id}.h5" if what == "result.h5" else f"{self.id}-{what}"))
         tmp = target.with_name(f".{target.name}.{os.getpid()}.part")
         client, attempts = self.client, 0
         while True:  # a connection lost mid-file is retried like any request, from the start
             attempts += 1
-            response = client.request("GET", f"/jobs/{self.id}/result.h5", stream=True)
+            response = client.request("GET", f"/jobs/{self.id}/{what}", stream=True, params=dict(params or {}))
             try:
                 with open(tmp, "wb") as f:
                     for chunk in response.iter_bytes():

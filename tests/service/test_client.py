@@ -370,8 +370,8 @@ def test_cli_submit_prints_what_it_printed_before(service: Service, tmp_path: Pa
     job_id = lines[0].split()[1].rstrip(":")
     assert lines[0] == f"job {job_id}: queued" and lines[1] == f"job {job_id}: succeeded"
     assert [x.split()[0] for x in lines[2:5]] == ["E_x", "E_y", "E"] and "sigma_max" in r.stdout
-    # the bar's last line (its fraction is the last progress the registry kept, which may predate the end)
-    assert re.match(r"\[[#.]{30}\] +\d+%  succeeded  .*ETA ", r.stderr.splitlines()[-1]), r.stderr
+    # the bar's last line: 100 % (the registry reads the last progress with the terminal state)
+    assert re.match(r"\[#{30}\] 100%  succeeded  .*ETA ", r.stderr.splitlines()[-1]), r.stderr
 
     r = _submit(service, str(spec), "--json")  # the same spec again: the same job, already done
     assert r.returncode == 0 and r.stderr == f"job {job_id}: succeeded\n"

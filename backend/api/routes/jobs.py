@@ -1,4 +1,4 @@
-"""Jobs: submit, list, read, cancel, download, plot."""
+"""Jobs: submit, list, read, cancel, download, export, plot."""
 
 from __future__ import annotations
 
@@ -134,6 +134,58 @@ def download_curves(session: SessionDep, settings: SettingsDep, r: RedisDep, use
     job, path = _result_path(session, settings, r, user, job_id)
     return Response(curves_csv(path), media_type="text/csv",
                     headers={"Content-Disposition": f'attachment; filename="{job.id}-curves.csv"'})
+
+
+ExportDirection = Annotated[Literal["axial", "transverse"] | None,
+                            Query(description="loaded direction (default: the first loaded)")]
+ExportState = Annotated[Literal["reference", "initial", "init", "peak", "final"],
+                        Query(description="reference (alias initial: before loading), init (Σ_init), "
+                                          "peak (Σ_max) or final (the end of the run)")]
+EXPORT_MEDIA = {"vtu": "application/vnd.vtk.vtu+xml", "data": "text/plain"}
+
+
+def _export(session: Session, settings: Settings, r: redis.Redis, user: User, job_id: str, fmt: str,
+            direction: str | None, state: str) -> Response:
+    """One particle state of the result file as VTU (meshio) or a LAMMPS data file (engine.export,
+    a light module: numpy, h5py, meshio; milliseconds to a second per file, built on request)."""
+    import tempfile
+
+    from engine.export import ExportError, read_state, write_lammps, write_vtu
+
+    job, path = _result_path(session, settings, r, user, job_id)
+    try:
+        st = read_state(path, direction, state)
+    except ExportError as exc:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, str(exc)) from None
+    name = f"{job.id}-{st.direction}-{st.state}.{fmt}"
+    with tempfile.TemporaryDirectory() as tmp:
+        out = PathLib(tmp) / name
+        if fmt == "vtu":
+            write_vtu(st, out)
+        else:
+            write_lammps(st, out, title=f"job {job.id}")
+        body = out.read_bytes()
+    return Response(body, media_type=EXPORT_MEDIA[fmt],
+                    headers={"Content-Disposition": f'attachment; filename="{name}"'})
+
+
+@router.get("/{job_id}/export.vtu", response_class=Response, responses={**ERRORS, 422: INPUT_ERRORS[422]},
+            summary="One particle state as VTU (ParaView)")
+def export_vtu(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser, job_id: JobId,
+               direction: ExportDirection = None, state: ExportState = "final") -> Response:
+    """The particles (radius [m], phase, broken-bond count) and the bonds as lines (phase, broken,
+    `broken_at_strain`; periodic bonds drawn to the minimum image) and the cell, at one state of one
+    loaded direction (docs/spec.md, "Export"). 404 if the job has no result or the state is absent."""
+    return _export(session, settings, r, user, job_id, "vtu", direction, state)
+
+
+@router.get("/{job_id}/export.data", response_class=PlainTextResponse,
+            responses={**ERRORS, 422: INPUT_ERRORS[422]}, summary="One particle state as a LAMMPS data file")
+def export_lammps(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser, job_id: JobId,
+                  direction: ExportDirection = None, state: ExportState = "final") -> Response:
+    """`atom_style hybrid sphere bond` (SI units), bond type 2 for the bonds broken at that state
+    (docs/spec.md, "Export"). 404 if the job has no result or the state is absent."""
+    return _export(session, settings, r, user, job_id, "data", direction, state)
 
 
 @router.get("/{job_id}/summary.json", responses=ERRORS, summary="The result summary as JSON")
