@@ -20,6 +20,8 @@ from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from backend.security_headers import headers_for
+
 log = logging.getLogger("nacrelab.api")
 
 _LOC_ROOTS = ("body", "query", "path", "header", "cookie")
@@ -187,7 +189,9 @@ def install_exception_handlers(app: FastAPI, spec_error_type: type[Exception] | 
     @app.exception_handler(Exception)
     async def _unexpected(request: Request, exc: Exception) -> JSONResponse:
         log.exception("unexpected error on %s %s", request.method, request.url.path)
-        return JSONResponse(status_code=500, content={"detail": "internal server error"})
+        # Starlette answers this one outside the app's middleware: its security headers are set here
+        return JSONResponse(status_code=500, content={"detail": "internal server error"},
+                            headers=headers_for(request.url.path))
 
 
 class BodyLimitMiddleware:

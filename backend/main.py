@@ -14,13 +14,16 @@ from fastapi.openapi.utils import get_openapi
 from fastapi.responses import FileResponse
 from fastapi.staticfiles import StaticFiles
 
-from backend.api.routes import analytic, health, jobs, studies, users
+from backend import api_docs
+from backend.api.routes import analytic, health, jobs, queue, studies, users
 from backend.broker import make_celery, make_redis
 from backend.core.config import API_PREFIX, Settings, get_settings
 from backend.db import Database
 from backend.errors import BodyLimitMiddleware, install_exception_handlers
 from backend.log_redaction import install as mask_secrets_in_logs
+from backend.metrics import Metrics, MetricsMiddleware
 from backend.scheduler import Scheduler
+from backend.security_headers import SecurityHeadersMiddleware
 from backend.state import AppState
 from engine import ENGINE_VERSION
 from engine.spec import Spec, SpecError, StudySpec
@@ -78,20 +81,27 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             scheduler.stop()
             db.dispose()
 
-    app = FastAPI(title="NacreLab", version=ENGINE_VERSION, lifespan=lifespan,
+    app = FastAPI(title="NacreLab", version=ENGINE_VERSION, lifespan=lifespan, docs_url=None, redoc_url=None,
                   description="DEM simulation of nacre-like composites as a lab service. Authenticate with "
                               "`Authorization: Bearer <token>` (`nacrelab user add NAME` prints one).")
     app.state.nacrelab = state
     install_exception_handlers(app, SpecError)
+    metrics = Metrics(state)
+    app.state.metrics = metrics
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
-    for module in (jobs, studies, analytic, users, health):
+    app.add_middleware(MetricsMiddleware, metrics=metrics)  # outside the body limit: a 413 is counted
+    app.add_middleware(SecurityHeadersMiddleware)  # added last: outermost, so on a 413 too
+    for module in (jobs, studies, analytic, users, health, queue):
         app.include_router(module.router, prefix=API_PREFIX)
     app.add_api_route("/healthz", health.health, methods=["GET"], include_in_schema=False)
+    # Prometheus text at the root (DESIGN.md): counts and timings only, no job names or user data
+    app.add_api_route("/metrics", metrics.response, methods=["GET"], include_in_schema=False)
 
     @app.get("/static/plotly.min.js", include_in_schema=False)
     def plotly_js() -> FileResponse:
         return FileResponse(PLOTLY_JS, media_type="application/javascript")
 
+    api_docs.install(app)  # /docs and /redoc from installed assets (no CDN)
     if (settings.frontend_dir / "index.html").is_file():
         app.mount("/", _Frontend(directory=settings.frontend_dir, html=True), name="frontend")
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]

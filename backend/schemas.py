@@ -143,3 +143,30 @@ def job_public(job: Job, prefix: str, progress: dict[str, Any] | None = None,
     if issubclass(cls, JobDetail):
         fields["spec"] = job.spec
     return cls(**fields, **extra)
+
+
+class QueueEntry(BaseModel):
+    """One unfinished job in the order the service will run it (GET /api/v1/queue)."""
+
+    position: int = Field(description="1 for the next job to run or the longest-running one; running jobs first")
+    status: str = Field(description="running, or queued")
+    owner: str
+    mine: bool = Field(description="the caller's own job")
+    id: str | None = Field(None, description="the job's id: yours (all, for an admin); null for another user's")
+    name: str | None = Field(None, description="the job's name: yours (all, for an admin); null otherwise")
+    in_broker: bool = Field(description="sent to the workers' queue (the next to start), not only in the registry")
+    route: str | None = Field(None, description="the engine route, once the running job reported it; else null")
+    solver_mode: str = Field(description="the spec's solver.mode ('auto': the engine picks the route at start)")
+    particles: int
+    created: datetime
+    started: datetime | None = None
+    fraction: float | None = Field(None, description="progress of a running job, 0 to 1")
+
+
+class QueuePublic(BaseModel):
+    data: list[QueueEntry] = Field(description="running jobs (longest first), then queued ones in dispatch order")
+    count: int = Field(description="unfinished jobs in all (data holds the first `limit`)")
+    running: int
+    queued: int
+    workers: int | None = Field(description="workers alive by their Redis presence key (null: Redis unreachable)")
+    ahead: int | None = Field(None, description="jobs before your first queued job; null if none is listed")

@@ -14,6 +14,9 @@ truth, and each side writes again what it needs at its next step.
 - `nacrelab:broker_epoch`: set by the API; it vanishes with Redis' data, so every message sent
   under an older epoch is known to be lost (API only).
 - `nacrelab:scheduler_lock`: the one API process that runs the scheduler loop (API only).
+- `nacrelab:worker:<node name>`: set with an expiry (`WORKER_TTL_S`) by each running worker every
+  `WORKER_BEAT_S`, busy or idle, deleted when it stops (`worker.presence`); the API counts them as
+  the live workers (`GET /api/v1/queue`, `/metrics`). JSON: hostname, pid, queues, concurrency, updated.
 """
 
 from __future__ import annotations
@@ -26,6 +29,11 @@ from contract.jobfiles import jsonable
 
 EPOCH_KEY = "nacrelab:broker_epoch"
 SCHEDULER_LOCK = "nacrelab:scheduler_lock"
+WORKER_PREFIX = "nacrelab:worker:"
+#: A worker writes its presence key every WORKER_BEAT_S [s], with an expiry of WORKER_TTL_S [s]: three
+#: beats, so one late beat (a busy event loop, a Redis pause) does not count a live worker as gone.
+WORKER_BEAT_S = 10.0
+WORKER_TTL_S = 3 * WORKER_BEAT_S
 
 
 def progress_key(job_id: str) -> str:
@@ -42,6 +50,10 @@ def cancel_key(job_id: str) -> str:
 
 def lock_key(job_id: str) -> str:
     return f"nacrelab:lock:{job_id}"
+
+
+def worker_key(node_name: str) -> str:
+    return f"{WORKER_PREFIX}{node_name}"
 
 
 def encode_progress(fields: Mapping[str, Any]) -> dict[str, str]:

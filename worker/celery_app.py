@@ -63,6 +63,9 @@ def make_app(broker: str | None = None) -> Celery:
         worker_send_task_events=False,
         task_send_sent_event=False,
     )
+    from worker.presence import Presence  # this worker's key in Redis, busy or idle (the API counts them)
+
+    app.steps["worker"].add(Presence)
     return app
 
 
