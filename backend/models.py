@@ -97,6 +97,9 @@ class Job(Base):
     heartbeat_seen: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), default=None)
     finished: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), default=None)
     wall_time_s: Mapped[float | None] = mapped_column(Float, default=None)
+    # SHA-256 (hex) of D/results/<id>.h5 as the worker wrote it (its outcome.json); None: no result, or
+    # one written before revision 0003. `nacrelab verify` re-checks the file against it.
+    result_sha256: Mapped[str | None] = mapped_column(String(64), default=None)
 
     owner: Mapped[User] = relationship()
 

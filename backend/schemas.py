@@ -41,6 +41,8 @@ class JobPublic(BaseModel):
     particles: int
     spec_hash: str
     engine_version: str
+    sha256: str | None = Field(None, description="SHA-256 of the result file as its worker wrote it (succeeded "
+                                                 "jobs; null for a result older than this field)")
     links: JobLinks
 
 
@@ -139,7 +141,7 @@ def job_public(job: Job, prefix: str, progress: dict[str, Any] | None = None,
         attempts=job.attempts, cancel_requested=job.cancel_requested, created=aware(job.created),
         started=aware(job.started), finished=aware(job.finished), wall_time_s=job.wall_time_s,
         wall_time_limit_s=job.wall_time_limit_s, particles=job.particles, spec_hash=job.spec_hash,
-        engine_version=job.engine_version, links=job_links(job.id, prefix))
+        engine_version=job.engine_version, sha256=job.result_sha256, links=job_links(job.id, prefix))
     if issubclass(cls, JobDetail):
         fields["spec"] = job.spec
     return cls(**fields, **extra)
@@ -170,3 +172,15 @@ class QueuePublic(BaseModel):
     queued: int
     workers: int | None = Field(description="workers alive by their Redis presence key (null: Redis unreachable)")
     ahead: int | None = Field(None, description="jobs before your first queued job; null if none is listed")
+
+
+class ResultVerification(BaseModel):
+    """A job's result file re-hashed against the SHA-256 recorded when it was written."""
+
+    id: str
+    status: str = Field(description="ok, mismatch (the file changed since it was written), missing, "
+                                    "unrecorded (no hash was recorded: an older result), or no_result")
+    ok: bool = Field(description="true for ok and unrecorded; false for mismatch, missing (the stored result "
+                                 "cannot be trusted) and no_result")
+    recorded: str | None = Field(None, description="SHA-256 recorded at write time")
+    actual: str | None = Field(None, description="SHA-256 of the file now (null: no file)")

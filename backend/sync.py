@@ -19,6 +19,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from backend.core.config import Settings
+from backend.integrity import recorded_sha256
 from backend.models import Job
 from backend.timeutil import aware, now
 from contract.jobfiles import read_outcome, write_outcome
@@ -76,6 +77,7 @@ def _take_outcome(job: Job, outcome: dict[str, Any]) -> None:
     finish(job, outcome["status"], error=None if error is None else str(error), summary=summary,
            when=_parse_time(outcome.get("finished")))
     job.progress = final_progress(job.progress, job.status)
+    job.result_sha256 = recorded_sha256(outcome) if job.status == SUCCEEDED else None  # (backend.integrity)
 
 
 def final_progress(progress: dict[str, Any] | None, status: str) -> dict[str, Any] | None:

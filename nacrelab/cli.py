@@ -18,6 +18,7 @@ HANDLERS = {
     "worker": "nacrelab.cmd_worker:main",
     "user": "nacrelab.cmd_user:main",
     "submit": "nacrelab.cmd_submit:main",
+    "verify": "nacrelab.cmd_verify:main",
     "jobs": "nacrelab.cmd_jobs:main",
     "show": "nacrelab.cmd_jobs:main",
     "cancel": "nacrelab.cmd_jobs:main",
@@ -84,6 +85,9 @@ def build_parser() -> argparse.ArgumentParser:
     from nacrelab.cmd_user import add_parser as add_user_parser  # add, token, list, revoke, disable, enable
 
     add_user_parser(sub, _common)
+    from nacrelab.cmd_verify import add_parser as add_verify_parser
+
+    add_verify_parser(sub, _common)
 
     s = _common(sub.add_parser("submit", help="submit a spec to a running service ($NACRELAB_URL, $NACRELAB_TOKEN)"))
     s.add_argument("spec")

@@ -34,6 +34,7 @@ import redis
 
 from contract.atomic import atomic_write
 from contract.config import data_dir, redis_url
+from contract.integrity import file_sha256
 from contract.jobfiles import JobFiles, jsonable, read_outcome, read_spec, write_outcome
 from contract.redis_schema import cancel_key, encode_progress, heartbeat_key, lock_key, progress_key
 from contract.states import CANCELLED, FAILED, SUCCEEDED
@@ -341,6 +342,7 @@ def _run(job_id: str, spec: Any, files: JobFiles, r: Redis, token: str, attempt:
     progress.publish({"status": "running", "step": 0, "fraction": 0.0, "broken_bonds": 0,
                       "strain": 0.0, "eta_s": None, "direction": None})
     t0 = time.monotonic()
+    recorded: dict[str, str] = {}  # what the outcome records of the result file (its sha256)
     # The sidecar beats while the engine runs; it stops before the outcome is written, so the
     # heartbeat key is gone once the job is final. The lock stays ours until `execute` returns.
     with Sidecar(url, job_id, token, cfg["heartbeat_interval_s"], cfg["heartbeat_ttl_s"], cfg["lock_ttl_s"]):
@@ -374,9 +376,12 @@ def _run(job_id: str, spec: Any, files: JobFiles, r: Redis, token: str, attempt:
             prov = provenance.provenance(spec)
             result.summary.update(prov)
             write_with_attrs(result, files.result, provenance.hdf5_attrs(prov))
+            # the file's hash as it now is on disk, recorded in the outcome (the registry keeps it;
+            # `nacrelab verify` and GET /jobs/{id}/verify re-check the file against it)
+            recorded["result_sha256"] = file_sha256(files.result)
             status, error, summary = SUCCEEDED, None, jsonable(result.summary)  # with timings.io
     numba = sys.modules.get("numba")
-    outcome = finish(job_id, status, summary=summary, error=error, attempt=attempt, data=data, r=r,
+    outcome = finish(job_id, status, summary=summary, error=error, attempt=attempt, data=data, r=r, **recorded,
                      resumed=ckpt.loaded, checkpoints_saved=ckpt.saves,
                      worker_wall_s=round(time.monotonic() - t0, 3),
                      numba_threads=numba.get_num_threads() if numba is not None else None)

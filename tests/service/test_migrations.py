@@ -310,6 +310,29 @@ def test_a_0001_registry_upgrades_to_0002_with_its_users_and_tokens(tmp_path: Pa
         engine.dispose()
 
 
+def test_0003_adds_the_result_hash_and_keeps_every_job(tmp_path: Path, db_url: str | None) -> None:
+    """Revision 0003 (jobs.result_sha256) on a registry at 0002 with the last release's rows: every
+    job stays, with no recorded hash (`nacrelab verify` calls those results unrecorded); down again."""
+    from alembic import command
+
+    settings = make_settings(tmp_path, db_url)
+    engine = make_engine(settings)
+    try:
+        migrations.upgrade(engine, ACCOUNTS)
+        write_previous_release_registry(settings)
+        before = rows(engine)
+        migrations.upgrade(engine, "0003_result_sha256")
+        assert rows(engine) == before
+        with engine.connect() as c:
+            assert [r[0] for r in c.execute(text("SELECT result_sha256 FROM jobs"))] == [None] * 7
+        with migrations.migration_transaction(engine) as conn:
+            command.downgrade(migrations.alembic_config(conn), ACCOUNTS)
+        assert revision_of(engine) == [ACCOUNTS] and rows(engine) == before
+        assert "result_sha256" not in {col["name"] for col in inspect(engine).get_columns("jobs")}
+    finally:
+        engine.dispose()
+
+
 def test_the_models_differ_from_a_registry_missing_a_column(tmp_path: Path) -> None:
     """The check above can fail: a column the migrations do not make is reported."""
     engine = make_engine(make_settings(tmp_path))
