@@ -44,6 +44,8 @@ class StateCapture:
         self.n_init = int(n_init)
         self.records = 0
         self.peak_stress = -np.inf
+        #: (nb,) bool: the bonds broken at the last observed state
+        self.last_broken: np.ndarray | None = None
         self.states: dict[str, dict[str, Any]] = {}
 
     def observe(self, strain: float, stress: np.ndarray, broken: Callable[[], np.ndarray],
@@ -53,13 +55,12 @@ class StateCapture:
         stress = np.asarray(stress, float)
         record = self.records
         self.records += 1
+        mask = self.last_broken = broken()  # O(nb) per record; the final state's, if the run ends here
         if float(stress[self.col]) > self.peak_stress:
             self.peak_stress = float(stress[self.col])
-            self._keep("peak", record, strain, stress, broken(), position, box)
-        if "init" not in self.states:
-            mask = broken()
-            if int(np.count_nonzero(mask)) >= self.n_init:
-                self._keep("init", record, strain, stress, mask, position, box)
+            self._keep("peak", record, strain, stress, mask, position, box)
+        if "init" not in self.states and int(np.count_nonzero(mask)) >= self.n_init:
+            self._keep("init", record, strain, stress, mask, position, box)
 
     def finish(self, strain: float, stress: np.ndarray, broken: np.ndarray, position: np.ndarray,
                box: np.ndarray, record: int | None = None) -> None:

@@ -71,8 +71,10 @@ def run(ctx: RouteContext) -> RouteOutcome:
                 ctx.progress(progress_report(direction, r.steps, strain, stress[DIRECTION_COL[direction]],
                                              np.isfinite(r.broken_at_strain).sum(), frac, elapsed,
                                              equilibrium_residual=float(r.residual)))
+        # the last recorded state: a break after the peak that found no equilibrium is in
+        # `broken_at_strain` but not in the curve, and the state is the last equilibrium's
         strain, stress = r.last_point
-        capture.finish(strain, stress, np.isfinite(r.broken_at_strain), positions(ctx, r), box(ctx, r))
+        capture.finish(strain, stress, capture.last_broken, positions(ctx, r), box(ctx, r))
         states[direction] = capture.states
     curves = {d: {key: np.asarray(v) for key, v in r.curve.items()} for d, r in runs.items()}
     extra = {"curves_route": "implicit", "implicit": {

@@ -229,3 +229,25 @@ def test_absent_states_and_directions_are_named(failure_run: Any, tmp_path: Path
     assert set(moduli.states["axial"]) == {"peak", "final"}  # no bond breaks: no init state
     with pytest.raises(ExportError, match="state 'init' does not exist in direction 'axial'"):
         read_state(tmp_path / "m.h5", "axial", "init")
+
+
+def test_each_loaded_direction_has_its_own_states(tmp_path: Path) -> None:
+    s = spec("implicit")
+    s["loading"]["directions"] = ["axial", "transverse"]
+    r = engine.run(s)
+    path = r.write_hdf5(tmp_path / "two.h5")
+    with h5py.File(path) as f:
+        assert sorted(f["states"]) == ["axial", "transverse"]
+        for d, col, key in (("axial", 0, "broken_at_strain"), ("transverse", 1, "broken_at_strain_transverse")):
+            np.testing.assert_array_equal(f[f"states/{d}/broken_at_strain"][()], f[f"bonds/{key}"][()])
+            peak = f[f"states/{d}/peak"]
+            assert peak.attrs["stress"][col] == r.summary["directions"][d]["sigma_max"]
+            stretch = np.ones(3)
+            stretch[col] += peak.attrs["strain"]
+            np.testing.assert_allclose(peak["box"][()], r.box * stretch, rtol=1e-12)  # the loaded axis only
+    st = read_state(path, "transverse", "final")
+    mesh = meshio.read(write_vtu(st, tmp_path / "t.vtu"))
+    np.testing.assert_array_equal(mesh.cell_data_dict["broken_at_strain"]["line"],
+                                  r.bonds["broken_at_strain_transverse"])
+    assert int(mesh.cell_data_dict["broken"]["line"].sum()) == sum(
+        r.summary["directions"]["transverse"]["broken_bonds"].values())
