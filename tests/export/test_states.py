@@ -5,6 +5,10 @@ engine in this process, on a 300-particle bulk cell (seconds once the kernels ar
 from __future__ import annotations
 
 import copy
+import os
+import re
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -215,6 +219,36 @@ def test_lammps_data_parsed_back(failure_run: Any, tmp_path: Path) -> None:
     np.testing.assert_array_equal(bonds[:, 2:4] - 1, r.bonds["pairs"])
     assert int(np.sum(bonds[:, 1] == 2)) == int(st.broken.sum()) == int(r.states["axial"]["peak"]["broken"].sum())
     assert lammps_data(st) == lammps_data(read_state(path, None, "peak"))  # None: the first loaded direction
+
+
+LMP = Path(sys.executable).parent / "lmp"  # the `peer` extra's LAMMPS (pip install -e '.[peer]')
+
+
+@pytest.mark.skipif(not LMP.exists(), reason="LAMMPS is not installed (the peer extra: pip install -e '.[peer]')")
+def test_lammps_itself_reads_the_data_file(failure_run: Any, tmp_path: Path) -> None:
+    """LAMMPS' own read_data: atoms, bonds, the cell, the per-atom mass from diameter and density,
+    and the broken bonds as bond type 2."""
+    r, path = failure_run
+    st = read_state(path, "axial", "peak")
+    data = write_lammps(st, tmp_path / "peak.data")
+    (tmp_path / "in.check").write_text(
+        "units si\natom_style hybrid sphere bond\nboundary p p p\n"
+        f"read_data {data}\n"
+        'print "READ $(atoms) $(bonds) $(lx:%.15g) $(ly:%.15g) $(lz:%.15g) $(mass[1]:%.15g)"\n'
+        "delete_bonds all bond 2 remove\n"
+        'print "INTACT $(bonds)"\n')
+    out = subprocess.run([str(LMP), "-in", "in.check", "-log", "none", "-echo", "none"], cwd=tmp_path,
+                         capture_output=True, text=True, timeout=120, env=dict(os.environ, OMP_NUM_THREADS="1"))
+    assert out.returncode == 0, out.stdout + out.stderr
+    read = re.search(r"^READ (.*)$", out.stdout, re.M).group(1).split()
+    intact = int(re.search(r"^INTACT (\d+)$", out.stdout, re.M).group(1))
+    n, nb = len(r.particles["radius"]), len(r.bonds["pairs"])
+    assert (int(read[0]), int(read[1])) == (n, nb)
+    # the box and the diameters go through 12 significant digits in the file
+    np.testing.assert_allclose([float(v) for v in read[2:5]], st.box, rtol=1e-11)
+    rho = r.spec["solver"]["particle_density"]
+    assert float(read[5]) == pytest.approx(rho * 4 / 3 * np.pi * r.particles["radius"][0] ** 3, rel=1e-10)
+    assert nb - intact == int(st.broken.sum()) > 0
 
 
 def test_absent_states_and_directions_are_named(failure_run: Any, tmp_path: Path) -> None:
