@@ -894,6 +894,10 @@ function pageJob(id) {
       btn("HDF5 result", "dl-h5", () => download(`jobs/${enc}/result.h5`, `${id}.h5`)),
       btn("Curves (CSV)", "dl-csv", () => download(`jobs/${enc}/curves.csv`, `${id}-curves.csv`)),
       btn("Summary (JSON)", "dl-json", () => download(`jobs/${enc}/summary.json`, `${id}-summary.json`)),
+      // one particle state (docs/results.md): the peak for ParaView, the end for LAMMPS / OVITO
+      btn("Particles at Σ_max (VTU)", "dl-vtu", () => download(`jobs/${enc}/export.vtu?state=peak`, `${id}-peak.vtu`)),
+      btn("Final state (LAMMPS)", "dl-lammps",
+        () => download(`jobs/${enc}/export.data?state=final`, `${id}-final.data`)),
       btn("Stress–strain (PNG)", "dl-png", async () => downloadPng(stress.div, `${id}-stress-strain`),
         stress.div.dataset.state === "ready"));
   }

@@ -190,6 +190,13 @@ def test_alumina_job_live_then_result(page: Page, service, console) -> None:
     path = dl.value.path()
     assert dl.value.suggested_filename == f"{job_id}.h5"
     assert Path(path).read_bytes()[:8] == b"\x89HDF\r\n\x1a\n"
+    with page.expect_download() as vtu:  # the particles at the peak, for ParaView
+        page.click("#dl-vtu")
+    assert vtu.value.suggested_filename == f"{job_id}-peak.vtu"
+    assert b"<VTKFile" in Path(vtu.value.path()).read_bytes()[:200]
+    with page.expect_download() as data:
+        page.click("#dl-lammps")
+    assert Path(data.value.path()).read_text().startswith("LAMMPS data file")
     with page.expect_download() as png:
         page.click("#dl-png")
     assert png.value.suggested_filename.endswith(".png")
