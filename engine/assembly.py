@@ -89,3 +89,16 @@ class FluctuationStiffness:
         np.add.at(self.A.data, np.searchsorted(self._keys, keys), dK[6:, 6:].ravel())
         np.add.at(self.Kqe, dof, dK[6:, 0:6])
         self.Kee += dK[0:6, 0:6]
+
+    def pin_translation(self, particle: int = 0) -> None:
+        """Add a spring of A's mean diagonal stiffness to the three translation dofs of one particle.
+
+        The fluctuations of a periodic network are defined up to a uniform translation (A's null
+        space, otherwise held only by the 1e-12 regularisation, which leaves A ~1e12-conditioned and
+        a direct solve ~1e-5 accurate). The residual forces of any state sum to zero over the particles
+        (bond forces act in pairs), so the pinned solve differs from the free one by a rigid translation
+        only: no force, stress or energy changes."""
+        dofs = 6 * particle + np.arange(3)
+        k = float(self.A.diagonal().mean())
+        self.A.data[np.searchsorted(self._keys, dofs * self.n6 + dofs)] += k
+

@@ -28,8 +28,8 @@ finite kinematics (the bond frames are the packing's): the route is for the smal
 tablets' and interfaces' failure (a few 1e-3), not for pull-out over a particle diameter.
 
 Each equilibrium is Newton's method on the residual forces (the secant tangential stiffness μ|N|/|u|
-for slipping bonds keeps the tangent symmetric positive, so the solve is CG preconditioned by
-smoothed-aggregation AMG of the intact network, rebuilt when the damaged network makes CG slow). An
+for slipping bonds keeps the tangent symmetric positive, so the solve is CG preconditioned by a
+sparse Cholesky factor of the tangent, updated in place bond by bond: `engine.sparse_cholesky`). An
 accepted state has a force residual (per particle, forces and moments apart) at most `tol` of the
 largest bond force and moment.
 
@@ -50,7 +50,7 @@ import scipy.sparse.linalg as spla
 from engine import config
 from engine.assembly import FluctuationStiffness, NetworkLoadingInput
 from engine.bond_law import break_force, rankine_stress
-from engine.static_solve import amg_hierarchy
+from engine.sparse_cholesky import NotPositiveDefinite, UpdatableCholesky
 
 _AXIS = {"x": 0, "y": 1, "z": 2}
 #: bond states
@@ -61,11 +61,7 @@ CG_TOLERANCE = 1e-10
 MAX_NEWTON = 60
 #: halvings of a Newton step that does not reduce the residual
 LINE_SEARCH_STEPS = 12
-#: CG iterations above which the AMG hierarchy is rebuilt on the damaged network
-REBUILD_ITERATIONS = 150
-#: below this many particles the preconditioner is a sparse LU of the tangent, refreshed once CG
-#: needs more than REBUILD_ITERATIONS_LU iterations (the tangent has drifted from it)
-LU_BELOW = 6000
+#: CG iterations above which the SuperLU stand-in (the tangent when it was built) is rebuilt
 REBUILD_ITERATIONS_LU = 6
 #: an intact bond breaks at the current strain from this Rankine ratio (Eq 7 over σ_Rc): 1 less the
 #: round-off of the exact crossing of an increment (~1e-15), with margin
@@ -123,7 +119,11 @@ class ImplicitRun(NetworkLoadingInput):
         self._r_star = net.k["r_star"]
         self._strength_s = np.asarray(self.strength, float) / self._s0
         self._s_break = break_force(self._strength_s, self._r_star)
+        net.pin_translation()
         self._A, self._Kqe, self._n6 = net.A, net.Kqe, net.n6
+        self._chol: UpdatableCholesky | None = None
+        self._chol_valid = False
+        self._factor_stale = False
         self._build_preconditioner()
         # state: macroscopic strain e (6,) and fluctuations q (6n,), the committed bond states
         self._e = np.zeros(6)
@@ -148,19 +148,28 @@ class ImplicitRun(NetworkLoadingInput):
         self._record(f, 0.0)
 
     def _build_preconditioner(self) -> None:
-        """CG's preconditioner for the tangent now assembled: its sparse LU (SuperLU) below
-        `LU_BELOW` particles, where a factorisation costs a few solves and makes the next ones one or
-        two iterations each; smoothed-aggregation AMG above (a factorisation's fill grows too fast)."""
-        if self._n6 // 6 < LU_BELOW:
-            lu = spla.splu(self._A.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                           options={"SymmetricMode": True})
-            self._M = spla.LinearOperator(self._A.shape, matvec=lu.solve)
-            self._rebuild_after = REBUILD_ITERATIONS_LU
-        else:
-            ml = amg_hierarchy(self._A, self._net.near_null, max_coarse=2000, coarse_solver="splu")
-            self._M = ml.aspreconditioner(cycle="V")
-            self._rebuild_after = REBUILD_ITERATIONS
+        """CG's preconditioner for the tangent now assembled: its sparse Cholesky factor, kept equal to
+        the tangent by a rank-one update per changed bond block (`engine.sparse_cholesky`), so each
+        solve takes one or two CG iterations; refactored from the tangent when a downdate fails or
+        CG has slowed (round-off of many updates). SuperLU stands in where the factorisation meets a
+        non-positive pivot (a cluster cut loose keeps only the regularisation's stiffness)."""
         self.factorizations += 1
+        self._extra_iterations = 0
+        try:
+            if self._chol is None:
+                self._chol = UpdatableCholesky(self._A)
+            else:
+                self._chol.refactor(self._A)
+            self._chol_valid = True
+            self._M = spla.LinearOperator(self._A.shape, matvec=self._chol.solve)
+            self._rebuild_after = None
+            return
+        except NotPositiveDefinite:
+            self._chol_valid = False
+        lu = spla.splu(self._A.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                       options={"SymmetricMode": True})
+        self._M = spla.LinearOperator(self._A.shape, matvec=lu.solve)
+        self._rebuild_after = REBUILD_ITERATIONS_LU
 
     # -- the bond law over all bonds -----------------------------------------------------------
     def _delta(self, e: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -255,7 +264,15 @@ class ImplicitRun(NetworkLoadingInput):
         return D
 
     def _add_block(self, b: int, dD: np.ndarray) -> None:
-        self._net.add(b, self._net.bond_block(b, dD))
+        """Add bond b's block change B_bᵀ dD B_b to the tangent, and to its factor while that is valid."""
+        dK = self._net.bond_block(b, dD)
+        self._net.add(b, dK)
+        if self._chol_valid:
+            try:
+                self._chol.update(self._net.dof[b], dK[6:, 6:])
+            except NotPositiveDefinite:
+                self._chol_valid = False
+                self._factor_stale = True
 
     def _break(self, bonds: np.ndarray) -> None:
         """Intact bonds become broken: their intact block leaves the assembly (the contact block, if
@@ -271,6 +288,9 @@ class ImplicitRun(NetworkLoadingInput):
 
     def _cg(self, rhs: np.ndarray, x0: np.ndarray | None = None) -> np.ndarray:
         """CG on the tangent, preconditioned (`_build_preconditioner`)."""
+        if self._factor_stale:
+            self._factor_stale = False
+            self._build_preconditioner()
         it = [0]
 
         def count(_xk: np.ndarray) -> None:
@@ -280,7 +300,14 @@ class ImplicitRun(NetworkLoadingInput):
                           callback=count)
         self.steps += 1
         self.iterations += it[0]
-        if it[0] > self._rebuild_after:
+        if self._rebuild_after is None:
+            # the factor equals the tangent, so CG needs one iteration; the ones beyond it are the
+            # round-off of the downdates (a particle cut loose is a downdate to the regularisation's
+            # 1e-12). Refactor once they have cost what a factorisation costs.
+            self._extra_iterations += max(it[0] - 1, 0)
+            if self._extra_iterations > self._chol.factor_cost_solves:
+                self._factor_stale = True
+        elif it[0] > self._rebuild_after:
             self._build_preconditioner()
         if info != 0 or not np.all(np.isfinite(x)):
             raise RuntimeError(f"implicit route: CG did not converge (info {info}, {it[0]} iterations)")
