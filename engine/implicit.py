@@ -61,6 +61,10 @@ CG_TOLERANCE = 1e-10
 MAX_NEWTON = 60
 #: halvings of a Newton step that does not reduce the residual
 LINE_SEARCH_STEPS = 12
+#: stiffness along the slip direction of a slipping bond, as a fraction of the secant μ|N|/|u|: the
+#: return map's own is 0, which would leave a sliding block without stiffness (a singular tangent);
+#: the residual, not the tangent, decides equilibrium, so this changes the iterations, not the state
+SLIP_STIFFNESS_ALONG = 0.01
 #: CG iterations above which the SuperLU stand-in (the tangent when it was built) is rebuilt
 REBUILD_ITERATIONS_LU = 6
 #: an intact bond breaks at the current strain from this Rankine ratio (Eq 7 over σ_Rc): 1 less the
@@ -133,6 +137,7 @@ class ImplicitRun(NetworkLoadingInput):
         self._rate_q = np.zeros(6 * n)  # dq/dε and de/dε of the last loading step (warm start)
         self._rate_e = np.zeros(6)
         self._tan = np.zeros(nb)  # tangential stiffness in the tangent now assembled (broken bonds)
+        self._tdir = np.zeros((nb, 3))  # and the slip direction it was assembled with (0: sticking)
         self._slip = np.zeros((nb, 3))
         self._bend_ref = np.zeros((nb, 3))
         self._Y: np.ndarray | None = None  # A⁻¹ Kqe[:, free e] for the current tangent
@@ -186,7 +191,7 @@ class ImplicitRun(NetworkLoadingInput):
         f = np.einsum("bij,bj->bi", self._D0, d)
         idx = np.flatnonzero(self._status != INTACT)
         trial = {"idx": idx, "status": np.zeros(0, np.int8), "kt": np.zeros(0), "dslip": np.zeros(0),
-                 "T": np.zeros(0)}
+                 "T": np.zeros(0), "tdir": np.zeros((0, 3))}
         if idx.size == 0:
             return f, trial
         n = self._nrm[idx]
@@ -211,8 +216,9 @@ class ImplicitRun(NetworkLoadingInput):
         new_slip = np.where(contact[:, None], np.where(slip[:, None], ut - T / kt[:, None], self._slip[idx]), ut)
         dslip = np.where(slip, np.linalg.norm(new_slip - self._slip[idx], axis=1), 0.0)
         status = np.where(~contact, OPEN, np.where(slip, SLIP, STICK)).astype(np.int8)
+        tdir = np.where(slip[:, None], T / np.maximum(np.linalg.norm(T, axis=1), 1e-300)[:, None], 0.0)
         trial.update(status=status, kt=np.where(contact, kt * scale, 0.0), dslip=dslip,
-                     T=np.linalg.norm(T, axis=1))
+                     T=np.linalg.norm(T, axis=1), tdir=tdir)
         if commit:
             self._slip[idx] = new_slip
             self._bend_ref[idx] = np.where(contact[:, None], self._bend_ref[idx], rt)
@@ -240,26 +246,30 @@ class ImplicitRun(NetworkLoadingInput):
         return map's derivative is unsymmetric, and singular along the slip: CG needs a symmetric
         positive tangent, and Newton's iterations then converge on the slip at a linear rate); 0 when
         open. Intact blocks are the assembly's."""
-        status, kt_new = trial["status"], trial["kt"]
+        status, kt_new, t_new = trial["status"], trial["kt"], trial["tdir"]
         old_contact = self._status_tan[idx] >= STICK
         new_contact = status >= STICK
-        change = (old_contact != new_contact) | (np.abs(kt_new - self._tan[idx]) > 1e-12 * self._kt[idx])
+        change = ((old_contact != new_contact) | (np.abs(kt_new - self._tan[idx]) > 1e-12 * self._kt[idx])
+                  | (np.max(np.abs(t_new - self._tdir[idx]), axis=1) > 1e-9))
         for m in np.flatnonzero(change):
             b = int(idx[m])
-            D_old = self._block_D(b, old_contact[m], self._tan[b])
-            D_new = self._block_D(b, new_contact[m], kt_new[m])
+            D_old = self._block_D(b, old_contact[m], self._tan[b], self._tdir[b])
+            D_new = self._block_D(b, new_contact[m], kt_new[m], t_new[m])
             self._add_block(b, D_new - D_old)
-            self._tan[b], self._status_tan[b] = kt_new[m], status[m]
+            self._tan[b], self._status_tan[b], self._tdir[b] = kt_new[m], status[m], t_new[m]
         if change.any():
             self._Y_valid = False
 
-    def _block_D(self, b: int, contact: bool, kt: float) -> np.ndarray:
+    def _block_D(self, b: int, contact: bool, kt: float, t: np.ndarray) -> np.ndarray:
+        """(6, 6) tangent of broken bond b: k_n n nᵀ + kt (P − (1 − β) t tᵀ) + k_bend P, with t the slip
+        direction (0 when sticking) and β = SLIP_STIFFNESS_ALONG: the return map's stiffness along
+        the slip is 0, across it the secant μ|N|/|u| (the symmetric part of its derivative)."""
         D = np.zeros((6, 6))
         if contact:
             n = self._nrm[b]
             nn = np.outer(n, n)
             P = np.eye(3) - nn
-            D[:3, :3] = self._kn[b] * nn + kt * P
+            D[:3, :3] = self._kn[b] * nn + kt * (P - (1.0 - SLIP_STIFFNESS_ALONG) * np.outer(t, t))
             D[3:, 3:] = self._kb[b] * P
         return D
 
@@ -282,6 +292,7 @@ class ImplicitRun(NetworkLoadingInput):
         self._status[bonds] = OPEN
         self._status_tan[bonds] = OPEN
         self._tan[bonds] = 0.0
+        self._tdir[bonds] = 0.0
         self._slip[bonds] = 0.0  # the sticking history continues from the intact state (s = 0)
         self._bend_ref[bonds] = 0.0
         self._Y_valid = False
