@@ -65,6 +65,12 @@ LINE_SEARCH_STEPS = 12
 #: return map's own is 0, which would leave a sliding block without stiffness (a singular tangent);
 #: the residual, not the tangent, decides equilibrium, so this changes the iterations, not the state
 SLIP_STIFFNESS_ALONG = 0.01
+#: the relaxation a break falls back on when Newton finds no equilibrium (`ImplicitRun._relax`):
+#: FIRE's parameters (Bitzek et al. 2006) in mass-scaled coordinates, where the largest eigenvalue of
+#: the stiffness is a few (a dof's mass is its diagonal stiffness), so 0.5 is below the 2/√λ limit
+FIRE_DT_START, FIRE_DT_MAX, FIRE_DT_GROW, FIRE_DT_SHRINK = 0.1, 0.5, 1.1, 0.5
+FIRE_ALPHA_START, FIRE_ALPHA_SHRINK, FIRE_N_MIN = 0.1, 0.99, 5
+RELAX_MAX_ITERATIONS = 200_000
 #: CG iterations above which the SuperLU stand-in (the tangent when it was built) is rebuilt
 REBUILD_ITERATIONS_LU = 6
 #: an intact bond breaks at the current strain from this Rankine ratio (Eq 7 over σ_Rc): 1 less the
@@ -102,6 +108,7 @@ class ImplicitRun(NetworkLoadingInput):
     residual: float = field(init=False, default=0.0)
     iterations: int = field(init=False, default=0)
     factorizations: int = field(init=False, default=0)
+    relax_iterations: int = field(init=False, default=0)
 
     # -- set-up ------------------------------------------------------------------------------
     def __post_init__(self) -> None:
@@ -124,6 +131,7 @@ class ImplicitRun(NetworkLoadingInput):
         self._strength_s = np.asarray(self.strength, float) / self._s0
         self._s_break = break_force(self._strength_s, self._r_star)
         net.pin_translation()
+        self._mass_q = net.A.diagonal().copy()  # the relaxation's masses (intact diagonal stiffness)
         self._A, self._Kqe, self._n6 = net.A, net.Kqe, net.n6
         self._chol: UpdatableCholesky | None = None
         self._chol_valid = False
@@ -389,6 +397,56 @@ class ImplicitRun(NetworkLoadingInput):
         raise RuntimeError(f"implicit route: no equilibrium in {MAX_NEWTON} Newton iterations at strain "
                            f"{e_axis * 1.0:.4g} (residual {res:.2e})")
 
+    def _relax(self, eps: float) -> tuple | None:
+        """Damped relaxation (FIRE, Bitzek et al. 2006) at the strain eps from the committed state, for
+        a state Newton does not reach (a block held only by slipping contacts after a break): the
+        dynamics the explicit route follows through such an event, with each dof's mass the diagonal
+        of the intact stiffness (the quasi-static state does not depend on the masses). Bonds that
+        reach Eq 7 on the way break (the avalanche); the slip history is committed at every iterate,
+        its friction work counted. Newton is not tried again part-way: near such a state its tangent
+        is nearly singular, and its CG iterations cost more than the relaxation (measured on the soft
+        case of bench/time_to_solution.py). Returns (q, e, f, trial, residual) at the equilibrium
+        tolerance, or None after RELAX_MAX_ITERATIONS."""
+        F = self._free_e
+        m = np.concatenate([self._mass_q, np.diag(self._net.Kee)[F]])
+        sq = np.sqrt(m)
+        q, e = self._q.copy(), self._e.copy()
+        e[self.axis] = eps
+        v = np.zeros(len(m))  # velocity of the mass-scaled coordinates y = √m x
+        dt, alpha, positive = FIRE_DT_START, FIRE_ALPHA_START, 0
+        for _ in range(RELAX_MAX_ITERATIONS):
+            self.relax_iterations += 1
+            f, trial = self._forces(self._delta(e, q), commit=False)
+            Rq, Re, res = self._residual(f)
+            if res <= self.tol:
+                return q, e, f, trial, res
+            ratios = self._ratios(f)
+            over = np.flatnonzero(ratios >= BREAK_RATIO)
+            if over.size:
+                self.broken_at_strain[over] = eps
+                self._break(over)
+                continue
+            if trial["idx"].size:
+                self.energies["friction"] += float(np.sum(trial["T"] * trial["dslip"])) * self._escale
+                self._forces(self._delta(e, q), commit=True)
+            force = -np.concatenate([Rq, Re[F]]) / sq
+            power = float(force @ v)
+            if power > 0.0:
+                fn = float(np.linalg.norm(force))
+                v = (1.0 - alpha) * v + alpha * float(np.linalg.norm(v)) * force / max(fn, 1e-300)
+                positive += 1
+                if positive > FIRE_N_MIN:
+                    dt, alpha = min(dt * FIRE_DT_GROW, FIRE_DT_MAX), alpha * FIRE_ALPHA_SHRINK
+            else:
+                v[:] = 0.0
+                dt, alpha, positive = dt * FIRE_DT_SHRINK, FIRE_ALPHA_START, 0
+            v += dt * force
+            x = dt * v / sq
+            q = q + x[: self._n6]
+            if F:
+                e[F] = e[F] + x[self._n6:]
+        return None
+
     # -- Eq 7 along an increment -----------------------------------------------------------------
     def _rankine_terms(self, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n = self._nrm
@@ -547,10 +605,13 @@ class ImplicitRun(NetworkLoadingInput):
         try:
             q, e, f, trial, res = self._equilibrate(eps, self._q, self._e)
         except RuntimeError as exc:
-            if self._peak > 0:  # after the peak: the run ends at its last equilibrium, and says why
-                self.reason = f"no equilibrium after the peak ({exc})"
-                return
-            raise
+            relaxed = self._relax(eps)
+            if relaxed is None:
+                if self._peak > 0:  # after the peak: the run ends at its last equilibrium, and says why
+                    self.reason = f"no equilibrium after the peak ({exc}; relaxation: none in {RELAX_MAX_ITERATIONS})"
+                    return
+                raise
+            q, e, f, trial, res = relaxed
         self._commit(q, e, f, trial, res)
         stored_after = float(self._bond_energy(self._delta(e, q), f).sum()) * self._escale
         self.energies["released"] += stored_before - stored_after - (self.energies["friction"] - friction_before)

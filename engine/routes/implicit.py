@@ -79,6 +79,7 @@ def run(ctx: RouteContext) -> RouteOutcome:
     curves = {d: {key: np.asarray(v) for key, v in r.curve.items()} for d, r in runs.items()}
     extra = {"curves_route": "implicit", "implicit": {
         d: {"solves": int(r.steps), "cg_iterations": int(r.iterations), "factorizations": int(r.factorizations),
+            "relaxation_iterations": int(r.relax_iterations),
             "equilibrium_residual": float(r.residual), "end_reason": str(r.reason)}
         for d, r in runs.items()}}
     return RouteOutcome(runs=runs, curves=curves, static=static, extra=extra, states=states)

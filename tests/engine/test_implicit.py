@@ -79,14 +79,18 @@ def test_every_state_is_in_equilibrium_and_the_energy_balance_closes(implicit_ru
     d = s["directions"]["axial"]
     assert d["sigma_max"] > d["sigma_init"] > 0 and s["broken_bonds"]["interface"] > 0
     assert d["friction_work"] > 0 and s["regime"] in (1, 2, 3)
+    # the whole failure: on this cell a break after the peak leaves a block held by slipping contacts,
+    # where Newton finds no equilibrium and the relaxation (FIRE) reaches it
+    assert d["end_reason"] == "failure complete"
+    assert s["implicit"]["axial"]["relaxation_iterations"] > 0
 
 
 def test_against_the_explicit_route(implicit_run):
     """Same spec on the explicit route (Eq 8 tolerance 1e-6, its default): measured on this cell
     Σ_max +0.9 %, Σ_init −2.1 % (implicit against explicit), the same regime. The explicit route at
     its default is itself a few % from its quasi-static limit on Σ (docs/benchmarks.md), so 5 %.
-    The dissipated energy is not compared here: this cell's run ends short of complete failure
-    (no equilibrium after the peak, −21 % W; docs/benchmarks.md)."""
+    The dissipated energy is not compared here: the explicit route's default is +30 % from its own
+    quasi-static limit on W on this cell (docs/benchmarks.md, time to solution)."""
     spec = rve_spec()
     spec["solver"] = {"mode": "full"}
     ex = engine.run(spec).summary
