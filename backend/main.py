@@ -15,7 +15,7 @@ from fastapi.responses import FileResponse
 from fastapi.staticfiles import StaticFiles
 
 from backend import api_docs
-from backend.api.routes import analytic, health, integrity, jobs, queue, studies, users
+from backend.api.routes import analytic, health, integrity, jobs, live, queue, studies, users
 from backend.broker import make_celery, make_redis
 from backend.core.config import API_PREFIX, Settings, get_settings
 from backend.db import Database
@@ -91,7 +91,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
     app.add_middleware(MetricsMiddleware, metrics=metrics)  # outside the body limit: a 413 is counted
     app.add_middleware(SecurityHeadersMiddleware)  # added last: outermost, so on a 413 too
-    for module in (jobs, studies, analytic, users, health, queue, integrity):
+    for module in (jobs, live, studies, analytic, users, health, queue, integrity):
         app.include_router(module.router, prefix=API_PREFIX)
     app.add_api_route("/healthz", health.health, methods=["GET"], include_in_schema=False)
     # Prometheus text at the root (DESIGN.md): counts and timings only, no job names or user data

@@ -5,6 +5,7 @@
                                 the job or by the API for a job no worker will end; the first wins
     D/jobs/<id>/checkpoint.h5   the running job's saved state (worker)
     D/jobs/<id>/deliveries      how many times a worker started the job (worker)
+    D/jobs/<id>/trace.jsonl     every progress report of the run, appended (worker; contract.progress)
     D/results/<id>.h5           the result file (worker), kept only beside a `succeeded` outcome
 
 An outcome is a JSON object: `status` (one of `contract.states.TERMINAL`), `summary` (the result
@@ -45,6 +46,7 @@ class JobFiles:
     checkpoint: Path
     deliveries: Path
     result: Path
+    trace: Path
 
     @classmethod
     def of(cls, data: Path, job_id: str) -> JobFiles:
@@ -54,7 +56,8 @@ class JobFiles:
             raise BadJobId(f"invalid job id {job_id!r}")
         d = Path(data) / "jobs" / job_id
         return cls(dir=d, spec=d / "spec.json", outcome=d / "outcome.json", checkpoint=d / "checkpoint.h5",
-                   deliveries=d / "deliveries", result=Path(data) / "results" / f"{job_id}.h5")
+                   deliveries=d / "deliveries", result=Path(data) / "results" / f"{job_id}.h5",
+                   trace=d / "trace.jsonl")
 
 
 def jsonable(value: Any) -> Any:

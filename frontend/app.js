@@ -7,12 +7,17 @@ import {
   getPath, rangeText, refreshFromSchema, setPath, specForApi, toDisplay, toSI,
 } from "./fields.js";
 import { downloadPng, draw, load } from "./plots.js";
+import { badge, clear, fill, fmtDuration, fmtTime, h } from "./dom.js";
+import { liveText, progressBar } from "./progress.js";
+import { queueLine } from "./queue.js";
+import { compareHref, pageCompare } from "./compare.js";
 
 // Plot names of the API's plot endpoints (backend/plots.py: JOB_PLOTS, STUDY_PLOTS).
 export const JOB_PLOTS = { stress: "stress_strain", broken: "broken_bonds", map: "broken_bonds_map" };
 export const STUDY_PLOT = "sweep";
 export const REGIME_MAP = "regime_map"; // used when the API lists it; else drawn here from the aggregate
 const POLL_MS = 1500;
+const LIVE_MS = 3000; // the curve so far is fetched at most every 3 s (a report comes about every second)
 const TERMINAL = new Set(["succeeded", "failed", "cancelled"]);
 const STATUSES = ["queued", "running", "succeeded", "failed", "cancelled"];
 
@@ -21,83 +26,6 @@ let me = null; // {name, is_admin} when known
 let openapi = null; // the API's OpenAPI description: ranges of the form, optional endpoints
 let cleanup = null; // the current page's teardown (stops its polling)
 let draft = null; // the submit form's state, kept across navigation
-
-// ---- tiny DOM helpers -----------------------------------------------------------------------------
-
-function h(tag, attrs = {}, ...children) {
-  const el = document.createElement(tag);
-  for (const [k, v] of Object.entries(attrs || {})) {
-    if (v === undefined || v === null || v === false) continue;
-    if (k === "class") el.className = v;
-    else if (k === "text") el.textContent = v;
-    else if (k.startsWith("on")) el.addEventListener(k.slice(2), v);
-    else if (k === "dataset") Object.assign(el.dataset, v);
-    else el.setAttribute(k, v === true ? "" : v);
-  }
-  for (const c of children.flat()) {
-    if (c === null || c === undefined || c === false) continue;
-    el.append(c instanceof Node ? c : document.createTextNode(String(c)));
-  }
-  return el;
-}
-
-function clear(el) {
-  while (el.firstChild) el.removeChild(el.firstChild);
-  return el;
-}
-
-/** Replace the children of el (null and false children are skipped). */
-function fill(el, ...children) {
-  clear(el);
-  for (const c of children.flat()) {
-    if (c === null || c === undefined || c === false) continue;
-    el.append(c instanceof Node ? c : document.createTextNode(String(c)));
-  }
-  return el;
-}
-
-function fmtDuration(s) {
-  if (s === null || s === undefined || !Number.isFinite(s)) return "–";
-  if (s < 1) return `${s.toFixed(2)} s`;
-  if (s < 60) return `${s.toFixed(1)} s`;
-  if (s < 3600) return `${Math.floor(s / 60)} min ${Math.round(s % 60)} s`;
-  return `${Math.floor(s / 3600)} h ${Math.round((s % 3600) / 60)} min`;
-}
-
-function fmtTime(iso) {
-  if (!iso) return "–";
-  const d = new Date(iso);
-  if (Number.isNaN(d.getTime())) return iso;
-  const today = new Date().toDateString() === d.toDateString();
-  const t = d.toLocaleTimeString("en-GB", { hour: "2-digit", minute: "2-digit", second: "2-digit" });
-  return today ? t : `${d.toISOString().slice(0, 10)} ${t}`;
-}
-
-function badge(status) {
-  return h("span", { class: `badge ${status}`, text: status });
-}
-
-function progressOf(job) {
-  const p = job.progress || {};
-  let f = typeof p.fraction === "number" ? p.fraction : null;
-  if (job.status === "succeeded") f = 1;
-  if (job.status === "queued") f = 0; // a requeued job keeps its old report: it is waiting now
-  return { fraction: f, eta: typeof p.eta_s === "number" ? p.eta_s : null, p };
-}
-
-function progressBar(job) {
-  const { fraction, eta } = progressOf(job);
-  const pct = fraction === null ? 0 : Math.max(0, Math.min(1, fraction)) * 100;
-  const cls = job.status === "succeeded" ? "bar done" : job.status === "failed" ? "bar bad" : "bar";
-  let label = `${pct.toFixed(0)} %`;
-  if (job.status === "running" && eta !== null) label += ` · ETA ${fmtDuration(eta)}`;
-  if (job.status === "queued") label = "waiting";
-  if (job.status === "cancelled" || job.status === "failed") label = job.status;
-  const bar = h("div", { class: cls, role: "progressbar", "aria-valuemin": "0", "aria-valuemax": "100",
-    "aria-valuenow": pct.toFixed(1) }, h("span", { style: `width:${pct.toFixed(1)}%` }));
-  return h("div", { class: "progress", dataset: { fraction: String(fraction ?? 0) } }, bar,
-    h("span", { class: "eta", text: label }));
-}
 
 function ownerOf(x) {
   return x.owner_name ?? (typeof x.owner === "object" && x.owner ? x.owner.name : x.owner) ?? "–";
@@ -200,6 +128,7 @@ function route() {
   clear(app);
   try {
     if (section === "submit") cleanup = pageSubmit(params);
+    else if (section === "compare") cleanup = pageCompare(app, (params.get("ids") || "").split(",").filter(Boolean), { errorPanel });
     else if (section === "jobs" && parts[1]) cleanup = pageJob(decodeURIComponent(parts[1]));
     else if (section === "studies" && parts[1]) cleanup = pageStudy(decodeURIComponent(parts[1]), params);
     else if (section === "studies") cleanup = pageStudies();
@@ -641,13 +570,25 @@ function pageJobs(params) {
   });
   const note = h("p", { class: "small muted", id: "jobs-note" });
 
+  // compare: finished jobs ticked here (kept across pages and polls), opened as #/compare?ids=...
+  const picked = new Set();
+  const compareBtn = h("button", { type: "button", class: "secondary small", id: "compare-selected", disabled: true,
+    onclick: () => { location.hash = compareHref([...picked]); }, text: "Compare" });
+  const onPick = (jobId, on) => {
+    if (on) picked.add(jobId); else picked.delete(jobId);
+    compareBtn.disabled = picked.size < 2;
+    compareBtn.textContent = picked.size ? `Compare ${picked.size}` : "Compare";
+  };
+  const queue = hasPath("/api/v1/queue") ? queueLine() : null;
   app.append(h("div", { id: "page-jobs" },
     h("div", { class: "page-head" }, h("h1", { class: "grow", text: "Jobs" }),
       h("a", { class: "button", href: "#/submit", text: "New simulation" })),
+    queue ? h("div", { class: "panel slim" }, queue.el) : null,
     h("div", { class: "panel" },
-      h("div", { class: "toolbar" }, statusSel, search, h("span", { class: "small muted", text: "updates live" })),
+      h("div", { class: "toolbar" }, statusSel, search, compareBtn,
+        h("span", { class: "small muted", text: "updates live · tick finished jobs to compare them" })),
       h("div", { class: "table-wrap" }, h("table", { class: "cards", id: "jobs-table" },
-        h("thead", {}, h("tr", {}, ["Name", "Status", "Progress", "Owner", "Created", "Wall time", ""].map((t, i) =>
+        h("thead", {}, h("tr", {}, ["Name", "Status", "Progress", "Owner", "Created", "Wall time", "", "Compare"].map((t, i) =>
           h("th", { class: i === 5 ? "num" : null, text: t })))), tbody)),
       h("div", { class: "pager" }, note, sizeSel, pagerText, prev, next))));
 
@@ -663,10 +604,10 @@ function pageJobs(params) {
     if (key === last) return true;
     last = key;
     if (rows.length === 0) {
-      fill(tbody, h("tr", {}, h("td", { colspan: "7", class: "muted", text: state.status || state.q
+      fill(tbody, h("tr", {}, h("td", { colspan: "8", class: "muted", text: state.status || state.q
         ? "No job matches the filter." : "No jobs yet: start one from New simulation." })));
     } else {
-      patchRows(tbody, rows.map((job) => jobRow(job, refresh)));
+      patchRows(tbody, rows.map((job) => jobRow(job, refresh, picked, onPick)));
     }
     const end = Math.min(state.offset + rows.length, count);
     pagerText.textContent = count ? `${state.offset + 1}–${end} of ${count}` : "";
@@ -675,7 +616,7 @@ function pageJobs(params) {
     return true;
   }
   const stop = poller(refresh);
-  return () => { stop(); clearTimeout(typing); };
+  return () => { stop(); clearTimeout(typing); if (queue) queue.stop(); };
 }
 
 /**
@@ -704,7 +645,7 @@ function patchRows(tbody, fresh) {
   });
 }
 
-function jobRow(job, refresh) {
+function jobRow(job, refresh, picked = new Set(), onPick = () => {}) {
   const active = !TERMINAL.has(job.status);
   const asked = Boolean(job.cancel_requested);
   const cancel = active ? h("button", { type: "button", class: "danger small", "data-action": "cancel",
@@ -723,7 +664,10 @@ function jobRow(job, refresh) {
     h("td", { "data-label": "Owner", text: ownerOf(job) }),
     h("td", { "data-label": "Created", title: job.created || "", text: fmtTime(job.created) }),
     h("td", { "data-label": "Wall time", class: "num", text: fmtDuration(job.wall_time_s ?? job.summary?.wall_time_s) }),
-    h("td", { "data-label": "", dataset: { keep: active ? `cancel:${asked}` : "" } }, cancel));
+    h("td", { "data-label": "", dataset: { keep: active ? `cancel:${asked}` : "" } }, cancel),
+    h("td", { "data-label": "Compare", class: "pick" }, job.status === "succeeded" ? h("input", { type: "checkbox",
+      "data-action": "compare", "aria-label": `compare ${job.name || job.id}`, checked: picked.has(job.id),
+      onchange: (e) => onPick(job.id, e.target.checked) }) : null));
 }
 
 // ---- job page -----------------------------------------------------------------------------------
@@ -853,6 +797,7 @@ function pageJob(id) {
 
   let job = null;
   let lastPlot = 0;
+  let queue = null; // the queue line while the job waits
   let mapOpen = false;
   let finalDrawn = false;
   const ui = (name) => `job:${id}:${name}`; // fixed uirevision: zoom survives the live updates
@@ -904,87 +849,47 @@ function pageJob(id) {
 
   function renderProgress() {
     fill(progressBox, progressBar(job));
-    const p = job.progress || {};
-    if (job.status === "running" && !p.direction && !p.step) {
-      live.textContent = "Running: building the sample (packing, bonds, calibration) before the loading starts.";
-    } else if (job.status === "running" && p.strain !== undefined) {
-      const stressPa = Array.isArray(p.stress) ? p.stress[0] : p.stress;
-      live.textContent = `${p.direction || ""} loading · strain ${fmtNum(p.strain * 100, 3)} % · stress ${
-        fmtNum((stressPa ?? NaN) / 1e6, 4)} MPa · ${p.broken_bonds ?? 0} broken bonds · step ${p.step ?? "–"}`;
-    } else if (job.status === "failed") {
+    live.className = "small muted";
+    if (job.status === "running") live.textContent = liveText(job);
+    else if (job.status === "failed") {
       live.textContent = `Failed: ${job.error || "no reason given"}`;
       live.className = "small error-box";
-    } else if (job.status === "queued") {
-      live.textContent = "Queued: waiting for a worker.";
-    } else {
-      live.textContent = "";
+    } else if (job.status === "queued") live.textContent = "Queued: waiting for a worker.";
+    else live.textContent = "";
+    if (job.status === "queued" && !queue && hasPath("/api/v1/queue")) {
+      queue = queueLine(id);
+      live.after(queue.el);
+    } else if (job.status !== "queued" && queue) {
+      queue.stop();
+      queue.el.remove();
+      queue = null;
     }
   }
 
-  // While a job runs, the result file does not exist yet: the curves grow from the progress reports
-  // (one point per report, about one a second) unless the API says it serves live figures itself.
-  const samples = {};
-  function addSample() {
-    const p = job.progress || {};
-    if (job.status !== "running" || typeof p.strain !== "number") return false;
-    const d = p.direction || "axial";
-    const s = samples[d] || (samples[d] = { strain: [], stress: [], broken: [], step: null });
-    if (p.step === s.step) return false;
-    s.step = p.step;
-    const stressPa = Array.isArray(p.stress) ? p.stress[d === "transverse" ? 1 : 0] : p.stress;
-    s.strain.push(p.strain);
-    s.stress.push(typeof stressPa === "number" ? stressPa / 1e6 : null);
-    s.broken.push(p.broken_bonds ?? null);
-    return true;
+  // While a job runs the result file does not exist yet: the API serves the curve so far from the
+  // worker's trace (every progress report since the start, every direction), as figures to draw.
+  let livePoints = 0;
+  function liveWanted() {
+    return job.status === "running" && hasPath("/api/v1/jobs/{job_id}/live") && Date.now() - lastPlot > LIVE_MS;
   }
 
-  function liveFigure(key, ytitle, title) {
-    const data = Object.entries(samples).map(([d, s]) => ({
-      // fresh arrays: Plotly.react redraws only data it sees change (it compares by reference)
-      type: "scatter", mode: "lines+markers", name: `${d} (live)`, x: s.strain.slice(), y: s[key].slice(),
-      marker: { size: 4 },
-    }));
-    return { data, layout: { title: { text: title }, template: "plotly_white", xaxis: { title: { text: "strain" } },
-      yaxis: { title: { text: ytitle } }, margin: { t: 50, r: 20 } } };
-  }
-
-  /** Σ_init (stress when N bonds have broken, N = solver.init_broken_bonds) and the peak so far. */
-  function liveMarks(fig) {
-    const s = samples.axial;
-    if (!s || !s.stress.length) return fig;
-    const n = job.spec?.solver?.init_broken_bonds ?? 50;
-    const k = s.broken.findIndex((b) => b !== null && b >= n);
-    if (k >= 0) fig.data.push({ type: "scatter", mode: "markers", name: "Σ_init", x: [s.strain[k]], y: [s.stress[k]],
-      marker: { symbol: "circle-open", size: 12 } });
-    let m = 0;
-    s.stress.forEach((v, i) => { if (v !== null && v > (s.stress[m] ?? -Infinity)) m = i; });
-    fig.data.push({ type: "scatter", mode: "markers", name: "Σ_max so far", x: [s.strain[m]], y: [s.stress[m]],
-      marker: { symbol: "star", size: 12 } });
-    return fig;
-  }
-
-  function drawLive() {
-    draw(stress.div, liveMarks(liveFigure("stress", "stress [MPa]", "Stress–strain, live from the progress reports")),
-      ui("stress"));
-    draw(broken.div, liveFigure("broken", "broken bonds (all phases)", "Broken bonds, live (by phase when done)"),
-      ui("broken"));
-  }
-
-  function plotsWanted() {
-    if (job.status === "succeeded") return !finalDrawn;
-    if (job.status !== "running" || !job.live_plots) return false;
-    const p = job.progress || {};
-    return typeof p.step === "number" && p.step > 0 && Date.now() - lastPlot > 3000;
+  async function drawLive() {
+    lastPlot = Date.now();
+    const res = await api(`jobs/${enc}/live`);
+    livePoints = res.points;
+    root.dataset.livePoints = String(res.points);
+    if (!res.points || finalDrawn) return; // nothing reported yet (the sample is being built), or done meanwhile
+    draw(stress.div, res.plots.stress_strain, ui("stress"));
+    draw(broken.div, res.plots.broken_bonds, ui("broken"));
   }
 
   async function drawPlots() {
     lastPlot = Date.now();
-    const final = job.status === "succeeded";
     await Promise.all([
       load(stress.div, `jobs/${enc}/plots/${JOB_PLOTS.stress}`, ui("stress")),
       load(broken.div, `jobs/${enc}/plots/${JOB_PLOTS.broken}`, ui("broken")),
     ]);
-    if (final) finalDrawn = true;
+    finalDrawn = true;
   }
 
   async function refresh() {
@@ -992,8 +897,8 @@ function pageJob(id) {
     root.dataset.status = job.status;
     renderHead();
     renderProgress();
-    if (plotsWanted()) await drawPlots();
-    else if (!job.live_plots && addSample()) drawLive();
+    if (job.status === "succeeded" && !finalDrawn) await drawPlots();
+    else if (liveWanted()) await drawLive();
     renderDownloads();
     specBox.textContent = JSON.stringify(job.spec ?? {}, null, 2);
     if (job.status === "succeeded" && job.summary) {
@@ -1008,7 +913,8 @@ function pageJob(id) {
         text: job.status === "failed" ? `No result: ${job.error || "the job failed"}.` : "No result: the job was cancelled." }));
       analyticBox.hidden = true;
       mapRow.hidden = true;
-      plotsRow.hidden = Object.keys(samples).length === 0; // a cancelled run keeps its live curve
+      if (!livePoints && hasPath("/api/v1/jobs/{job_id}/live")) await drawLive(); // a cancelled run keeps its curve so far
+      plotsRow.hidden = livePoints === 0;
     }
     if (!analyticBox.firstChild) analyticBox.append(h("h2", { text: "Simulation against the analytic models" }),
       h("p", { class: "muted small", text: "Appears with the summary." }));
@@ -1024,7 +930,7 @@ function pageJob(id) {
       throw err;
     }
   });
-  return stop;
+  return () => { stop(); if (queue) queue.stop(); };
 }
 
 // ---- studies ------------------------------------------------------------------------------------

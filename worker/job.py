@@ -36,6 +36,7 @@ from contract.atomic import atomic_write
 from contract.config import data_dir, redis_url
 from contract.integrity import file_sha256
 from contract.jobfiles import JobFiles, jsonable, read_outcome, read_spec, write_outcome
+from contract.progress import UNKNOWN_STARTING, Estimator, append_trace
 from contract.redis_schema import cancel_key, encode_progress, heartbeat_key, lock_key, progress_key
 from contract.states import CANCELLED, FAILED, SUCCEEDED
 from worker.checkpoint import HDF5Checkpoint
@@ -125,8 +126,13 @@ class Progress:
     """
 
     def __init__(self, r: Redis, job_id: str, token: str, attempt: int, cancelled: type[BaseException],
-                 deadline: float | None = None, checkpoint: Any = None) -> None:
+                 deadline: float | None = None, checkpoint: Any = None, spec: Any = None,
+                 trace: Path | None = None) -> None:
         self.r, self.job_id, self.token, self.attempt = r, job_id, token, attempt
+        # the honest estimate (contract.progress): its eta_s replaces the engine's extrapolation of a
+        # fraction, which has no basis for a run to failure
+        self.estimator = Estimator(spec or {})
+        self.trace = trace
         self.cancelled = cancelled
         self.deadline = deadline
         self.checkpoint = checkpoint
@@ -140,8 +146,15 @@ class Progress:
 
     def __call__(self, info: dict[str, Any]) -> None:
         self.calls += 1
-        keep = ("direction", "step", "strain", "stress", "broken_bonds", "fraction", "eta_s")
-        self.publish({"status": "running", **{k: info.get(k) for k in keep}})
+        keep = ("direction", "step", "strain", "stress", "broken_bonds", "fraction")
+        t = time.time()
+        if self.trace is not None:
+            try:  # the curve so far, for the dashboard (best-effort: a full disk never fails the run)
+                append_trace(self.trace, info, t, self.attempt)
+            except OSError as exc:
+                log.warning("job %s: trace not appended (%s)", self.job_id, exc)
+                self.trace = None
+        self.publish({"status": "running", **{k: info.get(k) for k in keep}, **self.estimator.update(info, t)})
         if self.r.call("exists", cancel_key(self.job_id)):
             raise self.cancelled(f"job {self.job_id} cancelled")
         if shutdown_requested():
@@ -338,9 +351,10 @@ def _run(job_id: str, spec: Any, files: JobFiles, r: Redis, token: str, attempt:
     # checkpoint written by other engine code is refused, and the run starts afresh
     ckpt = HDF5Checkpoint(files.checkpoint, interval_s=cfg["checkpoint_interval_s"],
                           spec_sha256=spec_sha256(spec), code_key=provenance.code_key())
-    progress = Progress(r, job_id, token, attempt, errors.Cancelled, deadline=deadline, checkpoint=ckpt)
+    progress = Progress(r, job_id, token, attempt, errors.Cancelled, deadline=deadline, checkpoint=ckpt,
+                        spec=spec, trace=files.trace)
     progress.publish({"status": "running", "step": 0, "fraction": 0.0, "broken_bonds": 0,
-                      "strain": 0.0, "eta_s": None, "direction": None})
+                      "strain": 0.0, "eta_s": None, "eta_unknown": UNKNOWN_STARTING, "direction": None})
     t0 = time.monotonic()
     recorded: dict[str, str] = {}  # what the outcome records of the result file (its sha256)
     # The sidecar beats while the engine runs; it stops before the outcome is written, so the

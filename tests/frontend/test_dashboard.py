@@ -11,8 +11,10 @@ The job is the nacre-like alumina preset (Sec. 5) at small n. The API refuses φ
 9,400 particles (the interface must be at least one particle diameter thick; the bad-value test
 checks that message), and a loading run at that size takes many minutes on 2 cores, so the job keeps
 the preset's materials, ρ and k but takes φ = 0.75 with 2,000 particles, 3 layers through z, axial
-loading, a strain cap of 0.08 % (the elastic part of the curve) and the paper's Eq 8 tolerance 1e-7
-(the default 1e-6 would finish it in seconds): about a minute on 2 busy cores.
+loading, a strain cap of 0.08 % (the elastic part of the curve) and a kinetic-energy tolerance of
+1e-8, tighter than the paper's Eq 8 value 1e-7, so that the loading lasts long enough to watch and to
+check the ETA on (about 15 s of loading on 2 idle cores, 15 reports; 1e-7 takes 4 s, the default
+1e-6 less; σ_max agrees to 1e-4 between 1e-7 and 1e-8).
 The study sweeps the interface modulus × 2 seeds, both directions loaded to 0.01 % strain.
 """
 
@@ -34,6 +36,7 @@ SHOTS = Path(os.environ.get("NACRELAB_SCREENSHOTS") or tempfile.mkdtemp(prefix="
 JOB_TIMEOUT_MS = 150_000  # the first job of a machine may also pay the Numba compile
 LAPTOP = {"width": 1366, "height": 900}
 PHONE = {"width": 390, "height": 844}
+WIDTHS = (1280, 390)  # the desktop and phone widths every page touched here is checked at (assert_fits)
 SMALL = {"geometry.tablet_fraction": "0.75", "geometry.thickness_layers": "3", "discretization.particles": "2000",
          "loading.max_strain": "0.08"}  # see the module docstring
 
@@ -50,6 +53,24 @@ def shot(page: Page, name: str) -> None:
         .every(s => Number(s.getAttribute('width')) <= window.innerWidth)""")
     page.screenshot(path=str(SHOTS / f"{name}-phone.png"), full_page=True)
     page.set_viewport_size(LAPTOP)
+
+
+def assert_fits(page: Page) -> None:
+    """At 1280 and 390 px: the page is no wider than the window (a table may scroll inside its own
+    .table-wrap, the page never sideways). Plotly resizes its plots on the window's resize event, a
+    frame later: the wait is for that redraw (plots no wider than the window), then the width is read."""
+    for width in WIDTHS:
+        page.set_viewport_size({"width": width, "height": 900})
+        page.wait_for_function("""(w) => window.innerWidth === w
+            && [...document.querySelectorAll('.plot-ready .main-svg')]
+                .every(s => Number(s.getAttribute('width')) <= window.innerWidth)""", arg=width)
+        over = page.evaluate("() => document.documentElement.scrollWidth - document.documentElement.clientWidth")
+        assert over <= 0, f"the page is {over} px wider than the {width} px window"
+    page.set_viewport_size(LAPTOP)
+
+
+def auth(service) -> dict[str, str]:
+    return {"Authorization": f"Bearer {service.token}"}
 
 
 def login(page: Page, service) -> None:
@@ -132,10 +153,10 @@ def test_alumina_job_live_then_result(page: Page, service, console) -> None:
     page.click("#preset-alumina")
     page.uncheck("input[name='loading.directions.transverse']")
     fill(page, {"name": "alumina small (browser test)", **SMALL})
-    # the paper's Eq 8 tolerance (the default 1e-6 finishes this small run in seconds, too fast to
-    # watch the bar move); the field sits in the solver group's advanced controls
+    # a tight tolerance (module docstring: the default finishes this small run in a second or two, too
+    # fast to watch the curve grow); the field sits in the solver group's advanced controls
     page.click("summary:has-text('More solver controls')")
-    fill(page, {"solver.kinetic_energy_tolerance": "1e-7"})
+    fill(page, {"solver.kinetic_energy_tolerance": "1e-8"})
     # the explicit route, to watch it run: under "auto" this strain cap (below the first break) is
     # answered by one static solve, with no progress to show
     page.select_option("#f-solver-mode", "full")
@@ -147,16 +168,43 @@ def test_alumina_job_live_then_result(page: Page, service, console) -> None:
     sent = json.loads(resp.value.request.post_data or "{}")
     assert sent["tablet"]["young_modulus"] == 4.0e11 and sent["interface"]["strength"] == 5.3e8  # SI
     assert sent["geometry"]["aspect_ratio"] == 14 and sent["loading"]["max_strain"] == 0.0008
-    assert sent["solver"]["kinetic_energy_tolerance"] == 1e-7 and sent["solver"]["mode"] == "full"
+    assert sent["solver"]["kinetic_energy_tolerance"] == 1e-8 and sent["solver"]["mode"] == "full"
     job_id = body["id"]
     expect(page.locator("#page-job")).to_have_attribute("data-id", job_id)
 
     # live: the bar moves and the stress-strain curve grows while the job runs
     first = wait_progress_above(page, 0)
+    seen = page.wait_for_function(  # the curve so far (the worker's trace, served by /live), >= 3 reports
+        """() => { const s = document.querySelector('#page-job')?.dataset.status;
+            if (s !== 'running') return s;
+            const n = Number(document.querySelector('#page-job').dataset.livePoints || 0);
+            return n >= 3 && (document.querySelector('#plot-stress').data?.[0]?.x?.length || 0) >= 3 ? n : null; }""",
+        timeout=JOB_TIMEOUT_MS).json_value()
+    assert isinstance(seen, int), f"the job was {seen} before 3 progress reports were drawn"
+    stress_live = page.locator("#plot-stress")
+    assert page.evaluate("() => document.querySelector('#plot-stress').layout.xaxis.title.text") == "strain [%]"
+    assert page.evaluate("() => document.querySelector('#plot-stress').layout.yaxis.title.text") == "stress [MPa]"
+    # opened again mid-run, the page draws the whole curve so far at once, not only what comes next
+    page.reload()
+    expect(stress_live).to_have_attribute("data-state", "ready", timeout=JOB_TIMEOUT_MS)
+    again = page.evaluate("""() => ({status: document.querySelector('#page-job').dataset.status,
+        n: document.querySelector('#plot-stress').data.filter(t => t.name.endsWith('live)'))
+            .reduce((a, t) => a + t.x.length, 0)})""")
+    if again["status"] == "running":  # (a finish in between shows the result's curve instead)
+        assert again["n"] >= seen, again
+    # what is known, and the ETA or why there is none (contract.progress: a capped run gets one once
+    # its strain rate has held for 6 s; the numbers are checked on the recorded trace below)
+    live = page.wait_for_function("""() => { const s = document.querySelector('#page-job')?.dataset.status;
+        const t = document.querySelector('#job-live')?.textContent || '';
+        return s !== 'running' ? 'ended: ' + s : t.includes('strain/s') ? t : null; }""",
+        timeout=JOB_TIMEOUT_MS).json_value()
+    assert not live.startswith("ended"), f"the job {live} before its strain rate was shown"
+    assert "direction 1 of 1" in live and "peak so far" in live, live
+    assert re.search(r"ETA (\d|unknown: (measuring the strain rate|the strain rate is still changing))", live), live
     wait_progress_above(page, first, done_counts=True)
-    page.wait_for_function("() => (document.querySelector('#plot-stress').data?.[0]?.x?.length || 0) >= 2",
-                           timeout=JOB_TIMEOUT_MS)  # the curve itself has grown (Plotly keeps .data on the div)
     shot(page, "job-running")
+    if page.locator("#page-job").get_attribute("data-status") == "running":
+        assert_fits(page)
 
     # the jobs table shows it too, with owner and a progress bar, and updates without a reload
     page.click("#nav a[data-nav=jobs]")
@@ -174,6 +222,9 @@ def test_alumina_job_live_then_result(page: Page, service, console) -> None:
     assert int(stress.get_attribute("data-points") or 0) > 10  # the full curve from the result file
     expect(page.locator("#plot-stress .scatterlayer .trace")).not_to_have_count(0)
     expect(page.locator("#plot-broken")).to_have_attribute("data-state", "ready")
+    titles = page.evaluate("""() => ['plot-stress', 'plot-broken'].map(id => {
+        const l = document.getElementById(id).layout; return [l.xaxis.title.text, l.yaxis.title.text]; })""")
+    assert titles == [["strain [%]", "stress [MPa]"], ["strain [%]", "broken bonds [count]"]]
     expect(page.locator("#summary dd[data-key=E_x], #summary dd[data-key=sigma_max]").first).to_be_visible()
     expect(page.locator("#cost")).to_contain_text("Particles")
     # axial only: E_y has no loading curve, so the Eq 27 row compares the static check's E_y
@@ -201,7 +252,29 @@ def test_alumina_job_live_then_result(page: Page, service, console) -> None:
         page.click("#dl-png")
     assert png.value.suggested_filename.endswith(".png")
     shot(page, "job")
+    assert_fits(page)
     assert_clean(console)
+    if service.data is not None:
+        check_eta_on_the_trace(service, job_id)
+
+
+def check_eta_on_the_trace(service, job_id: str) -> None:
+    """The ETA of each report, replayed from the job's trace (the estimator the worker ran), against
+    the loading's true remaining time: every ETA given within a factor of two (the issue's
+    criterion); a report without one names why. On this short run the strain rate rarely holds
+    for the 8 s an ETA needs (contract.progress), so there may be none: the check is that none is
+    wrong. The loading's end is the last report (the route reports after every chunk, the last one
+    at the cap); what follows it (the summary, the result file) is not loading."""
+    from contract.progress import read_trace, replay
+
+    spec = httpx.get(f"{service.base}/api/v1/jobs/{job_id}", headers=auth(service), timeout=30).json()["spec"]
+    rows = replay(read_trace(service.data / "jobs" / job_id / "trace.jsonl"), spec)
+    assert len(rows) >= 5, rows
+    t_end = rows[-1]["t"]
+    with_eta = [r for r in rows if r["eta_s"] is not None and r["t"] < t_end]
+    assert all(r["eta_unknown"] for r in rows if r["eta_s"] is None)
+    ratios = [r["eta_s"] / (t_end - r["t"]) for r in with_eta]
+    assert all(0.5 <= q <= 2.0 for q in ratios), [round(q, 2) for q in ratios]
 
 
 def test_study_builder_two_by_two(page: Page, service, console) -> None:
@@ -246,12 +319,22 @@ def test_study_builder_two_by_two(page: Page, service, console) -> None:
         traces = page.evaluate("() => document.querySelector('#plot-study').data.map(t => [t.name, t.y.length])")
         assert any("analytic" in name for name, _ in traces), traces  # the model curve beside the points
         assert sum(n for name, n in traces if "analytic" not in name) == 2, traces  # 2 points, seeds averaged
+        # units on both axes and the hover: the swept interface moduli 20 and 40 GPa read as such
+        axes = page.evaluate("""() => { const d = document.querySelector('#plot-study');
+            return [d.layout.xaxis.title.text, d.layout.yaxis.title.text,
+                    d.data.filter(t => t.mode === 'markers').flatMap(t => t.x), d.data[0].hovertemplate]; }""")
+        assert axes[0] == "interface modulus E_i [GPa]", axes
+        assert axes[1] == f"{'axial' if y == 'E_x' else 'transverse'} modulus {y} [GPa]", axes
+        assert sorted(axes[2]) == [pytest.approx(20.0), pytest.approx(40.0)], axes
+        assert "GPa" in axes[3], axes
     page.click("#nav a[data-nav=studies]")
     expect(page.locator("#studies-body tr")).not_to_have_count(0)
     shot(page, "studies")
+    assert_fits(page)
     page.go_back()
     expect(plot).to_have_attribute("data-state", "ready")
     shot(page, "study")
+    assert_fits(page)
     assert_clean(console)
 
 

@@ -55,14 +55,17 @@ def test_study_2_values_x_2_seeds_fans_out_and_aggregates(api: Api) -> None:
     fig = api.req("GET", f"/studies/{st['id']}/plots/sweep", params={"y": "sigma_max"}).json()
     points = [t for t in fig["data"] if t["mode"] == "markers"]
     assert [t["name"] for t in points] == ["regime 1", "regime 2"]  # points coloured by regime
-    assert points[0]["x"] == [6.0e8] and points[0]["y"] == [pytest.approx(3.2e8)]
-    assert points[1]["error_y"]["array"] == [pytest.approx(1.4142135623730951e7)]
+    # in the units of the data (backend.units): interface strengths and Σ_max in MPa
+    assert points[0]["x"] == [pytest.approx(600.0)] and points[0]["y"] == [pytest.approx(320.0)]
+    assert points[1]["error_y"]["array"] == [pytest.approx(14.142135623730951)]
+    assert fig["layout"]["yaxis"]["title"]["text"] == "strength Σ_max [MPa]"
+    assert "MPa" in points[0]["hovertemplate"]
     fig = api.req("GET", f"/studies/{st['id']}/plots/sweep", params={"y": "sigma_init"}).json()
     lines = [t["name"] for t in fig["data"] if t["mode"] == "lines"]
     assert lines == ["sigma_init_uniform (analytic)", "sigma_init_shear_lag (analytic)"]
     analytic = [t for t in fig["data"] if t["mode"] == "lines"][0]
-    assert analytic["x"] == [4.0e8, 6.0e8] and all(v > 0 for v in analytic["y"])
-    assert fig["layout"]["xaxis"]["title"]["text"] == "interface.strength"
+    assert analytic["x"] == [pytest.approx(400.0), pytest.approx(600.0)] and all(v > 0 for v in analytic["y"])
+    assert fig["layout"]["xaxis"]["title"]["text"] == "interface strength Σ_i [MPa]"
 
     r = api.req("GET", f"/studies/{st['id']}/plots/sweep", params={"y": "no_such_key"})
     assert r.status_code == 422
