@@ -338,6 +338,103 @@ def test_study_builder_two_by_two(page: Page, service, console) -> None:
     assert_clean(console)
 
 
+def test_compare_finished_jobs(page: Page, service, console) -> None:
+    """Jobs ticked in the jobs table (any finished ones: here the alumina job and the study's) open
+    side by side: their stress-strain curves overlaid, the key numbers in one table with a unit a
+    column, the spec fields that differ; the address reopens the same comparison."""
+    done = httpx.get(f"{service.base}/api/v1/jobs?status=succeeded&limit=100", headers=auth(service),
+                     timeout=30).json()["data"]
+    if len(done) < 2:
+        pytest.skip("needs two finished jobs (the alumina and study tests make five)")
+    login(page, service)
+    page.select_option("#filter-status", "succeeded")
+    boxes = page.locator("#jobs-body input[data-action=compare]")
+    expect(boxes).to_have_count(min(len(done), 20))
+    expect(page.locator("#compare-selected")).to_be_disabled()  # two at least
+    alumina = [j["id"] for j in done if j["name"].startswith("alumina small")]
+    first = alumina[0] if alumina else done[0]["id"]
+    other = next(j["id"] for j in done if j["id"] != first)
+    for job_id in (first, other):
+        page.check(f"#jobs-body tr[data-id='{job_id}'] input[data-action=compare]")
+    expect(page.locator("#compare-selected")).to_have_text("Compare 2")
+    page.click("#compare-selected")
+    root = page.locator("#page-compare")
+    expect(root).to_have_attribute("data-jobs", "2")
+    expect(page.locator("#plot-compare")).to_have_attribute("data-state", "ready")
+    names = page.evaluate("() => document.querySelector('#plot-compare').data.map(t => t.name)")
+    assert any(first[:6] in n for n in names) and any(other[:6] in n for n in names), names  # both overlaid
+    axes = page.evaluate("() => { const l = document.querySelector('#plot-compare').layout;"
+                         " return [l.xaxis.title.text, l.yaxis.title.text]; }")
+    assert axes[0] == "strain [%]" and re.fullmatch(r"stress \[[kMG]?Pa\]", axes[1]), axes
+    heads = page.locator("#compare-table thead th").all_inner_texts()
+    for want in ("E_X [GPA]", "E_Y [GPA]", "Σ_INIT", "Σ_MAX", "DISSIPATED ENERGY", "REGIME", "ROUTE"):
+        assert any(h.upper().startswith(want) for h in heads), (want, heads)  # (th text is upper-cased by CSS)
+    expect(page.locator("#compare-body tr")).to_have_count(2)
+    ex = page.locator(f"#compare-body tr[data-id='{first}'] td[data-key=E_x]").inner_text()
+    assert re.fullmatch(r"\d+(\.\d+)?", ex.strip()), ex  # E_x in GPa, a plain number under its unit
+    expect(page.locator(f"#compare-body tr[data-id='{first}'] td[data-key=route]")).to_have_text("explicit")
+    expect(page.locator("#compare-differs-table tbody tr")).not_to_have_count(0)  # they differ somewhere
+    assert "/#/compare?ids=" in page.url
+    assert_fits(page)
+    shot(page, "compare")
+    page.reload()  # the address alone reopens it
+    expect(root).to_have_attribute("data-jobs", "2")
+    expect(page.locator("#plot-compare")).to_have_attribute("data-state", "ready")
+    page.goto(f"{service.base}/#/compare?ids={first}")
+    expect(page.locator("#page-compare")).to_contain_text("Pick at least two jobs")
+    r = httpx.get(f"{service.base}/api/v1/compare", params={"ids": first}, headers=auth(service), timeout=30)
+    assert r.status_code == 422 and "2 to 12 job ids" in r.text, r.text
+    assert_clean(console)
+
+
+def test_queue_line_and_an_honest_eta_to_failure(page: Page, service, console) -> None:
+    """Two jobs loaded to failure (no strain cap) on the one worker of `nacrelab serve`: the first
+    runs, the second waits. The jobs page says how many jobs are ahead of yours and how many
+    workers are live; the queued job's page says how many are ahead of it; the running one's says
+    its ETA is unknown, and why. Both are cancelled at the end (they would run for minutes)."""
+    spec = {"name": "to failure (queue test)", "loading": {"directions": ["axial"]},
+            "geometry": {"type": "brick_and_mortar", "tablet_fraction": 0.75, "thickness_layers": 3},
+            "discretization": {"particles": 2000, "seed": 17}, "solver": {"mode": "full"}}
+    ids = []
+    for seed in (17, 18):
+        spec["discretization"]["seed"] = seed
+        r = httpx.post(f"{service.base}/api/v1/jobs", json=spec, headers=auth(service), timeout=30)
+        assert r.status_code == 202, r.text
+        ids.append(r.json()["id"])
+    try:
+        login(page, service)
+        line = page.locator("#queue-line")
+        # the worker writes its presence key every 10 s (contract.redis_schema): live from its start
+        expect(line).to_have_attribute("data-workers", "1", timeout=JOB_TIMEOUT_MS)
+        expect(line).to_contain_text("1 live worker")
+        # the second job waits behind the first (running, or the next to start): one job ahead of it
+        expect(line).to_have_attribute("data-ahead", "1", timeout=JOB_TIMEOUT_MS)
+        expect(line).to_contain_text("1 job ahead of your next one")
+        assert_fits(page)
+        page.goto(f"{service.base}/#/jobs/{ids[1]}")
+        expect(page.locator("#page-job")).to_have_attribute("data-status", "queued")
+        expect(page.locator("#queue-line")).to_contain_text(re.compile(r"1 job ahead of this one \(\d running\)"))
+        expect(page.locator("#queue-line")).to_contain_text("1 live worker")
+        assert_fits(page)
+        page.goto(f"{service.base}/#/jobs/{ids[0]}")
+        live = page.locator("#job-live")
+        expect(live).to_contain_text("ETA unknown: loading to failure: the end is not known in advance",
+                                     timeout=JOB_TIMEOUT_MS)
+        expect(page.locator("#job-progress .bar.open")).to_have_count(1)  # no fraction of the unknown
+        expect(page.locator("#job-progress .eta")).to_contain_text("ETA unknown")
+        expect(page.locator("#queue-line")).to_have_count(0)  # running: no queue line
+        assert_fits(page)
+    finally:
+        for job_id in ids:
+            httpx.delete(f"{service.base}/api/v1/jobs/{job_id}", headers=auth(service), timeout=30)
+    for job_id in ids:  # the next test needs the worker free
+        expect(page.locator("#page-job")).to_be_attached()
+        page.wait_for_function("""async (id) => { const r = await fetch('/api/v1/jobs/' + id, {headers:
+            {Authorization: 'Bearer ' + localStorage.getItem('nacrelab.token')}}); const j = await r.json();
+            return ['cancelled', 'failed', 'succeeded'].includes(j.status); }""", arg=job_id, timeout=JOB_TIMEOUT_MS)
+    assert_clean(console)
+
+
 def test_jobs_table_filter_paging_cancel(page: Page, service, console) -> None:
     spec = {"name": "to cancel", "loading": {"directions": ["axial"]},
             "geometry": {"type": "brick_and_mortar", "tablet_fraction": 0.75, "thickness_layers": 3},
