@@ -50,6 +50,8 @@ QUANTITIES: dict[str, tuple[str, str, str]] = {
     "discretization.radius_dispersion": ("radius dispersion", "–", "plain"),
 }
 PREFIXES = ((1e9, "G"), (1e6, "M"), (1e3, "k"), (1.0, ""))
+#: The prefix where no value is known yet (a column of nulls: Σ_init of elastic runs): the usual one.
+TYPICAL = {"E_x": 1e9, "E_y": 1e9, "E": 1e9, "tablet.young_modulus": 1e9, "interface.young_modulus": 1e9}
 
 
 def _finite(values: Iterable[Any]) -> list[float]:
@@ -64,7 +66,10 @@ def scale_for(name: str, values: Iterable[Any] = ()) -> tuple[float, str]:
         return 0.01, "%"
     if kind != "prefixed":
         return 1.0, unit
-    big = max((abs(v) for v in _finite(values)), default=0.0)
+    finite = _finite(values)
+    big = max((abs(v) for v in finite), default=0.0)
+    if not finite:
+        big = TYPICAL.get(name, 1e6)  # stresses in MPa, energies in MJ/m³
     for factor, prefix in PREFIXES:
         if big >= factor:
             return factor, prefix + unit

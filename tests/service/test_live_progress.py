@@ -107,6 +107,8 @@ def test_units_pick_the_prefix_the_data_need() -> None:
     assert scale_for("dissipated_energy", [3.2e5]) == (1e3, "kJ/m³")
     assert scale_for("strain_at_max") == (0.01, "%")
     assert scale_for("nu", [0.2]) == (1.0, "–")
+    assert scale_for("sigma_init", [None, None]) == (1e6, "MPa")  # no value yet: the usual unit
+    assert scale_for("dissipated_energy", [0.0]) == (1.0, "J/m³")  # a zero is a value: J/m³
     values, _, unit = scaled("E_x", [1.2e11, None, float("nan")])
     assert values == [pytest.approx(120.0), None, None] and unit == "GPa"
 

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, HTTPException, Path, Query, status
+from fastapi import APIRouter, Path, Query
 
 from backend.api.deps import CurrentUser, RedisDep, SessionDep, SettingsDep, visible_job
 from backend.compare import MAX_JOBS, compare_figure, differing_fields, key_numbers, table_units
+from backend.errors import input_error
 from backend.live import live_figures
 from backend.schemas import Message
 from backend.sync import sync_job
@@ -56,8 +57,9 @@ def compare(session: SessionDep, settings: SettingsDep, r: RedisDep, user: Curre
     value). A job without a result is listed with its status and no curve."""
     wanted = list(dict.fromkeys(i.strip() for i in ids.split(",") if i.strip()))
     if not 2 <= len(wanted) <= MAX_JOBS:
-        raise HTTPException(status.HTTP_422_UNPROCESSABLE_ENTITY,
-                            f"ids: give 2 to {MAX_JOBS} job ids, comma-separated (got {len(wanted)})")
+        raise input_error("ids", len(wanted), f"2 to {MAX_JOBS} job ids",
+                          f"ids: give 2 to {MAX_JOBS} job ids, comma-separated (got {len(wanted)})",
+                          "value_error", "query")
     jobs = []
     for job_id in wanted:
         job = visible_job(session, user, job_id)
