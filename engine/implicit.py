@@ -63,8 +63,11 @@ MAX_NEWTON = 60
 LINE_SEARCH_STEPS = 12
 #: stiffness along the slip direction of a slipping bond, as a fraction of the secant μ|N|/|u|: the
 #: return map's own is 0, which would leave a sliding block without stiffness (a singular tangent);
-#: the residual, not the tangent, decides equilibrium, so this changes the iterations, not the state
-SLIP_STIFFNESS_ALONG = 0.01
+#: the residual, not the tangent, decides equilibrium, so this changes the iterations, not the state.
+#: Measured on the nacre case at 1,500 particles (bench/time_to_solution.py): 1.0 (the secant) 2,349
+#: solves, 108 s; 0.3 1,324 solves, 109 s; 0.1 1,199, 125 s; 0.01 1,214, 158 s (a softer tangent
+#: costs CG iterations and refactorisations what it saves in Newton iterations)
+SLIP_STIFFNESS_ALONG = 0.3
 #: the relaxation a break falls back on when Newton finds no equilibrium (`ImplicitRun._relax`):
 #: FIRE's parameters (Bitzek et al. 2006) in mass-scaled coordinates, where the largest eigenvalue of
 #: the stiffness is a few (a dof's mass is its diagonal stiffness), so 0.5 is below the 2/√λ limit
