@@ -103,8 +103,7 @@ def _run(session, args: argparse.Namespace, name: str | None) -> int:  # noqa: A
 
 
 def main(args: argparse.Namespace) -> int:
-    from backend.core.config import Settings
-    from backend.db import Database
+    from nacrelab.registry import registry_session
 
     if args.user_command not in COMMANDS:
         print(f"nacrelab user: unknown command {args.user_command!r}", file=sys.stderr)
@@ -112,13 +111,5 @@ def main(args: argparse.Namespace) -> int:
     name = _name(args) if hasattr(args, "name") else None
     if (hasattr(args, "name") and name is None) or not _check_expires(args):
         return 2
-    settings = Settings.from_overrides(data=getattr(args, "data", None),
-                                       redis_url=getattr(args, "redis_url", None),
-                                       database_url=getattr(args, "database_url", None))
-    db = Database(settings)
-    try:
-        db.migrate()
-        with db.session() as session:
-            return _run(session, args, name)
-    finally:
-        db.dispose()
+    with registry_session(args) as (_settings, session):
+        return _run(session, args, name)

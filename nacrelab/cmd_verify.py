@@ -23,24 +23,15 @@ def add_parser(sub: argparse._SubParsersAction, common: Callable[[argparse.Argum
 
 
 def main(args: argparse.Namespace) -> int:
-    from backend.core.config import Settings
-    from backend.db import Database
     from backend.integrity import DAMAGED, verify
+    from nacrelab.registry import registry_session
 
-    settings = Settings.from_overrides(data=getattr(args, "data", None),
-                                       redis_url=getattr(args, "redis_url", None),
-                                       database_url=getattr(args, "database_url", None))
-    db = Database(settings)
-    try:
-        db.migrate()
-        with db.session() as session:
-            try:
-                checks = verify(session, settings, list(args.job_ids))
-            except KeyError as exc:
-                print(f"nacrelab verify: no job {exc.args[0]!r}", file=sys.stderr)
-                return 2
-    finally:
-        db.dispose()
+    with registry_session(args) as (settings, session):
+        try:
+            checks = verify(session, settings, list(args.job_ids))
+        except KeyError as exc:
+            print(f"nacrelab verify: no job {exc.args[0]!r}", file=sys.stderr)
+            return 2
     if args.json:
         print(json.dumps([c.as_json() for c in checks], indent=1))
     else:

@@ -16,7 +16,8 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -295,6 +296,23 @@ class Service:
         for p in sorted(self.data.glob("*.log")):
             parts.append(f"===== {p.name}\n{p.read_text(errors='replace')[-4000:]}")
         return "\n".join(parts)
+
+
+@contextmanager
+def service_on_own_redis(root: Path, users: tuple[str, ...] = ("alice", "bob")) -> Iterator[Service]:
+    """A Service with its own Redis (its own port: no other test's keys), `users` added, the API and
+    one worker started; everything stopped on exit."""
+    redis_server = RedisServer(root / "redis").start()
+    svc = Service(root / "svc", redis_server.url)
+    try:
+        for name in users:
+            svc.add_user(name)
+        svc.start_api()
+        svc.start_worker()
+        yield svc
+    finally:
+        svc.stop()
+        redis_server.stop()
 
 
 def curves_of(path: Path) -> dict[str, Any]:

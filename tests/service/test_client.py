@@ -25,7 +25,7 @@ import httpx
 import numpy as np
 import pandas as pd
 import pytest
-from harness import PY, ROOT, RedisServer, Service, bulk_spec, free_port, wait_for
+from harness import PY, ROOT, Service, bulk_spec, free_port, service_on_own_redis, wait_for
 
 from contract.table import SEED, study_rows, to_csv
 from nacrelab.client import (
@@ -46,18 +46,8 @@ e2e = pytest.mark.e2e
 
 @pytest.fixture(scope="module")
 def service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Service]:
-    root = tmp_path_factory.mktemp("client")
-    redis_server = RedisServer(root / "redis").start()  # its own port: no other test's Redis DB
-    svc = Service(root / "svc", redis_server.url)
-    try:
-        svc.add_user("alice")
-        svc.add_user("bob")
-        svc.start_api()
-        svc.start_worker()
+    with service_on_own_redis(tmp_path_factory.mktemp("client")) as svc:
         yield svc
-    finally:
-        svc.stop()
-        redis_server.stop()
 
 
 @pytest.fixture

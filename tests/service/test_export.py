@@ -19,7 +19,7 @@ import h5py
 import meshio
 import numpy as np
 import pytest
-from harness import PY, ROOT, RedisServer, Service, bulk_spec, free_port, wait_for
+from harness import PY, ROOT, Service, bulk_spec, free_port, service_on_own_redis, wait_for
 
 from nacrelab.client import Client, Job, NotFound
 
@@ -28,18 +28,8 @@ e2e = pytest.mark.e2e
 
 @pytest.fixture(scope="module")
 def service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Service]:
-    root = tmp_path_factory.mktemp("export")
-    redis_server = RedisServer(root / "redis").start()
-    svc = Service(root / "svc", redis_server.url)
-    try:
-        svc.add_user("alice")
-        svc.add_user("bob")
-        svc.start_api()
-        svc.start_worker()
+    with service_on_own_redis(tmp_path_factory.mktemp("export")) as svc:
         yield svc
-    finally:
-        svc.stop()
-        redis_server.stop()
 
 
 @pytest.fixture(scope="module")
