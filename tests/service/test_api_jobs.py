@@ -138,7 +138,9 @@ def test_lifecycle_progress_result_downloads_and_plots(api: Api) -> None:
     fig = api.req("GET", f"/jobs/{job_id}/plots/stress_strain").json()
     names = [t["name"] for t in fig["data"]]
     assert names == ["axial (σ_xx)", "transverse (σ_yy)", "Σ_init", "Σ_max"]
-    assert fig["data"][3]["y"] == [300.0] and fig["data"][3]["x"] == [0.0015]
+    # Σ_max at strain 0.0015, drawn in % (backend.units: strains in %, stresses in MPa)
+    assert fig["data"][3]["y"] == [300.0] and fig["data"][3]["x"] == [pytest.approx(0.15)]
+    assert fig["layout"]["xaxis"]["title"]["text"] == "strain [%]"
     assert fig["layout"]["uirevision"] == "nacrelab"
     fig = api.req("GET", f"/jobs/{job_id}/plots/broken_bonds").json()
     assert [t["name"] for t in fig["data"]][:3] == ["interface (axial)", "tablet (axial)", "mixed (axial)"]
