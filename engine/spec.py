@@ -253,8 +253,9 @@ class Solver(_Model):
         "'moduli': elastic moduli only, by the static solve of the intact bond network; 'sequential_linear': "
         "the elastic-brittle part without time stepping, one linear solve per bond break (initiation, "
         "Σ_init; no friction or contact; stops at failure or max_breaks); 'implicit': load to failure "
-        "without time stepping, each quasi-static state by Newton's method, breaks event by event, friction "
-        "and contact of broken bonds kept (small strain; engine/implicit.py). Allowed: 'auto', 'full', "
+        "without time stepping, each quasi-static state by Newton's method (a damped relaxation where Newton "
+        "finds none), breaks event by event, friction and contact of broken bonds kept (small strain; "
+        "engine/implicit.py). Allowed: 'auto', 'full', "
         "'moduli', 'sequential_linear', 'implicit'.",
         json_schema_extra={"allowed": "'auto', 'full', 'moduli', 'sequential_linear', 'implicit'"})
     max_breaks: int = _f(config.MAX_BREAKS, 1, 1_000_000,

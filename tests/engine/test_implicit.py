@@ -115,3 +115,23 @@ def test_plane_strain_free_lateral(scene):
     axial = np.abs(c["stress"][1:, 0])
     assert np.all(np.abs(c["stress"][1:, 1]) <= 0.01 * axial)
     assert np.all(np.abs(c["stress"][1:, 2]) > 0.05 * axial)  # plane strain: Σ_zz carries the constraint
+
+
+def test_soft_interface_to_failure_at_the_quasi_static_limit():
+    """The hard case of tests/engine/test_hard_cases.py::test_stiffness_contrast_1e_3 on this route:
+    E_i/E_t = 1e-3 (Σ_t/E_t = 5e-4, Σ_i/Σ_t = 1/6: `soft` of bench/time_to_solution.py, 600
+    particles), where the explicit route needs ~10⁶ steps at Eq 8 tolerance 1e-8. To complete failure
+    (the relaxation carries it past the states Newton does not reach), every accepted state in
+    equilibrium, the energy balance closed; Σ_max against the sequential-linear route, the other
+    quasi-static solution of the same network (no friction, contact only by the break rule): measured
+    +0.1 % (docs/benchmarks.md), both solved to ≤ 1e-6, so 1 %."""
+    from bench.time_to_solution import case_spec
+
+    spec = case_spec("soft", 600)
+    im = engine.run({**spec, "solver": {"mode": "implicit"}})
+    seq = engine.run({**spec, "solver": {"mode": "sequential_linear"}}).summary
+    s, c = im.summary, im.curves["axial"]
+    assert s["directions"]["axial"]["end_reason"] == "failure complete"
+    assert np.all(c["ke_normalized"] <= 1e-6)
+    assert s["energy_balance_error"] < 0.01
+    assert s["sigma_max"] == pytest.approx(seq["sigma_max"], rel=0.01)
