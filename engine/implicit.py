@@ -620,6 +620,54 @@ class ImplicitRun(NetworkLoadingInput):
         self.energies["released"] += stored_before - stored_after - (self.energies["friction"] - friction_before)
         self._record(f, res)
 
+    # -- checkpoint ------------------------------------------------------------------------------
+    _STATE_ARRAYS = ("_e", "_q", "_status", "_status_tan", "_rate_q", "_rate_e", "_tan", "_tdir", "_slip",
+                     "_bend_ref", "broken_at_strain")
+    _STATE_SCALARS = ("_peak", "_strain_at_peak", "_strain_last_break", "_step", "steps", "residual",
+                      "iterations", "factorizations", "relax_iterations")
+    _POINT_KEYS = ("e", "stress_s", "stress", "res", "broken", "steps", "work", "stored", "friction", "released")
+
+    def get_state(self) -> dict[str, object]:
+        """The run's state as a flat dict of arrays, numbers and strings (a checkpoint): the committed
+        state, the bond histories, the tangent's bond states, the curve points and the counters. The
+        assembled tangent and its factor are not in it: `from_state` rebuilds them from the bond states."""
+        out: dict[str, object] = {k: np.array(getattr(self, k)) for k in self._STATE_ARRAYS}
+        out.update({k: float(getattr(self, k)) for k in self._STATE_SCALARS})
+        out["reason"] = self.reason
+        out.update({f"energy.{k}": float(v) for k, v in self.energies.items()})
+        for k in self._POINT_KEYS:
+            out[f"points.{k}"] = np.array([p[k] for p in self._points])
+        return out
+
+    def set_state(self, state: dict) -> None:
+        """Resume from `get_state()` of a run on the same inputs: the state restored, the tangent
+        re-assembled from the bond states and refactored. The next states equal the uninterrupted
+        run's to the equilibrium tolerance (the factor is fresh, not the updated one: CG's round-off
+        differs)."""
+        def scalar(k: str) -> object:
+            v = state[k]
+            v = v.item() if isinstance(v, np.ndarray | np.generic) and np.ndim(v) == 0 else v
+            return v.decode() if isinstance(v, bytes) else v
+
+        for k in self._STATE_ARRAYS:
+            cur = getattr(self, k)
+            setattr(self, k, np.array(state[k], dtype=cur.dtype).reshape(cur.shape))
+        for k in self._STATE_SCALARS:
+            setattr(self, k, type(getattr(self, k))(scalar(k)))
+        self.reason = str(scalar("reason"))
+        self.energies = {k: float(scalar(f"energy.{k}")) for k in self.energies}
+        cols = {k: np.asarray(state[f"points.{k}"]) for k in self._POINT_KEYS}
+        self._points = [{"e": cols["e"][i].copy(), "stress_s": cols["stress_s"][i].copy(),
+                         "stress": cols["stress"][i].copy(), "res": float(cols["res"][i]),
+                         "broken": tuple(int(x) for x in cols["broken"][i]), "steps": int(cols["steps"][i]),
+                         **{k: float(cols[k][i]) for k in ("work", "stored", "friction", "released")}}
+                        for i in range(len(cols["res"]))]
+        for b in np.flatnonzero(self._status != INTACT):  # the tangent of the restored bond states
+            D = self._block_D(int(b), bool(self._status_tan[b] >= STICK), float(self._tan[b]), self._tdir[b])
+            self._net.add(int(b), self._net.bond_block(int(b), D - self._D0[b]))
+        self._Y, self._Y_valid = None, False
+        self._build_preconditioner()
+
     # -- results -----------------------------------------------------------------------------
     @property
     def last_point(self) -> tuple[float, np.ndarray]:

@@ -52,6 +52,23 @@ class RouteOutcome:
     states: dict[str, dict[str, dict[str, Any]]] = field(default_factory=dict)
 
 
+def flatten(prefix: str, state: Mapping[str, Any]) -> dict[str, Any]:
+    """A part of a route's flat checkpoint state: every key of `state` under `<prefix>::`."""
+    return {f"{prefix}::{k}": v for k, v in state.items()}
+
+
+def unflatten(prefix: str, flat: Mapping[str, Any]) -> dict[str, Any]:
+    """The part of a flat checkpoint state stored by `flatten(prefix, ...)`."""
+    head = f"{prefix}::"
+    return {k[len(head):]: v for k, v in flat.items() if k.startswith(head)}
+
+
+def scalar(v: Any) -> Any:
+    """A number or string as stored in a checkpoint (0-d arrays and bytes from HDF5) as Python's."""
+    v = v.item() if isinstance(v, np.ndarray) and v.ndim == 0 else v
+    return v.decode() if isinstance(v, bytes) else v
+
+
 def progress_report(direction: str, step: int, strain: float, stress: float, broken_bonds: int, fraction: float,
                     elapsed_s: float, **extra: Any) -> dict[str, Any]:
     """A progress report of a route: direction, steps (or solves), strain [-], loaded stress [Pa],

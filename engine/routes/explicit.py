@@ -16,9 +16,12 @@ from engine.routes.base import (
     DIRECTION_COL,
     RouteContext,
     RouteOutcome,
+    flatten,
     kernel_lateral,
     progress_report,
+    scalar,
     static_moduli,
+    unflatten,
 )
 from engine.snapshots import StateCapture
 
@@ -43,19 +46,6 @@ def make_loading(scene: Any, sn: np.ndarray, st: np.ndarray, sr: np.ndarray, sd:
                       ke_tolerance=float(solver["kinetic_energy_tolerance"]),
                       strain_step_max=float(solver["strain_step_max"]),
                       arrest_strain_fraction=solver["arrest_strain_fraction"])
-
-
-def _flatten(prefix: str, state: Mapping[str, Any]) -> dict[str, Any]:
-    return {f"{prefix}::{k}": v for k, v in state.items()}
-
-
-def _unflatten(prefix: str, flat: Mapping[str, Any]) -> dict[str, Any]:
-    head = f"{prefix}::"
-    return {k[len(head):]: v for k, v in flat.items() if k.startswith(head)}
-
-
-def _scalar(v: Any) -> Any:
-    return v.item() if isinstance(v, np.ndarray) and v.ndim == 0 else v
 
 
 def _static_check(ctx: RouteContext) -> tuple[dict[str, Any] | None, dict[str, Any]]:
@@ -93,16 +83,16 @@ def run(ctx: RouteContext) -> RouteOutcome:
     runs: dict[str, Any] = {}
     captures: dict[str, StateCapture] = {}
     t_start = t_save = time.perf_counter()
-    done = [str(d) for d in str(_scalar(saved.get("runner.done", ""))).split(",") if d] if saved else []
-    current = str(_scalar(saved.get("runner.current", ""))) if saved else ""
+    done = [str(d) for d in str(scalar(saved.get("runner.done", ""))).split(",") if d] if saved else []
+    current = str(scalar(saved.get("runner.current", ""))) if saved else ""
     max_steps = sd["solver"]["max_steps"]
     for k, direction in enumerate(ctx.directions):
         if direction in done:
-            runs[direction] = LoadingRun.from_state(_unflatten(direction, saved))
+            runs[direction] = LoadingRun.from_state(unflatten(direction, saved))
             captures[direction] = _capture(ctx, direction, saved)
             continue
         if saved is not None and current == direction:
-            lr = LoadingRun.from_state(_unflatten(direction, saved))
+            lr = LoadingRun.from_state(unflatten(direction, saved))
         else:
             lr = make_loading(ctx.scene, ctx.sn, ctx.st, ctx.sr, sd, direction)
         runs[direction] = lr
@@ -121,10 +111,10 @@ def run(ctx: RouteContext) -> RouteOutcome:
                     now - t_save >= interval or getattr(checkpoint, "save_now", False)):
                 state: dict[str, Any] = {"runner.done": ",".join(done), "runner.current": direction}
                 for d in done:
-                    state.update(_flatten(d, runs[d].get_state()))
-                    state.update(_flatten(f"{d}.capture", captures[d].get_state()))
-                state.update(_flatten(direction, lr.get_state()))
-                state.update(_flatten(f"{direction}.capture", capture.get_state()))
+                    state.update(flatten(d, runs[d].get_state()))
+                    state.update(flatten(f"{d}.capture", captures[d].get_state()))
+                state.update(flatten(direction, lr.get_state()))
+                state.update(flatten(f"{direction}.capture", capture.get_state()))
                 checkpoint.save(state)
                 t_save = time.perf_counter()
         if max_steps is not None:
@@ -151,7 +141,7 @@ def _broken(lr: Any) -> np.ndarray:
 
 def _capture(ctx: RouteContext, direction: str, saved: Mapping[str, Any] | None) -> StateCapture:
     """The direction's state capture, resumed from the checkpoint where it holds one."""
-    flat = _unflatten(f"{direction}.capture", saved) if saved else {}
+    flat = unflatten(f"{direction}.capture", saved) if saved else {}
     if flat:
         return StateCapture.from_state(flat)
     return StateCapture(DIRECTION_COL[direction], int(ctx.sd["solver"]["init_broken_bonds"]))

@@ -1,7 +1,7 @@
 """The implicit route (`solver.mode = "implicit"`): each quasi-static state solved by Newton's method
 (`engine.implicit.ImplicitRun`), breaks event by event, friction and contact of broken bonds kept;
-no time stepping, so a soft interface costs what a stiff one does. No checkpoint: a restarted run
-repeats its (deterministic) states."""
+no time stepping, so a soft interface costs what a stiff one does. Checkpointed between accepted
+states (`run`)."""
 
 from __future__ import annotations
 
@@ -15,9 +15,12 @@ from engine.routes.base import (
     DIRECTION_COL,
     RouteContext,
     RouteOutcome,
+    flatten,
     kernel_lateral,
     progress_report,
+    scalar,
     static_moduli,
+    unflatten,
 )
 from engine.snapshots import StateCapture, affine_positions, deformed_box
 
@@ -45,44 +48,73 @@ def make_run(ctx: RouteContext, direction: str) -> Any:
 
 def run(ctx: RouteContext) -> RouteOutcome:
     """One `ImplicitRun` per direction, to its end; the static solve of the intact network gives the
-    moduli (the route's own loading slope is the same network's, checked in the tests)."""
+    moduli (the route's own loading slope is the same network's, checked in the tests).
+
+    Checkpoints as the explicit route's (a flat dict: `runner.done`, `runner.current`, per direction
+    the run's state under `<direction>::` and its state capture under `<direction>.capture::`),
+    saved between accepted states every `checkpoint.interval_s` seconds or when `checkpoint.save_now`
+    is set. A resumed run re-assembles and refactors the tangent: its states equal the uninterrupted
+    run's to the equilibrium tolerance, not to the last digit."""
     sd = ctx.sd
     static = ctx.static
     if static is None and sd["solver"]["elastic_check"] == "static":
         t0 = time.perf_counter()
         static = static_moduli(sd, ctx.scene, ctx.sn, ctx.st)
         ctx.timings["static_check"] = time.perf_counter() - t0
+    checkpoint = ctx.checkpoint
+    saved = checkpoint.load() if checkpoint is not None else None
+    interval = float(getattr(checkpoint, "interval_s", 30.0)) if checkpoint is not None else np.inf
+    done = [d for d in str(scalar(saved.get("runner.done", ""))).split(",") if d] if saved else []
+    current = str(scalar(saved.get("runner.current", ""))) if saved else ""
     runs: dict[str, Any] = {}
+    captures: dict[str, StateCapture] = {}
     states: dict[str, Any] = {}
-    t_start = time.perf_counter()
+    t_start = t_save = time.perf_counter()
     n_init = int(sd["solver"]["init_broken_bonds"])
     for k, direction in enumerate(ctx.directions):
         r = make_run(ctx, direction)
         runs[direction] = r
-        capture = StateCapture(DIRECTION_COL[direction], n_init)
-        _observe(ctx, r, capture)  # the unloaded state, the curve's first point
+        if saved is not None and (direction in done or direction == current):
+            r.set_state(unflatten(direction, saved))
+            capture = StateCapture.from_state(unflatten(f"{direction}.capture", saved))
+        else:
+            capture = StateCapture(DIRECTION_COL[direction], n_init)
+            _observe(ctx, r, capture)  # the unloaded state, the curve's first point
+        captures[direction] = capture
         events = 0
-        while not _advance_observed(ctx, r, capture):
+        while not r.finished and not _advance_observed(ctx, r, capture):
             events += 1
+            now = time.perf_counter()
             if ctx.progress is not None and events % PROGRESS_EVERY_STATES == 0:
                 strain, stress = r.last_point
                 frac = (k + r.fraction_done()) / len(ctx.directions)
-                elapsed = time.perf_counter() - t_start
                 ctx.progress(progress_report(direction, r.steps, strain, stress[DIRECTION_COL[direction]],
-                                             np.isfinite(r.broken_at_strain).sum(), frac, elapsed,
+                                             np.isfinite(r.broken_at_strain).sum(), frac, now - t_start,
                                              equilibrium_residual=float(r.residual)))
+            if checkpoint is not None and (now - t_save >= interval or getattr(checkpoint, "save_now", False)):
+                state: dict[str, Any] = {"runner.done": ",".join(done), "runner.current": direction}
+                for d in [*done, direction]:
+                    state.update(flatten(d, runs[d].get_state()))
+                    state.update(flatten(f"{d}.capture", captures[d].get_state()))
+                checkpoint.save(state)
+                t_save = time.perf_counter()
         # the last recorded state: a break after the peak that found no equilibrium is in
         # `broken_at_strain` but not in the curve, and the state is the last equilibrium's
-        strain, stress = r.last_point
-        capture.finish(strain, stress, capture.last_broken, positions(ctx, r), box(ctx, r))
+        if "final" not in capture.states:
+            strain, stress = r.last_point
+            broken = capture.last_broken if capture.last_broken is not None else np.isfinite(r.broken_at_strain)
+            capture.finish(strain, stress, broken, positions(ctx, r), box(ctx, r))
         states[direction] = capture.states
+        if direction not in done:
+            done.append(direction)
     curves = {d: {key: np.asarray(v) for key, v in r.curve.items()} for d, r in runs.items()}
     extra = {"curves_route": "implicit", "implicit": {
         d: {"solves": int(r.steps), "cg_iterations": int(r.iterations), "factorizations": int(r.factorizations),
             "relaxation_iterations": int(r.relax_iterations),
             "equilibrium_residual": float(r.residual), "end_reason": str(r.reason)}
         for d, r in runs.items()}}
-    return RouteOutcome(runs=runs, curves=curves, static=static, extra=extra, states=states)
+    return RouteOutcome(runs=runs, curves=curves, static=static, extra=extra, states=states,
+                        resumed=saved is not None)
 
 
 def positions(ctx: RouteContext, r: Any) -> np.ndarray:

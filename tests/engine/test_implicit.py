@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_runner import MemoryCheckpoint
 from test_runner import rve_spec as runner_rve_spec
 
 import engine
@@ -135,3 +136,27 @@ def test_soft_interface_to_failure_at_the_quasi_static_limit():
     assert np.all(c["ke_normalized"] <= 1e-6)
     assert s["energy_balance_error"] < 0.01
     assert s["sigma_max"] == pytest.approx(seq["sigma_max"], rel=0.01)
+
+
+def test_checkpoint_resume_reaches_the_same_states(implicit_run):
+    """A run stopped after its first checkpoint (the worker killed) and resumed from it: the same
+    states as the uninterrupted run. Not to the last digit: the resumed run refactors the tangent,
+    where the uninterrupted one carries its factor's updates, so CG's round-off differs (~1e-13); the
+    states agree to the equilibrium tolerance, measured 2e-8 of the peak stress on this cell, so the
+    curves are compared to 1e-6 of the peak and the broken bonds exactly."""
+    ck = MemoryCheckpoint(stop_after_save=True)
+    with pytest.raises(KeyboardInterrupt):
+        engine.run(rve_spec(), checkpoint=ck)
+    assert ck.state is not None and ck.state["runner.current"] == "axial"
+    ck.stop_after_save = False
+    resumed = engine.run(rve_spec(), checkpoint=ck)
+    assert resumed.summary["resumed_from_checkpoint"] and ck.saves >= 1
+    a, b = implicit_run.curves["axial"], resumed.curves["axial"]
+    peak = float(np.max(a["stress"][:, 0]))
+    assert len(a["strain"]) == len(b["strain"])
+    np.testing.assert_allclose(b["stress"][:, 0], a["stress"][:, 0], rtol=0, atol=1e-6 * peak)
+    np.testing.assert_array_equal(b["broken_interface"], a["broken_interface"])
+    np.testing.assert_array_equal(b["broken_tablet"], a["broken_tablet"])
+    sa, sb = implicit_run.summary["directions"]["axial"], resumed.summary["directions"]["axial"]
+    assert sb["dissipated_energy"] == pytest.approx(sa["dissipated_energy"], rel=1e-6)
+    assert sb["friction_work"] == pytest.approx(sa["friction_work"], rel=1e-6)
