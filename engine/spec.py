@@ -248,8 +248,9 @@ class Solver(_Model):
     mode: Literal["auto", "full", "moduli", "sequential_linear", "implicit"] = Field(
         "auto", description="'auto' (default): the cheapest route that gives what the spec asks "
         "(engine.routes.choose; the summary's route and route_reason say which and why): the static solve "
-        "when every loaded direction stays below the linear first-break strain (max_strain set), else the "
-        "explicit route; 'full': load to failure (explicit, with friction and contact after breakage); "
+        "when every loaded direction stays below the linear first-break strain (max_strain set); to failure "
+        "the implicit route on a brick-and-mortar cell with E_i/E_t <= 1e-3, else the explicit route; "
+        "'full': load to failure (explicit, with friction and contact after breakage); "
         "'moduli': elastic moduli only, by the static solve of the intact bond network; 'sequential_linear': "
         "the elastic-brittle part without time stepping, one linear solve per bond break (initiation, "
         "Σ_init; no friction or contact; stops at failure or max_breaks); 'implicit': load to failure "

@@ -17,6 +17,12 @@ DIRECTION_COL = {"axial": 0, "transverse": 1}
 #: (tests/engine/test_static_solve.py, agreement with the explicit engine), so a 10 % margin keeps
 #: every bond intact on the loading the static route replaces.
 FIRST_BREAK_MARGIN = 0.9
+#: `auto` loads a brick-and-mortar cell to failure on the implicit route when E_i/E_t is at most this:
+#: measured at 1e-3 (bench/time_to_solution.py, docs/benchmarks.md), the implicit route costs what the
+#: explicit default costs (600 and 1,500 particles) and its Σ_init is the quasi-static one (−0.3 %,
+#: +5.6 % against the sequential-linear route, where the explicit default is −8.4 %, −68.6 %); at
+#: 1e-2 and 0.1 the explicit default is 6-15× cheaper, so they stay on the explicit route
+IMPLICIT_MODULUS_RATIO = 1e-3
 
 
 @dataclass
@@ -126,20 +132,33 @@ def choose(sd: Mapping[str, Any], scene: Any, sn: np.ndarray, st: np.ndarray, sr
 
     `auto`: moduli only when every direction has a `max_strain` below `FIRST_BREAK_MARGIN` of its
     linear first-break strain (the static solve decides; no bond breaks, so the static answer is the
-    quasi-static limit exactly); loading to failure: the explicit route (the paper's, with friction
-    and contact after breakage).
+    quasi-static limit exactly); loading to failure: the implicit route on a brick-and-mortar cell
+    with E_i/E_t ≤ IMPLICIT_MODULUS_RATIO, else the explicit route (the paper's); both keep friction
+    and contact after breakage.
     """
     mode = sd["solver"]["mode"]
     if mode != "auto":
         return mode, f"solver.mode = {mode!r} (asked for)", None
     max_strain = sd["loading"]["max_strain"]
     if max_strain is None:
-        return "full", "loading to failure (max_strain null): the explicit route, with friction and contact", None
+        return (*_failure_route(sd, "loading to failure (max_strain null)"), None)
     static = static_moduli(sd, scene, sn, st)
     first = first_break_strains(sd, static, sr, directions)
     limit = min(first.values())
     if float(max_strain) < FIRST_BREAK_MARGIN * limit:
         return "moduli", (f"max_strain {float(max_strain):.3g} is below {FIRST_BREAK_MARGIN:g} of the linear "
                           f"first-break strain {limit:.3g}: no bond breaks, the static solve is exact"), static
-    return "full", (f"max_strain {float(max_strain):.3g} reaches the linear first-break strain {limit:.3g}: "
-                    "bonds break, the explicit route"), static
+    return (*_failure_route(sd, f"max_strain {float(max_strain):.3g} reaches the linear first-break strain "
+                                f"{limit:.3g}: bonds break"), static)
+
+
+def _failure_route(sd: Mapping[str, Any], why: str) -> tuple[str, str]:
+    """(mode, reason) of a load with bond breaks: implicit on a brick-and-mortar cell whose E_i/E_t is
+    at most IMPLICIT_MODULUS_RATIO (a stiff tablet on a soft interface: the explicit route's time
+    step is the tablet's, its relaxation the interface's), else the explicit route."""
+    if sd["geometry"]["type"] == "brick_and_mortar":
+        ratio = float(sd["interface"]["young_modulus"]) / float(sd["tablet"]["young_modulus"])
+        if ratio <= IMPLICIT_MODULUS_RATIO:
+            return "implicit", (f"{why}; E_i/E_t = {ratio:.3g} is at most {IMPLICIT_MODULUS_RATIO:g}: the implicit "
+                                "route, which inertia does not slow, with friction and contact")
+    return "full", f"{why}: the explicit route, with friction and contact"

@@ -295,3 +295,23 @@ def test_auto_route_chooses_from_what_the_spec_asks():
     spec["solver"] = {"max_steps": 1}
     s = engine.run(spec).summary
     assert s["route"] == "explicit" and s["route_reason"].startswith("loading to failure")
+
+
+@pytest.mark.parametrize(("ratio", "route"), [(1e-3, "implicit"), (5e-4, "implicit"), (1e-2, "full"), (0.1, "full")])
+def test_auto_loads_a_soft_interface_on_the_implicit_route(ratio, route):
+    """solver.mode = auto, loading to failure on a brick-and-mortar cell: the implicit route where
+    E_i/E_t ≤ 1e-3 (measured there as cheap as the explicit default and at the quasi-static limit;
+    docs/benchmarks.md), the explicit route above (measured 6-15× cheaper at 1e-2 and 0.1). A bulk
+    sample has no interface: the explicit route."""
+    from engine.routes.base import choose
+    from engine.spec import validate_spec
+
+    spec = rve_spec()
+    spec["interface"] = {**spec["interface"], "young_modulus": ratio * spec["tablet"]["young_modulus"]}
+    spec["interface"]["strength"] = min(spec["interface"]["strength"], 0.2 * spec["interface"]["young_modulus"])
+    sd = validate_spec(spec).model_dump(mode="json")
+    mode, why, static = choose(sd, None, None, None, None, ["axial"])
+    assert (mode, static) == (route, None)
+    assert why.startswith("loading to failure") and (f"{ratio:.3g}" in why) == (route == "implicit")
+    bulk = validate_spec(bulk_spec(400)).model_dump(mode="json")
+    assert choose(bulk, None, None, None, None, ["axial"])[0] == "full"
