@@ -52,7 +52,7 @@ def main() -> int:
     for tol in a.ke_tol:
         s = cell(a.particles, a.e_ratio)
         s["loading"]["max_strain"] = a.max_strain
-        s["solver"] = {"kinetic_energy_tolerance": tol}
+        s["solver"] = {"mode": "full", "kinetic_energy_tolerance": tol}  # auto would take the static route
         t0 = time.perf_counter()
         sm = engine.run(copy.deepcopy(s)).summary
         if sum(sm["broken_bonds"].values()):
