@@ -11,10 +11,12 @@ from typing import Any
 import plotly
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
-from fastapi.responses import FileResponse
+from fastapi.responses import FileResponse, Response
 from fastapi.staticfiles import StaticFiles
+from prometheus_client import CONTENT_TYPE_LATEST
 
 from backend import api_docs
+from backend.api.responses import content
 from backend.api.routes import analytic, health, integrity, jobs, live, queue, studies, users
 from backend.broker import make_celery, make_redis
 from backend.core.config import API_PREFIX, Settings, get_settings
@@ -95,7 +97,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.include_router(module.router, prefix=API_PREFIX)
     app.add_api_route("/healthz", health.health, methods=["GET"], include_in_schema=False)
     # Prometheus text at the root (DESIGN.md): counts and timings only, no job names or user data
-    app.add_api_route("/metrics", metrics.response, methods=["GET"], include_in_schema=False)
+    app.add_api_route("/metrics", metrics.response, methods=["GET"], operation_id="get_metrics", tags=["health"],
+                      summary="Prometheus metrics (text)", response_class=Response,
+                      responses=content(CONTENT_TYPE_LATEST.split(";")[0], "Prometheus text format"))
 
     @app.get("/static/plotly.min.js", include_in_schema=False)
     def plotly_js() -> FileResponse:

@@ -6,7 +6,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any
 
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, ConfigDict, Field
 
 from backend.models import Job
 from backend.timeutil import aware
@@ -184,3 +184,89 @@ class ResultVerification(BaseModel):
                                  "cannot be trusted) and no_result")
     recorded: str | None = Field(None, description="SHA-256 recorded at write time")
     actual: str | None = Field(None, description="SHA-256 of the file now (null: no file)")
+
+
+class InputErrorItem(BaseModel):
+    """One refused input (the body of every 422, and of a 413: `{"detail": [item, ...]}`)."""
+
+    field: str = Field(description="dotted path of the field, e.g. discretization.particles")
+    loc: list[str | int] = Field(description="where it is: body, query or path, then the path")
+    value: Any = Field(None, description="the refused value (long values cut)")
+    allowed: str | None = Field(None, description="the allowed range or values")
+    msg: str
+    type: str
+
+
+class InputErrors(BaseModel):
+    detail: list[InputErrorItem]
+
+
+class ResultSummary(BaseModel):
+    """The result summary of DESIGN.md (SI units; more keys than those listed here may be present:
+    broken_bonds, timings [s], analytic, calibration, directions, provenance, ...)."""
+
+    model_config = ConfigDict(extra="allow")
+
+    E_x: float | None = Field(None, description="axial modulus [Pa] (Eq 22)")
+    E_y: float | None = Field(None, description="transverse modulus [Pa] (Eq 23)")
+    E: float | None = Field(None, description="Young's modulus of a bulk sample [Pa]")
+    nu: float | None = Field(None, description="Poisson's ratio of a bulk sample [-]")
+    sigma_init: float | None = Field(None, description="axial stress at 50 broken bonds [Pa]")
+    sigma_max: float | None = Field(None, description="peak axial stress [Pa]")
+    strain_at_max: float | None = Field(None, description="axial strain at sigma_max [-]")
+    dissipated_energy: float | None = Field(None, description="[J/m³]")
+    friction_work: float | None = Field(None, description="[J/m³]")
+    regime: int | None = Field(None, description="failure regime 1, 2 or 3 (null for bulk)")
+    particles: int | None = None
+    bonds: int | None = None
+    wall_time_s: float | None = Field(None, description="[s]")
+
+
+class AnalyticValues(BaseModel):
+    """The analytic model values for a spec (PHYSICS.md's consistent forms; `<name>_printed`: the
+    paper's printed form). Moduli and stresses in Pa; null where a model does not apply."""
+
+    model_config = ConfigDict(extra="allow")
+
+    E_x_barthelat: float | None = Field(None, description="[Pa]")
+    E_x_begley: float | None = Field(None, description="[Pa]")
+    E_y_bertoldi: float | None = Field(None, description="[Pa]")
+    sigma_init_uniform: float | None = Field(None, description="[Pa]")
+    sigma_init_shear_lag: float | None = Field(None, description="[Pa]")
+
+
+class PlotlyFigure(BaseModel):
+    """A plotly figure as JSON (`Plotly.react(div, fig.data, fig.layout)`)."""
+
+    model_config = ConfigDict(extra="allow")
+
+    data: list[dict[str, Any]] = Field(description="the traces")
+    layout: dict[str, Any]
+
+
+class JobLive(BaseModel):
+    """A job while it runs (and after): the last progress, the trace so far as figures."""
+
+    id: str
+    status: str
+    progress: dict[str, Any] | None = Field(
+        description="the last report: direction k of n, strain, stress [Pa] and its peak, broken bonds, "
+                    "eta_s [s] where it has a basis (else eta_unknown says why)")
+    points: int = Field(description="progress reports so far")
+    directions: list[str]
+    plots: dict[str, PlotlyFigure] = Field(description="stress_strain and broken_bonds so far")
+
+
+class ComparedJob(BaseModel):
+    id: str
+    name: str
+    status: str
+    numbers: dict[str, Any] = Field(description="E_x, E_y, sigma_init, sigma_max, strain_at_max, "
+                                                "dissipated_energy, regime, route (SI units)")
+
+
+class JobsComparison(BaseModel):
+    jobs: list[ComparedJob]
+    units: dict[str, dict[str, Any]] = Field(description="per key number: {scale, unit} for one prefix a row")
+    differs: dict[str, list[Any]] = Field(description="spec path -> each job's value, where they differ")
+    plot: PlotlyFigure = Field(description="the stress-strain curves overlaid")

@@ -10,8 +10,9 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Body, Query
 
 from backend.api.deps import CurrentUser
-from backend.api.routes.jobs import ERRORS, INPUT_ERRORS
+from backend.api.responses import errors
 from backend.errors import input_error
+from backend.schemas import AnalyticValues
 from backend.services import validate_job_body
 from engine.analytic import analytic_for_spec
 from engine.spec import SpecError
@@ -46,7 +47,8 @@ def analytic_values_for_point(base: dict[str, Any], params: dict[str, Any]) -> d
         return None
 
 
-@router.get("", responses={401: ERRORS[401], **INPUT_ERRORS})
+@router.get("", response_model=AnalyticValues, response_model_exclude_unset=True, operation_id="get_analytic",
+            responses=errors(401, 413, 422))
 def analytic_get(user: CurrentUser, spec: Annotated[str, Query(max_length=100_000, description="the spec as JSON text")]
                  ) -> dict[str, Any]:
     """Model values (E_x_barthelat, E_x_begley, E_y_bertoldi, sigma_init_uniform, sigma_init_shear_lag, each
@@ -62,7 +64,8 @@ def analytic_get(user: CurrentUser, spec: Annotated[str, Query(max_length=100_00
     return _clean(analytic_for_spec(validate_job_body(data, root="query")))
 
 
-@router.post("", responses={401: ERRORS[401], **INPUT_ERRORS},
+@router.post("", response_model=AnalyticValues, response_model_exclude_unset=True, operation_id="compute_analytic",
+             responses=errors(401, 413, 422),
              openapi_extra={"requestBody": {"required": True, "content": {"application/json": {
                  "schema": {"$ref": "#/components/schemas/Spec"}}}}})
 def analytic_post(user: CurrentUser, spec: Annotated[dict[str, Any], Body()]) -> dict[str, Any]:

@@ -26,5 +26,5 @@ def health(state: StateDep, response: Response) -> Health:
     return Health(status="ok" if ok else "degraded", db=db, redis=rd, engine_version=ENGINE_VERSION)
 
 
-router.add_api_route("/healthz", health, methods=["GET"], response_model=Health,
+router.add_api_route("/healthz", health, methods=["GET"], response_model=Health, operation_id="health",
                      responses={503: {"model": Health, "description": "database or Redis down"}})

@@ -5,15 +5,15 @@ from __future__ import annotations
 from fastapi import APIRouter
 
 from backend.api.deps import CurrentUser, SessionDep, SettingsDep, visible_job
+from backend.api.responses import errors
 from backend.integrity import DAMAGED, NO_RESULT, check
-from backend.schemas import Message, ResultVerification
+from backend.schemas import ResultVerification
 
 router = APIRouter(tags=["jobs"])
 
 
-@router.get("/jobs/{job_id}/verify", response_model=ResultVerification,
-            responses={401: {"model": Message, "description": "no or wrong token"},
-                       404: {"model": Message, "description": "no such job visible to you"}})
+@router.get("/jobs/{job_id}/verify", response_model=ResultVerification, operation_id="verify_result",
+            responses=errors(401, 404, 422))
 def verify_result(job_id: str, user: CurrentUser, session: SessionDep, settings: SettingsDep) -> ResultVerification:
     """Re-hash the job's result file (SHA-256) and compare it with the hash its worker recorded:
     `ok`, `mismatch`, `missing`, `unrecorded` (an older result) or `no_result` (not succeeded)."""

@@ -7,16 +7,17 @@ from typing import Annotated, Any, Literal
 
 import redis
 from fastapi import APIRouter, Body, HTTPException, Path, Query, Response, status
-from fastapi.responses import FileResponse, PlainTextResponse
+from fastapi.responses import FileResponse
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from backend.api.deps import CurrentUser, RedisDep, SessionDep, SettingsDep, owned, visible_job
+from backend.api.responses import content, errors
 from backend.core.config import API_PREFIX, Settings
 from backend.models import Job, StudyPoint, User
 from backend.plots import JOB_PLOTS, job_figure
 from backend.results import curves_csv, read_summary_attr
-from backend.schemas import JobDetail, JobPublic, JobsPublic, JobSubmitted, Message, job_public
+from backend.schemas import JobDetail, JobPublic, JobsPublic, JobSubmitted, PlotlyFigure, ResultSummary, job_public
 from backend.services import submit_job
 from backend.sync import cancel, sync_job
 from contract.redis_schema import decode_progress, progress_key
@@ -26,10 +27,8 @@ router = APIRouter(prefix="/jobs", tags=["jobs"])
 
 SPEC_BODY = {"requestBody": {"required": True, "description": "a spec (DESIGN.md; SI units)",
                              "content": {"application/json": {"schema": {"$ref": "#/components/schemas/Spec"}}}}}
-ERRORS = {401: {"model": Message, "description": "no token or a wrong token"},
-          404: {"model": Message, "description": "no such job visible to you"}}
-INPUT_ERRORS = {422: {"model": Message, "description": "invalid input: field, value and allowed range"},
-                413: {"model": Message, "description": "request body above the size limit"}}
+ERRORS = errors(401, 404, 422)  # a route with a path parameter: 422 for a bad one
+INPUT_ERRORS = errors(422, 413)
 RESULT_NOT_AVAILABLE = "Result not available"
 JobId = Annotated[str, Path(max_length=64, description="job id (32 hex digits)")]
 PlotName = Literal["stress_strain", "broken_bonds", "broken_bonds_map"]
@@ -46,10 +45,8 @@ def live_progress(r: redis.Redis, job: Job) -> dict[str, Any] | None:
     return decode_progress(raw) if raw else None
 
 
-@router.post("", status_code=status.HTTP_202_ACCEPTED, response_model=JobSubmitted,
-             openapi_extra=SPEC_BODY,
-             responses={**ERRORS, **INPUT_ERRORS,
-                        429: {"model": Message, "description": "too many unfinished jobs for this user"}})
+@router.post("", status_code=status.HTTP_202_ACCEPTED, response_model=JobSubmitted, operation_id="submit_job",
+             openapi_extra=SPEC_BODY, responses=errors(401, 413, 422, 429))
 def submit(session: SessionDep, settings: SettingsDep, user: CurrentUser,
            spec: Annotated[dict[str, Any], Body(description="a spec (DESIGN.md)")]) -> JobSubmitted:
     """Submit one spec: 202 with the job's id: a new job, or your identical one (same spec, same
@@ -59,7 +56,7 @@ def submit(session: SessionDep, settings: SettingsDep, user: CurrentUser,
     return job_public(job, API_PREFIX, cls=JobSubmitted, deduplicated=deduplicated)
 
 
-@router.get("", response_model=JobsPublic, responses={401: ERRORS[401], 422: INPUT_ERRORS[422]})
+@router.get("", response_model=JobsPublic, operation_id="list_jobs", responses=errors(401, 422))
 def list_jobs(session: SessionDep, user: CurrentUser,
               status_: Annotated[Literal[STATUSES] | None, Query(alias="status")] = None,  # type: ignore[valid-type]
               name: Annotated[str | None, Query(max_length=200, description="substring of the name")] = None,
@@ -83,7 +80,7 @@ def list_jobs(session: SessionDep, user: CurrentUser,
     return JobsPublic(data=[job_public(j, API_PREFIX) for j in jobs], count=count)
 
 
-@router.get("/{job_id}", response_model=JobDetail, responses=ERRORS)
+@router.get("/{job_id}", response_model=JobDetail, operation_id="get_job", responses=ERRORS)
 def read_job(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
              job_id: JobId) -> JobDetail:
     """Status, progress, summary, error, attempts, times and owner of one job."""
@@ -92,9 +89,9 @@ def read_job(session: SessionDep, settings: SettingsDep, r: RedisDep, user: Curr
     return job_public(job, API_PREFIX, progress=live_progress(r, job), cls=JobDetail)
 
 
-@router.delete("/{job_id}", response_model=JobPublic,
-               responses={**ERRORS, 202: {"model": JobPublic, "description": "running: cancel requested"},
-                          409: {"model": Message, "description": "the job had already ended"}})
+@router.delete("/{job_id}", response_model=JobPublic, operation_id="cancel_job",
+               responses={**errors(401, 404, 409, 422),
+                          202: {"model": JobPublic, "description": "running: cancel requested"}})
 def cancel_job(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
                job_id: JobId, response: Response) -> JobPublic:
     """Cancel: a queued job is cancelled at once (200); a running one is asked to stop (202; its worker
@@ -119,7 +116,8 @@ def _result_path(session: Session, settings: Settings, r: redis.Redis, user: Use
     return job, path
 
 
-@router.get("/{job_id}/result.h5", response_class=FileResponse, responses=ERRORS,
+@router.get("/{job_id}/result.h5", response_class=FileResponse, operation_id="get_result",
+            responses={**content("application/x-hdf5", "the HDF5 result file", binary=True), **ERRORS},
             summary="The HDF5 result file")
 def download_result(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
                     job_id: JobId) -> FileResponse:
@@ -127,7 +125,8 @@ def download_result(session: SessionDep, settings: SettingsDep, r: RedisDep, use
     return FileResponse(path, media_type="application/x-hdf5", filename=f"{job.id}.h5")
 
 
-@router.get("/{job_id}/curves.csv", response_class=PlainTextResponse, responses=ERRORS,
+@router.get("/{job_id}/curves.csv", response_class=Response, operation_id="get_curves",
+            responses={**content("text/csv", "the curves as CSV"), **ERRORS},
             summary="Stress-strain and broken-bond curves as CSV")
 def download_curves(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
                     job_id: JobId) -> Response:
@@ -169,7 +168,8 @@ def _export(session: Session, settings: Settings, r: redis.Redis, user: User, jo
                     headers={"Content-Disposition": f'attachment; filename="{name}"'})
 
 
-@router.get("/{job_id}/export.vtu", response_class=Response, responses={**ERRORS, 422: INPUT_ERRORS[422]},
+@router.get("/{job_id}/export.vtu", response_class=Response, operation_id="export_vtu",
+            responses={**content(EXPORT_MEDIA["vtu"], "the particles and bonds as VTU (XML)"), **ERRORS},
             summary="One particle state as VTU (ParaView)")
 def export_vtu(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser, job_id: JobId,
                direction: ExportDirection = None, state: ExportState = "final") -> Response:
@@ -179,8 +179,9 @@ def export_vtu(session: SessionDep, settings: SettingsDep, r: RedisDep, user: Cu
     return _export(session, settings, r, user, job_id, "vtu", direction, state)
 
 
-@router.get("/{job_id}/export.data", response_class=PlainTextResponse,
-            responses={**ERRORS, 422: INPUT_ERRORS[422]}, summary="One particle state as a LAMMPS data file")
+@router.get("/{job_id}/export.data", response_class=Response, operation_id="export_lammps",
+            responses={**content(EXPORT_MEDIA["data"], "a LAMMPS data file"), **ERRORS},
+            summary="One particle state as a LAMMPS data file")
 def export_lammps(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser, job_id: JobId,
                   direction: ExportDirection = None, state: ExportState = "final") -> Response:
     """`atom_style hybrid sphere bond` (SI units), bond type 2 for the bonds broken at that state
@@ -188,14 +189,16 @@ def export_lammps(session: SessionDep, settings: SettingsDep, r: RedisDep, user:
     return _export(session, settings, r, user, job_id, "data", direction, state)
 
 
-@router.get("/{job_id}/summary.json", responses=ERRORS, summary="The result summary as JSON")
+@router.get("/{job_id}/summary.json", response_model=ResultSummary, response_model_exclude_unset=True,
+            operation_id="get_summary", responses=ERRORS, summary="The result summary as JSON")
 def download_summary(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
                      job_id: JobId) -> dict[str, Any]:
     job, path = _result_path(session, settings, r, user, job_id)
     return job.summary or read_summary_attr(path) or {}
 
 
-@router.get("/{job_id}/plots/{name}", responses={**ERRORS, 422: INPUT_ERRORS[422]},
+@router.get("/{job_id}/plots/{name}", operation_id="get_job_plot",
+            responses={200: {"model": PlotlyFigure, "description": "the figure"}, **ERRORS},
             summary="A plotly figure (JSON) of the result")
 def job_plot(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
              job_id: JobId, name: PlotName) -> Response:

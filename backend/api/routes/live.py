@@ -7,21 +7,21 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Path, Query
 
 from backend.api.deps import CurrentUser, RedisDep, SessionDep, SettingsDep, visible_job
+from backend.api.responses import errors
 from backend.compare import MAX_JOBS, compare_figure, differing_fields, key_numbers, table_units
 from backend.errors import input_error
 from backend.live import live_figures
-from backend.schemas import Message
+from backend.schemas import JobLive, JobsComparison
 from backend.sync import sync_job
 from contract.progress import read_trace
 from contract.redis_schema import decode_progress, progress_key
 from contract.states import ACTIVE, SUCCEEDED
 
 router = APIRouter(tags=["dashboard"])
-ERRORS = {401: {"model": Message, "description": "no token or a wrong token"},
-          404: {"model": Message, "description": "no such job visible to you"}}
 
 
-@router.get("/jobs/{job_id}/live", responses=ERRORS, summary="The curve so far and the honest progress")
+@router.get("/jobs/{job_id}/live", response_model=JobLive, operation_id="get_job_live", responses=errors(401, 404, 422),
+            summary="The curve so far and the honest progress")
 def job_live(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
              job_id: Annotated[str, Path(max_length=64)]) -> dict[str, Any]:
     """While a job runs (and after): `progress` (the last report with the estimate of
@@ -45,8 +45,7 @@ def job_live(session: SessionDep, settings: SettingsDep, r: RedisDep, user: Curr
             "plots": live_figures(trace, init)}
 
 
-@router.get("/compare", responses={401: ERRORS[401], 404: ERRORS[404],
-                                   422: {"model": Message, "description": "fewer than 2 or more than 12 ids"}},
+@router.get("/compare", response_model=JobsComparison, operation_id="compare_jobs", responses=errors(401, 404, 422),
             summary="Finished jobs side by side")
 def compare(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
             ids: Annotated[str, Query(max_length=2000, description="comma-separated job ids, 2 to 12")]

@@ -7,15 +7,14 @@ from typing import Annotated
 from fastapi import APIRouter, Query
 
 from backend.api.deps import CurrentUser, RedisDep, SessionDep
+from backend.api.responses import errors
 from backend.queue import MAX_LIMIT, queue_for
-from backend.schemas import Message, QueuePublic
+from backend.schemas import QueuePublic
 
 router = APIRouter(tags=["queue"])
 
 
-@router.get("/queue", response_model=QueuePublic,
-            responses={401: {"model": Message, "description": "no or wrong token"},
-                       422: {"model": Message, "description": "limit out of range"}})
+@router.get("/queue", response_model=QueuePublic, operation_id="get_queue", responses=errors(401, 422))
 def read_queue(user: CurrentUser, session: SessionDep, r: RedisDep,
                limit: Annotated[int, Query(ge=1, le=MAX_LIMIT, description="entries listed")] = 200
                ) -> QueuePublic:

@@ -11,12 +11,12 @@ from sqlalchemy import func, select
 
 from backend.aggregate import SEED, aggregate, flatten_numeric, overall_status, parameters, status_counts
 from backend.api.deps import CurrentUser, RedisDep, SessionDep, SettingsDep, owned, visible_study
-from backend.api.routes.jobs import ERRORS, INPUT_ERRORS
+from backend.api.responses import content, errors
 from backend.errors import input_error
 from backend.models import Study
 from backend.plots import regime_map_figure, sweep_figure
 from backend.schemas import (
-    Message,
+    PlotlyFigure,
     StudiesPublic,
     StudyBrief,
     StudyPointPublic,
@@ -30,6 +30,7 @@ from contract.states import ACTIVE
 from contract.table import study_rows, to_csv
 
 router = APIRouter(prefix="/studies", tags=["studies"])
+ERRORS = errors(401, 404, 422)
 STUDY_BODY = {"requestBody": {"required": True, "description": "a spec plus `sweep`",
                               "content": {"application/json": {
                                   "schema": {"$ref": "#/components/schemas/StudySpec"}}}}}
@@ -53,9 +54,7 @@ def study_public(study: Study, cls: type[StudyPublic] = StudyPublic, **extra: An
 
 
 @router.post("", status_code=status.HTTP_202_ACCEPTED, response_model=StudySubmitted, openapi_extra=STUDY_BODY,
-             responses={**ERRORS, **INPUT_ERRORS,
-                        409: {"model": Message, "description": "a concurrent identical submission; retry"},
-                        429: {"model": Message, "description": "too many unfinished jobs for this user"}})
+             operation_id="create_study", responses=errors(401, 409, 413, 422, 429))
 def submit(session: SessionDep, settings: SettingsDep, user: CurrentUser,
            body: Annotated[dict[str, Any], Body(description="spec fields plus sweep")]) -> StudySubmitted:
     """One job per point of the product of the sweep lists (identical specs of yours are reused)."""
@@ -63,7 +62,7 @@ def submit(session: SessionDep, settings: SettingsDep, user: CurrentUser,
     return study_public(study, StudySubmitted, deduplicated_jobs=dedup)
 
 
-@router.get("", response_model=StudiesPublic, responses={401: ERRORS[401], 422: INPUT_ERRORS[422]})
+@router.get("", response_model=StudiesPublic, operation_id="list_studies", responses=errors(401, 422))
 def list_studies(session: SessionDep, user: CurrentUser,
                  limit: Annotated[int, Query(ge=1, le=1000)] = 100,
                  offset: Annotated[int, Query(ge=0, le=10**9)] = 0) -> StudiesPublic:
@@ -78,7 +77,7 @@ def list_studies(session: SessionDep, user: CurrentUser,
     return StudiesPublic(data=data, count=count)
 
 
-@router.get("/{study_id}", response_model=StudyPublic, responses=ERRORS)
+@router.get("/{study_id}", response_model=StudyPublic, operation_id="get_study", responses=ERRORS)
 def read_study(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
                study_id: StudyId) -> StudyPublic:
     """The study's jobs and, per swept point, the mean and std over `discretization.seed`."""
@@ -87,7 +86,7 @@ def read_study(session: SessionDep, settings: SettingsDep, r: RedisDep, user: Cu
     return study_public(study)
 
 
-@router.delete("/{study_id}", response_model=StudyPublic, responses=ERRORS)
+@router.delete("/{study_id}", response_model=StudyPublic, operation_id="cancel_study", responses=ERRORS)
 def cancel_study(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
                  study_id: StudyId) -> StudyPublic:
     """Cancel every unfinished job of the study (queued ones at once, running ones by flag)."""
@@ -120,7 +119,7 @@ def study_table(session: SessionDep, settings: SettingsDep, r: RedisDep, user: C
     return study, columns, rows
 
 
-@router.get("/{study_id}/table.json", response_model=StudyTable, responses=ERRORS,
+@router.get("/{study_id}/table.json", response_model=StudyTable, operation_id="get_study_table", responses=ERRORS,
             summary="The study as a table (JSON): one row per job, the summary flattened")
 def study_table_json(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
                      study_id: StudyId) -> StudyTable:
@@ -131,9 +130,8 @@ def study_table_json(session: SessionDep, settings: SettingsDep, r: RedisDep, us
     return StudyTable(id=study.id, columns=columns, data=rows, count=len(rows))
 
 
-@router.get("/{study_id}/table.csv", response_class=Response,
-            responses={200: {"description": "the table as CSV",
-                             "content": {"text/csv": {"schema": {"type": "string"}}}}, **ERRORS},
+@router.get("/{study_id}/table.csv", response_class=Response, operation_id="get_study_table_csv",
+            responses={**content("text/csv", "the table as CSV"), **ERRORS},
             summary="The study as a table (CSV): one row per job, the summary flattened")
 def study_table_csv(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
                     study_id: StudyId) -> Response:
@@ -143,7 +141,8 @@ def study_table_csv(session: SessionDep, settings: SettingsDep, r: RedisDep, use
                     headers={"Content-Disposition": f'attachment; filename="{study.id}-table.csv"'})
 
 
-@router.get("/{study_id}/plots/{name}", responses={**ERRORS, 422: INPUT_ERRORS[422]},
+@router.get("/{study_id}/plots/{name}", operation_id="get_study_plot",
+            responses={200: {"model": PlotlyFigure, "description": "the figure"}, **ERRORS},
             summary="A plotly figure (JSON) of a summary value against a swept parameter")
 def study_plot(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
                study_id: StudyId, name: Literal["sweep", "regime_map"],

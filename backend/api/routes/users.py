@@ -5,13 +5,14 @@ from __future__ import annotations
 from fastapi import APIRouter
 
 from backend.api.deps import CurrentUser, SettingsDep
-from backend.schemas import Message, UserPublic
+from backend.api.responses import errors
+from backend.schemas import UserPublic
 from backend.services import limits_for
 
 router = APIRouter(tags=["users"])
 
 
-@router.get("/me", response_model=UserPublic, responses={401: {"model": Message, "description": "no or wrong token"}})
+@router.get("/me", response_model=UserPublic, operation_id="get_me", responses=errors(401))
 def read_me(user: CurrentUser, settings: SettingsDep) -> UserPublic:
     """The token's user and the limits that apply to them."""
     lim = limits_for(user, settings)

@@ -1,0 +1,163 @@
+"""The OpenAPI document is complete enough for a client generator: short, stable operation ids, a
+schema (a `$ref`) for every JSON response, the error responses declared, the DESIGN.md paths present.
+
+Built in-process from `backend.main.create_app` (no Redis, no server: building the document
+connects to nothing)."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+from typing import Any
+
+import pytest
+from jsonschema import Draft202012Validator
+from test_api_support import make_settings
+
+from backend.main import create_app
+
+# The operations whose 2xx body is not JSON: a file, CSV or text. Everything else answers JSON and
+# must name its schema. (method, path) -> the media type of the 200.
+NON_JSON = {
+    ("get", "/api/v1/jobs/{job_id}/result.h5"): "application/x-hdf5",
+    ("get", "/api/v1/jobs/{job_id}/curves.csv"): "text/csv",
+    ("get", "/api/v1/jobs/{job_id}/export.vtu"): "application/vnd.vtk.vtu+xml",
+    ("get", "/api/v1/jobs/{job_id}/export.data"): "text/plain",
+    ("get", "/api/v1/studies/{study_id}/table.csv"): "text/csv",
+    ("get", "/metrics"): "text/plain",  # Prometheus text format
+}
+# Operations that need no token.
+PUBLIC = {("get", "/api/v1/healthz"), ("get", "/metrics")}
+
+# The REST paths of ../shared/DESIGN.md ({id} as the route names it); extend, never rename.
+DESIGN_PATHS = {
+    ("post", "/api/v1/jobs"), ("get", "/api/v1/jobs"), ("get", "/api/v1/jobs/{job_id}"),
+    ("delete", "/api/v1/jobs/{job_id}"), ("get", "/api/v1/jobs/{job_id}/result.h5"),
+    ("get", "/api/v1/jobs/{job_id}/curves.csv"), ("get", "/api/v1/jobs/{job_id}/plots/{name}"),
+    ("post", "/api/v1/studies"), ("get", "/api/v1/studies/{study_id}"),
+    ("get", "/api/v1/studies/{study_id}/plots/{name}"), ("get", "/api/v1/analytic"), ("get", "/api/v1/healthz"),
+    ("get", "/api/v1/jobs/{job_id}/export.vtu"), ("get", "/api/v1/studies/{study_id}/table.csv"),
+    ("get", "/api/v1/queue"), ("delete", "/api/v1/jobs/{job_id}/result"), ("get", "/metrics"),
+}
+# In DESIGN.md but not built yet: the result purge of issue 21. Remove it from here once it exists
+# (the test then checks it like every other path).
+NOT_YET_BUILT = {("delete", "/api/v1/jobs/{job_id}/result")}
+
+OPERATION_IDS = {
+    ("post", "/api/v1/jobs"): "submit_job", ("get", "/api/v1/jobs"): "list_jobs",
+    ("get", "/api/v1/jobs/{job_id}"): "get_job", ("delete", "/api/v1/jobs/{job_id}"): "cancel_job",
+    ("get", "/api/v1/jobs/{job_id}/result.h5"): "get_result", ("get", "/api/v1/jobs/{job_id}/curves.csv"): "get_curves",
+    ("get", "/api/v1/jobs/{job_id}/export.vtu"): "export_vtu",
+    ("get", "/api/v1/jobs/{job_id}/export.data"): "export_lammps",
+    ("get", "/api/v1/jobs/{job_id}/summary.json"): "get_summary",
+    ("get", "/api/v1/jobs/{job_id}/plots/{name}"): "get_job_plot",
+    ("get", "/api/v1/jobs/{job_id}/live"): "get_job_live", ("get", "/api/v1/jobs/{job_id}/verify"): "verify_result",
+    ("get", "/api/v1/compare"): "compare_jobs",
+    ("post", "/api/v1/studies"): "create_study", ("get", "/api/v1/studies"): "list_studies",
+    ("get", "/api/v1/studies/{study_id}"): "get_study", ("delete", "/api/v1/studies/{study_id}"): "cancel_study",
+    ("get", "/api/v1/studies/{study_id}/table.json"): "get_study_table",
+    ("get", "/api/v1/studies/{study_id}/table.csv"): "get_study_table_csv",
+    ("get", "/api/v1/studies/{study_id}/plots/{name}"): "get_study_plot",
+    ("get", "/api/v1/analytic"): "get_analytic", ("post", "/api/v1/analytic"): "compute_analytic",
+    ("get", "/api/v1/me"): "get_me", ("get", "/api/v1/queue"): "get_queue",
+    ("get", "/api/v1/healthz"): "health", ("get", "/metrics"): "get_metrics",
+}
+SNAKE = re.compile(r"^[a-z][a-z0-9]*(_[a-z0-9]+)*$")
+DESIGN_MD = Path(__file__).resolve().parents[3] / "shared" / "DESIGN.md"
+
+
+@pytest.fixture(scope="module")
+def doc(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    app = create_app(make_settings(tmp_path_factory.mktemp("openapi")))
+    return app.openapi()
+
+
+def operations(doc: dict[str, Any]) -> dict[tuple[str, str], dict[str, Any]]:
+    return {(m, p): op for p, ops in doc["paths"].items() for m, op in ops.items()}
+
+
+def test_operation_ids_are_short_unique_snake_case_and_stable(doc: dict[str, Any]) -> None:
+    ops = operations(doc)
+    ids = [op.get("operationId") for op in ops.values()]
+    assert all(ids), [k for k, op in ops.items() if not op.get("operationId")]
+    assert len(ids) == len(set(ids))
+    assert [i for i in ids if not SNAKE.match(i) or len(i) > 30] == []
+    # stable: a generated client's method names; renaming one breaks its users
+    assert {k: op["operationId"] for k, op in ops.items()} == OPERATION_IDS
+
+
+def test_every_json_response_names_its_schema(doc: dict[str, Any]) -> None:
+    for key, op in operations(doc).items():
+        assert any(code.startswith("2") for code in op["responses"]), key
+        for code, resp in op["responses"].items():
+            content = resp.get("content", {})
+            if code.startswith("2") and key in NON_JSON:
+                assert list(content) == [NON_JSON[key]], (key, code)
+                assert content[NON_JSON[key]]["schema"]["type"] == "string", (key, code)
+                continue
+            assert list(content) == ["application/json"], (key, code)
+            assert set(content["application/json"]["schema"]) == {"$ref"}, (key, code)  # not {} or a bare object
+            assert resp.get("description"), (key, code)
+    assert set(NON_JSON) <= set(operations(doc))
+
+
+def test_error_responses_are_declared(doc: dict[str, Any]) -> None:
+    schemas = doc["components"]["schemas"]
+    for key, op in operations(doc).items():
+        codes = set(op["responses"])
+        if key not in PUBLIC:
+            assert "401" in codes, key
+        params = op.get("parameters", [])
+        if any(p["in"] == "path" for p in params):
+            assert {"404", "422"} <= codes, key
+        if params or "requestBody" in op:
+            assert "422" in codes, key
+        if "requestBody" in op:
+            assert "413" in codes, key
+        if "422" in codes:  # the API's own form: field, value, allowed range
+            assert op["responses"]["422"]["content"]["application/json"]["schema"] == {
+                "$ref": "#/components/schemas/InputErrors"}, key
+    assert {"field", "value", "allowed", "msg"} <= set(schemas["InputErrorItem"]["properties"])
+    assert "HTTPValidationError" not in schemas  # FastAPI's default 422 body is not what we send
+
+
+def test_every_ref_resolves_and_every_schema_is_valid(doc: dict[str, Any]) -> None:
+    schemas = doc["components"]["schemas"]
+    refs = set(re.findall(r'"\$ref": "#/components/schemas/([^"]+)"', json.dumps(doc)))
+    assert refs and refs <= set(schemas), refs - set(schemas)
+    for schema in schemas.values():
+        Draft202012Validator.check_schema(schema)  # raises, naming the fault
+
+
+def test_units_are_in_the_schema(doc: dict[str, Any]) -> None:
+    schemas = doc["components"]["schemas"]
+    assert "[Pa]" in schemas["ResultSummary"]["properties"]["sigma_max"]["description"]
+    assert "[Pa]" in schemas["AnalyticValues"]["properties"]["E_x_barthelat"]["description"]
+    assert "stress [Pa]" in schemas["JobLive"]["properties"]["progress"]["description"]
+
+
+def test_the_design_paths_are_present(doc: dict[str, Any]) -> None:
+    present = set(operations(doc))
+    assert DESIGN_PATHS - present == NOT_YET_BUILT
+    if DESIGN_MD.is_file():  # the list above is the one in DESIGN.md (in a checkout with shared/)
+        text = DESIGN_MD.read_text()
+        named = set()
+        for method, path in re.findall(r"`(GET|POST|DELETE) (/[^`?\s]*)", text):
+            path = path.replace("{id}", "{study_id}" if path.startswith("/studies") else "{job_id}")
+            root = path == "/metrics" or path.startswith("/api/v1/")
+            named.add((method.lower(), path if root else "/api/v1" + path))
+        assert named == DESIGN_PATHS
+
+
+def test_typed_open_models_pass_every_key_through_unchanged() -> None:
+    """summary.json and analytic are typed for the generator, yet answer exactly the dict they held
+    (extra keys kept, no absent key added as null: response_model_exclude_unset)."""
+    from test_api_support import summary_for
+
+    from backend.schemas import AnalyticValues, ResultSummary
+
+    summary = summary_for(regime=None, code_version={"package": "0.1.0"}, directions={"axial": {"sigma_max": 1.0}})
+    assert ResultSummary.model_validate(summary).model_dump(mode="json", exclude_unset=True) == summary
+    values = {"E_x_barthelat": 2.1e11, "E_y_bertoldi": None, "E_x_barthelat_printed": 2.0e11}
+    assert AnalyticValues.model_validate(values).model_dump(mode="json", exclude_unset=True) == values
