@@ -10,7 +10,8 @@ is applied). `check` re-reads the file and compares; `nacrelab verify` and
 - `missing`: the job succeeded but its file is gone;
 - `unrecorded`: no hash was recorded (a result of a release before revision 0003); the file's
   hash is reported, nothing is compared;
-- `no_result`: the job has not succeeded, so it has no result file.
+- `no_result`: the job has not succeeded, so it has no result file;
+- `purged`: the result was removed on request (DELETE /api/v1/jobs/{id}/result).
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from contract.integrity import file_sha256
 from contract.jobfiles import read_outcome
 from contract.states import SUCCEEDED
 
-OK, MISMATCH, MISSING, UNRECORDED, NO_RESULT = "ok", "mismatch", "missing", "unrecorded", "no_result"
+OK, MISMATCH, MISSING, UNRECORDED, NO_RESULT, PURGED = "ok", "mismatch", "missing", "unrecorded", "no_result", "purged"
 #: The answers that mean the stored result cannot be trusted.
 DAMAGED = (MISMATCH, MISSING)
 _HEX64 = re.compile(r"[0-9a-f]{64}")
@@ -43,7 +44,7 @@ def recorded_sha256(outcome: dict[str, Any] | None) -> str | None:
 @dataclass(frozen=True)
 class ResultCheck:
     job_id: str
-    status: str  # OK, MISMATCH, MISSING, UNRECORDED or NO_RESULT
+    status: str  # OK, MISMATCH, MISSING, UNRECORDED, NO_RESULT or PURGED
     recorded: str | None  # the hash recorded at write time
     actual: str | None  # the file's hash now (None: no file)
 
@@ -55,6 +56,8 @@ def check(settings: Settings, job: Job) -> ResultCheck:
     """Re-hash one job's result file and compare it with the recorded hash."""
     if job.status != SUCCEEDED:
         return ResultCheck(job.id, NO_RESULT, None, None)
+    if job.purged is not None:
+        return ResultCheck(job.id, PURGED, job.result_sha256, None)
     files = settings.files(job.id)
     # the registry's copy; the outcome file's where the registry has none (applied before 0003)
     recorded = job.result_sha256 or recorded_sha256(read_outcome(files.outcome))

@@ -100,6 +100,9 @@ class Job(Base):
     # SHA-256 (hex) of D/results/<id>.h5 as the worker wrote it (its outcome.json); None: no result, or
     # one written before revision 0003. `nacrelab verify` re-checks the file against it.
     result_sha256: Mapped[str | None] = mapped_column(String(64), default=None)
+    # when DELETE /jobs/{id}/result removed the job's result and checkpoint files (None: not purged);
+    # the record, its summary and its hash stay
+    purged: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), default=None)
 
     owner: Mapped[User] = relationship()
 

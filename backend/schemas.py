@@ -43,6 +43,8 @@ class JobPublic(BaseModel):
     engine_version: str
     sha256: str | None = Field(None, description="SHA-256 of the result file as its worker wrote it (succeeded "
                                                  "jobs; null for a result older than this field)")
+    purged: datetime | None = Field(None, description="when the result files were purged (DELETE "
+                                                     "/jobs/{id}/result); null: not purged")
     links: JobLinks
 
 
@@ -141,7 +143,8 @@ def job_public(job: Job, prefix: str, progress: dict[str, Any] | None = None,
         attempts=job.attempts, cancel_requested=job.cancel_requested, created=aware(job.created),
         started=aware(job.started), finished=aware(job.finished), wall_time_s=job.wall_time_s,
         wall_time_limit_s=job.wall_time_limit_s, particles=job.particles, spec_hash=job.spec_hash,
-        engine_version=job.engine_version, sha256=job.result_sha256, links=job_links(job.id, prefix))
+        engine_version=job.engine_version, sha256=job.result_sha256, purged=aware(job.purged),
+        links=job_links(job.id, prefix))
     if issubclass(cls, JobDetail):
         fields["spec"] = job.spec
     return cls(**fields, **extra)

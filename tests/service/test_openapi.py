@@ -40,9 +40,6 @@ DESIGN_PATHS = {
     ("get", "/api/v1/jobs/{job_id}/export.vtu"), ("get", "/api/v1/studies/{study_id}/table.csv"),
     ("get", "/api/v1/queue"), ("delete", "/api/v1/jobs/{job_id}/result"), ("get", "/metrics"),
 }
-# In DESIGN.md but not built yet: the result purge of issue 21. Remove it from here once it exists
-# (the test then checks it like every other path).
-NOT_YET_BUILT = {("delete", "/api/v1/jobs/{job_id}/result")}
 
 OPERATION_IDS = {
     ("post", "/api/v1/jobs"): "submit_job", ("get", "/api/v1/jobs"): "list_jobs",
@@ -53,6 +50,7 @@ OPERATION_IDS = {
     ("get", "/api/v1/jobs/{job_id}/summary.json"): "get_summary",
     ("get", "/api/v1/jobs/{job_id}/plots/{name}"): "get_job_plot",
     ("get", "/api/v1/jobs/{job_id}/live"): "get_job_live", ("get", "/api/v1/jobs/{job_id}/verify"): "verify_result",
+    ("delete", "/api/v1/jobs/{job_id}/result"): "purge_result",
     ("get", "/api/v1/compare"): "compare_jobs",
     ("post", "/api/v1/studies"): "create_study", ("get", "/api/v1/studies"): "list_studies",
     ("get", "/api/v1/studies/{study_id}"): "get_study", ("delete", "/api/v1/studies/{study_id}"): "cancel_study",
@@ -139,7 +137,7 @@ def test_units_are_in_the_schema(doc: dict[str, Any]) -> None:
 
 def test_the_design_paths_are_present(doc: dict[str, Any]) -> None:
     present = set(operations(doc))
-    assert DESIGN_PATHS - present == NOT_YET_BUILT
+    assert DESIGN_PATHS <= present, DESIGN_PATHS - present
     if DESIGN_MD.is_file():  # the list above is the one in DESIGN.md (in a checkout with shared/)
         text = DESIGN_MD.read_text()
         named = set()

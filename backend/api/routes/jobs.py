@@ -16,10 +16,12 @@ from backend.api.responses import content, errors
 from backend.core.config import API_PREFIX, Settings
 from backend.models import Job, StudyPoint, User
 from backend.plots import JOB_PLOTS, job_figure
+from backend.purge import NotFinished, purge_result
 from backend.results import curves_csv, read_summary_attr
 from backend.schemas import JobDetail, JobPublic, JobsPublic, JobSubmitted, PlotlyFigure, ResultSummary, job_public
 from backend.services import submit_job
 from backend.sync import cancel, sync_job
+from backend.timeutil import aware
 from contract.redis_schema import decode_progress, progress_key
 from contract.states import ACTIVE, STATUSES, SUCCEEDED
 
@@ -111,9 +113,27 @@ def _result_path(session: Session, settings: Settings, r: redis.Redis, user: Use
     job = visible_job(session, user, job_id)
     sync_job(session, settings, r, job)
     path = settings.files(job.id).result  # built from the registry's id, never from the request
+    if job.purged is not None:
+        when = f"{aware(job.purged):%Y-%m-%d %H:%M} UTC"
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"{RESULT_NOT_AVAILABLE} (purged {when})")
     if job.status != SUCCEEDED or not path.is_file():
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"{RESULT_NOT_AVAILABLE} (job {job.status})")
     return job, path
+
+
+@router.delete("/{job_id}/result", response_model=JobPublic, operation_id="purge_result",
+               responses=errors(401, 404, 409, 422), summary="Purge the result files, keep the record")
+def purge(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser, job_id: JobId) -> JobPublic:
+    """Remove a finished job's result, checkpoint and trace files (backend.purge): the record, summary
+    and recorded SHA-256 stay, `purged` gives the time, and an identical spec submitted again runs
+    afresh. 409 while the job is queued or running (cancel it first: DELETE /jobs/{id}). Idempotent."""
+    job = visible_job(session, user, job_id)
+    sync_job(session, settings, r, job)
+    try:
+        purge_result(session, settings, job)
+    except NotFinished as exc:
+        raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from None
+    return job_public(job, API_PREFIX)
 
 
 @router.get("/{job_id}/result.h5", response_class=FileResponse, operation_id="get_result",
