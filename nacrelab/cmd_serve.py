@@ -185,6 +185,9 @@ def main(args: argparse.Namespace) -> int:
         env["DATABASE_URL"] = args.database_url
     host, port, n_workers = args.host, int(args.port), max(1, int(getattr(args, "workers", 1) or 1))
     signal.signal(signal.SIGTERM, _raise_stop)
+    # Ctrl-C (SIGINT) stops serve whatever it inherited: a process started with `&` by a
+    # non-interactive shell (a script, a CI job) inherits SIGINT ignored, and Python then leaves it so
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
     children: list[Child] = []
     redis_child: Child | None = None
