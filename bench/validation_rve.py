@@ -645,12 +645,18 @@ def _span(r: dict[str, Any]) -> str:
     return "–" if not r.get("span") else "/".join(f"{v:.2f}" for v in r["span"])
 
 
-def fig15_set(rows: list[dict[str, Any]], lateral_free: bool = False
+def _boundary(r: dict[str, Any]) -> str:
+    """A row's lateral boundary: 'fixed' (ε = 0 across, Sec. 3.2, the spec's 'auto'), 'free' (plane
+    strain, Σ_yy = 0 and ε_zz = 0) or 'free_3d' (both lateral stresses zero)."""
+    return "fixed" if r["lateral"] in ("auto", "fixed") else r["lateral"]
+
+
+def fig15_set(rows: list[dict[str, Any]], lateral: str = "fixed"
               ) -> tuple[list[dict[str, Any]], tuple[float, float, int]]:
     """The alumina rows of the Fig. 15 study that the plot shows: the (Σ_t/E_t, damping, n) group with the
-    most runs (the groups are different experiments and are not mixed in one curve), under the Sec. 3.2
-    lateral boundary (ε = 0 across) or, with `lateral_free`, under free lateral stresses."""
-    al = [r for r in rows if r["rho"] == 14.0 and r["phi"] == 0.9 and (r["lateral"] == "free") == lateral_free]
+    most runs (the groups are different experiments and are not mixed in one curve), under one lateral
+    boundary (`_boundary`)."""
+    al = [r for r in rows if r["rho"] == 14.0 and r["phi"] == 0.9 and _boundary(r) == lateral]
     if not al:
         return [], (0.0, 0.0, 0)
     groups: dict[tuple[float, float, int], list[dict[str, Any]]] = {}
@@ -899,10 +905,12 @@ def fracture_svg(rows: list[dict[str, Any]], init_rows: list[dict[str, Any]] | N
     pa = _panel(70, 40, 480, 320, (0.0, 5.5), (0.0, 0.6), f"Σ/Σ_t, ρ = 10, φ = 0.87, Σ_i/Σ_t = 1/6, n = {n_plot}", "ρ0",
                 "Σ/Σ_t", series)
     pb = _fig15_panel(660, 40, *fig15_set(rows), "ε_yy = ε_zz = 0")
-    pc = _fig15_panel(660, 430, *fig15_set(rows, lateral_free=True), "lateral stresses free")
-    h = 800 if pc else 410
+    pc = _fig15_panel(660, 430, *fig15_set(rows, "free"), "plane strain, Σ_yy = 0")
+    pd = _fig15_panel(70, 430, *fig15_set(rows, "free_3d"), "Σ_yy = Σ_zz = 0 (free_3d)")
+    h = 800 if (pc or pd) else 410
     return (f'<svg xmlns="http://www.w3.org/2000/svg" width="1200" height="{h}" font-family="sans-serif">\n'
-            f'<rect width="1200" height="{h}" fill="white"/>\n' + pa + "\n" + pb + "\n" + pc + "\n</svg>\n")
+            f'<rect width="1200" height="{h}" fill="white"/>\n' + pa + "\n" + pb + "\n" + pc + "\n" + pd
+            + "\n</svg>\n")
 
 
 def _fig15_panel(x0: float, y0: float, al: list[dict[str, Any]], group: tuple[float, float, int], boundary: str) -> str:
@@ -1128,7 +1136,7 @@ def main(argv: list[str] | None = None) -> int:
                     help=f"solver.damping of the fracture, alumina and Fig. 15 runs (default: {DAMPING}, as cached)")
     ap.add_argument("--friction", type=float, default=None,
                     help="friction μ of the alumina and Fig. 15 runs (default: the spec default, as cached)")
-    ap.add_argument("--lateral", default=None, choices=("fixed", "free"),
+    ap.add_argument("--lateral", default=None, choices=("fixed", "free", "free_3d"),
                     help="loading.lateral of the alumina and Fig. 15 runs (default: the spec's, ε = 0 across)")
     ap.add_argument("--refresh-regime", action="store_true",
                     help="rerun the cached fracture rows that predate the tablet-cut regime rule")
