@@ -185,7 +185,8 @@ def run_one(s: dict[str, Any], cache: Cache | None = None, log: Callable[[str], 
 def fracture_spec(rho: float, k: float, phi: float, n: int, seed: int, e_ratio: float, s_ratio: float,
                   strength_over_modulus: float, layers: int, ke_tol: float, e_t: float = E_T,
                   n_init: int | None = None, damping: float | None = None,
-                  friction: float | None = None, lateral: str | None = None) -> dict[str, Any]:
+                  friction: float | None = None, lateral: str | None = None,
+                  contact: dict[str, str] | None = None) -> dict[str, Any]:
     s_t = strength_over_modulus * e_t
     out = spec(rho, k, phi, n, seed, e_t=e_t, e_i=e_ratio * e_t, s_t=s_t, s_i=s_ratio * s_t, mode="full",
                layers=layers, directions=("axial",), ke_tol=ke_tol)
@@ -197,6 +198,8 @@ def fracture_spec(rho: float, k: float, phi: float, n: int, seed: int, e_ratio: 
         out["friction"] = float(friction)
     if lateral is not None:  # None: the spec default (ε = 0 across, Sec. 3.2)
         out["loading"]["lateral"] = lateral
+    if contact:  # None or {}: the spec's default contact law (the cached rows' spec has no contact key)
+        out["contact"] = dict(contact)
     return out
 
 
@@ -309,7 +312,7 @@ def alumina_spec(a: argparse.Namespace, s_i: float, seed: int = 1) -> dict[str, 
     return fracture_spec(al["aspect_ratio"], al["overlap_ratio"], al["tablet_fraction"], a.n_alumina, seed,
                          al["E_i"] / al["E_t"], s_i / al["S_t"], som, a.layers_alumina, a.ke_tol, e_t=al["E_t"],
                          n_init=scaled_n_init(a.n_alumina, a.init_per_20000) if a.init_per_20000 else None,
-                         damping=a.damping, friction=a.friction, lateral=a.lateral)
+                         damping=a.damping, friction=a.friction, lateral=a.lateral, contact=a.contact)
 
 
 def part_alumina(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
@@ -630,13 +633,17 @@ def fracture_rows(cache: Cache) -> list[dict[str, Any]]:
                     "n_req": s["discretization"]["particles"],
                     "span": (r.get("tablet_span_share") or {}).get("axial"),
                     "mu": s.get("friction", DEFAULT_FRICTION),
-                    "lateral": s["loading"].get("lateral", "auto")})
+                    "lateral": s["loading"].get("lateral", "auto"),
+                    "contact": ", ".join(f"{k} {v}" for k, v in sorted((s.get("contact") or {}).items()))})
     return out
 
 
 def _cond(r: dict[str, Any]) -> str:
-    """The μ column: friction, and the lateral boundary when it is not the Sec. 3.2 one (ε = 0 across)."""
-    return f"{r['mu']:g}" + ("" if r["lateral"] in ("auto", "fixed") else f" (lateral {r['lateral']})")
+    """The μ column: friction, the lateral boundary when it is not the Sec. 3.2 one (ε = 0 across) and
+    the contact law where it is not the default."""
+    extra = [] if r["lateral"] in ("auto", "fixed") else [f"lateral {r['lateral']}"]
+    extra += [r["contact"]] if r.get("contact") else []
+    return f"{r['mu']:g}" + (f" ({'; '.join(extra)})" if extra else "")
 
 
 def _span(r: dict[str, Any]) -> str:
@@ -1136,6 +1143,9 @@ def main(argv: list[str] | None = None) -> int:
                     help=f"solver.damping of the fracture, alumina and Fig. 15 runs (default: {DAMPING}, as cached)")
     ap.add_argument("--friction", type=float, default=None,
                     help="friction μ of the alumina and Fig. 15 runs (default: the spec default, as cached)")
+    ap.add_argument("--contact", type=lambda s: dict(kv.split("=") for kv in s.split(",")) if s else None,
+                    default=None, help="contact law of the alumina and Fig. 15 runs, e.g. "
+                                       "moment=none,tangential=mindlin (default: the spec's)")
     ap.add_argument("--lateral", default=None, choices=("fixed", "free", "free_3d"),
                     help="loading.lateral of the alumina and Fig. 15 runs (default: the spec's, ε = 0 across)")
     ap.add_argument("--refresh-regime", action="store_true",

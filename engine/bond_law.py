@@ -21,15 +21,99 @@ alike (objectivity) and the bond conserves angular momentum exactly.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numba
 import numpy as np
 
 import engine._numba_env  # noqa: F401
 from engine.config import ERROR_MODEL, FASTMATH
-from engine.state import H_BEND, H_DIST, H_SHEAR, H_TWIST, L_TORQUE_I, L_TORQUE_J, P_FRAC, P_KB, P_KN, P_KT, P_KTW, P_L0
+from engine.state import (
+    H_BEND,
+    H_DIST,
+    H_SHEAR,
+    H_TWIST,
+    L_TORQUE_I,
+    L_TORQUE_J,
+    P_FRAC,
+    P_KB,
+    P_KN,
+    P_KT,
+    P_KTC,
+    P_KTW,
+    P_L0,
+    P_RSTAR,
+)
 
 PHASE_TABLET, PHASE_INTERFACE, PHASE_MIXED = 0, 1, 2
+
+# ---- the law of a broken bond in contact (Sec. 2.2), as codes of the compiled kernel ----------------
+#: M_T of a broken bond in contact: Eq 6 on the bending since contact ('elastic', Sec. 2.2 keeps it),
+#: the same capped at μ|N|R* (a rolling-friction cap), or none.
+MOMENT_ELASTIC, MOMENT_CAPPED, MOMENT_NONE = 0, 1, 2
+#: where compression starts: at the bond's rest length L0 (stress-free at bonding) or at R1 + R2.
+NORMAL_BOND_LENGTH, NORMAL_RADII_SUM = 0, 1
+MOMENT_CODES = {"elastic": MOMENT_ELASTIC, "capped": MOMENT_CAPPED, "none": MOMENT_NONE}
+NORMAL_CODES = {"bond_length": NORMAL_BOND_LENGTH, "radii_sum": NORMAL_RADII_SUM}
+
+
+def mindlin_ratio(poisson_ratio: np.ndarray | float) -> np.ndarray | float:
+    """k_t/k_n of two like elastic spheres in sticking contact (Mindlin 1949): 8G*a/(2E*a) =
+    2(1 − ν)/(2 − ν)."""
+    return 2.0 * (1.0 - poisson_ratio) / (2.0 - poisson_ratio)
+
+
+@dataclass(frozen=True)
+class ContactLaw:
+    """The law of a broken bond in contact and of contacts between never-bonded particles (Sec. 2.2):
+    the normal stiffness of the intact bond in compression only, a tangential spring capped by
+    Coulomb μ|N|, and the bending moment M_T. The fields choose where the paper is silent:
+
+    - moment: 'elastic' (Eq 6), 'capped' (|M_T| ≤ μ|N|R*, the excess dissipated like slip), 'none';
+    - bending_history: 'kept' (a bond broken in compression keeps the bending it had) or 'reset'
+      (M_T counts from the break);
+    - normal_reference: 'bond_length' (compression from L0, so a broken bond closes where it was
+      stress-free) or 'radii_sum' (from R1 + R2, the spheres' touching distance);
+    - tangential: 'bond' (the intact k_t of Eq 4) or 'mindlin' (Hertz–Mindlin in sticking, as Sec. 2.2
+      states: k_t = 2(1 − ν)/(2 − ν) k_n with the bond's k_n and the phase's ν).
+
+    `poisson` holds (ν_tablet, ν_interface) for 'mindlin'; a mixed bond takes their mean."""
+
+    moment: str = "elastic"
+    bending_history: str = "kept"
+    normal_reference: str = "bond_length"
+    tangential: str = "bond"
+    poisson: tuple[float, float] = (0.2, 0.2)
+
+    def __post_init__(self) -> None:
+        for name, allowed in (("moment", MOMENT_CODES), ("normal_reference", NORMAL_CODES),
+                              ("bending_history", ("kept", "reset")), ("tangential", ("bond", "mindlin"))):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"contact.{name} = {getattr(self, name)!r}; allowed: {', '.join(map(repr, allowed))}")
+
+    def kernel_codes(self) -> tuple[int, int, int]:
+        """(moment code, normal-reference code, 1 if the bending history resets at the break)."""
+        return MOMENT_CODES[self.moment], NORMAL_CODES[self.normal_reference], int(self.bending_history == "reset")
+
+    def tangential_ratio_phase(self) -> np.ndarray | None:
+        """(3,) k_t/k_n of the broken law per bond phase (tablet, interface, mixed), None for 'bond'."""
+        if self.tangential == "bond":
+            return None
+        nu_t, nu_i = self.poisson
+        return np.array([mindlin_ratio(nu_t), mindlin_ratio(nu_i), mindlin_ratio(0.5 * (nu_t + nu_i))])
+
+    def contact_stiffness(self, k_n: np.ndarray, k_t: np.ndarray, bond_phase: np.ndarray) -> np.ndarray:
+        """(nb,) tangential stiffness [N/m] of each bond once broken and in contact."""
+        ratio = self.tangential_ratio_phase()
+        return np.array(k_t, float, copy=True) if ratio is None else ratio[np.asarray(bond_phase, np.int64)] * k_n
+
+    @classmethod
+    def from_spec(cls, sd: dict) -> ContactLaw:
+        """The law of a validated spec dict (`engine.spec.Spec.model_dump()`)."""
+        c = sd.get("contact") or {}
+        return cls(moment=c.get("moment", "elastic"), bending_history=c.get("bending_history", "kept"),
+                   normal_reference=c.get("normal_reference", "bond_length"), tangential=c.get("tangential", "bond"),
+                   poisson=(float(sd["tablet"]["poisson_ratio"]), float(sd["interface"]["poisson_ratio"])))
 
 
 def effective_radius(r1: np.ndarray, r2: np.ndarray) -> np.ndarray:
@@ -160,13 +244,15 @@ def _carry2(vx, vy, vz, ux, uy, uz, ox, oy, oz, nx, ny, nz, psi):
 
 
 @numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL)
-def beam_bond(b, lx, ly, lz, drot, i, j, params, history, load, broken, mu):
+def beam_bond(b, lx, ly, lz, drot, i, j, params, history, load, broken, mu, moment=MOMENT_ELASTIC,
+              normal_ref=NORMAL_BOND_LENGTH):
     """Update bond b to the branch vector l = (lx, ly, lz) [m] and write its force and torques.
 
     drot: (n, 5) per-particle rotation increments of the step (phi [rad], c1, c2). params,
     history, load: the packed per-bond arrays of `engine.state.BondState`. broken: 0 intact
-    (Eqs 3-6), 1 broken (compression only, Coulomb-capped tangential force, M_T only). mu: Coulomb
-    friction coefficient of broken bonds.
+    (Eqs 3-6), 1 broken (compression only, Coulomb-capped tangential force of stiffness P_KTC, M_T
+    only). mu: Coulomb friction coefficient of broken bonds. moment, normal_ref: the `ContactLaw`
+    codes of a broken bond's M_T and of where its compression starts.
 
     Returns (N [N] tension positive, |T|^2 [N^2], stored elastic energy [J], frictional dissipation of
     this step [J]).
@@ -223,13 +309,16 @@ def beam_bond(b, lx, ly, lz, drot, i, j, params, history, load, broken, mu):
     kb = params[b, P_KB]
     ktw = params[b, P_KTW]
     dN = dist - params[b, P_L0]
+    if broken != 0 and normal_ref == NORMAL_RADII_SUM:
+        dN = dist - params[b, P_RSTAR] / (f * (1.0 - f))  # R* / (f (1 - f)) = R1 + R2
     fric = 0.0
     if broken == 0:
         N = kn * dN  # Eq 3
     elif dN < 0.0:
         # Broken bond in contact: the same normal stiffness, compression only; tangential force
-        # incremental (Mindlin sticking) capped by Coulomb mu |N|; no twisting moment.
+        # incremental (sticking, stiffness P_KTC) capped by Coulomb mu |N|; no twisting moment.
         N = kn * dN
+        kt = params[b, P_KTC]
         ktw = 0.0
         twist = 0.0
         s = math.sqrt(sx * sx + sy * sy + sz * sz)
@@ -240,6 +329,18 @@ def beam_bond(b, lx, ly, lz, drot, i, j, params, history, load, broken, mu):
             sx *= sc
             sy *= sc
             sz *= sc
+        if moment == MOMENT_NONE:
+            kb = 0.0
+            tx = ty = tz = 0.0
+        elif moment == MOMENT_CAPPED:
+            tm = math.sqrt(tx * tx + ty * ty + tz * tz)
+            tmax = -mu * N * params[b, P_RSTAR] / kb  # |M_T| <= mu |N| R*
+            if tm > tmax:
+                fric += kb * tmax * (tm - tmax)
+                sc = tmax / tm
+                tx *= sc
+                ty *= sc
+                tz *= sc
     else:
         # Broken bond, open: no force, no moment; the history restarts at the next closure.
         N = 0.0

@@ -20,11 +20,13 @@ from engine.state import (
     H_NORMAL,
     H_SHEAR,
     N_HISTORY,
+    N_PARAMS,
     P_BREAK,
     P_FRAC,
     P_KB,
     P_KN,
     P_KT,
+    P_KTC,
     P_KTW,
     P_L0,
     P_RSTAR,
@@ -39,8 +41,11 @@ def empty_contacts() -> BondState:
 
 
 def make_contacts(pairs: np.ndarray, position: np.ndarray, radius: np.ndarray, phase: np.ndarray,
-                  box: np.ndarray, sigma_n_phase: np.ndarray, sigma_t_phase: np.ndarray) -> BondState:
-    """Contact rows for `pairs` (m, 2): stiffness from the phases' sigma values [Pa] (Eq 2)."""
+                  box: np.ndarray, sigma_n_phase: np.ndarray, sigma_t_phase: np.ndarray,
+                  tangential_ratio: np.ndarray | None = None) -> BondState:
+    """Contact rows for `pairs` (m, 2): stiffness from the phases' sigma values [Pa] (Eq 2);
+    `tangential_ratio` (3,) k_t/k_n per pair phase (tablet, interface, mixed) of
+    `ContactLaw.tangential_ratio_phase`, None for the bond's k_t."""
     m = len(pairs)
     ri, rj = radius[pairs[:, 0]], radius[pairs[:, 1]]
     pi, pj = phase[pairs[:, 0]].astype(int), phase[pairs[:, 1]].astype(int)
@@ -48,7 +53,7 @@ def make_contacts(pairs: np.ndarray, position: np.ndarray, radius: np.ndarray, p
     st = series(sigma_t_phase[pi], sigma_t_phase[pj])
     rs = ri * rj / (ri + rj) if m else np.zeros(0)
     kn, kt, _ktw, kb = stiffnesses(sn, st, rs)
-    params = np.zeros((m, 8))
+    params = np.zeros((m, N_PARAMS))
     params[:, P_FRAC] = ri / (ri + rj) if m else 0.0
     params[:, P_L0] = ri + rj
     params[:, P_RSTAR] = rs
@@ -57,6 +62,8 @@ def make_contacts(pairs: np.ndarray, position: np.ndarray, radius: np.ndarray, p
     params[:, P_KTW] = 0.0
     params[:, P_KB] = kb
     params[:, P_BREAK] = np.inf
+    pair_phase = np.where(pi == pj, pi, 2)
+    params[:, P_KTC] = kt if tangential_ratio is None else tangential_ratio[pair_phase] * kn
     history = np.zeros((m, N_HISTORY))
     if m:
         l = branch_vectors(position, pairs, box)
@@ -64,7 +71,7 @@ def make_contacts(pairs: np.ndarray, position: np.ndarray, radius: np.ndarray, p
         history[:, H_NORMAL:H_NORMAL + 3] = l / d[:, None]
         history[:, H_DIST] = d
     return BondState(
-        pairs=np.ascontiguousarray(pairs, dtype=np.int64), phase=np.where(pi == pj, pi, 2).astype(np.int8),
+        pairs=np.ascontiguousarray(pairs, dtype=np.int64), phase=pair_phase.astype(np.int8),
         sigma_n=sn, sigma_t=st, strength=np.full(m, np.inf), params=params, history=history,
         load=np.zeros((m, 9)), broken=np.ones(m, np.int8), flag=np.zeros(m, np.int8),
         broken_at_strain=np.full(m, np.nan),
@@ -73,11 +80,11 @@ def make_contacts(pairs: np.ndarray, position: np.ndarray, radius: np.ndarray, p
 
 def rebuild_contacts(old: BondState, position: np.ndarray, radius: np.ndarray, phase: np.ndarray,
                      box: np.ndarray, skin: float, bonded_keys: np.ndarray, sigma_n_phase: np.ndarray,
-                     sigma_t_phase: np.ndarray) -> BondState:
+                     sigma_t_phase: np.ndarray, tangential_ratio: np.ndarray | None = None) -> BondState:
     """New candidate list; pairs already in `old` keep their tangential and bending history."""
     n = len(position)
     pairs = contact_candidates(position, radius, box, skin, bonded_keys)
-    new = make_contacts(pairs, position, radius, phase, box, sigma_n_phase, sigma_t_phase)
+    new = make_contacts(pairs, position, radius, phase, box, sigma_n_phase, sigma_t_phase, tangential_ratio)
     if len(old.pairs) and len(pairs):
         ko = old.pairs[:, 0] * np.int64(n) + old.pairs[:, 1]
         kn_ = pairs[:, 0] * np.int64(n) + pairs[:, 1]

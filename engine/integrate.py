@@ -32,17 +32,19 @@ import numba
 import numpy as np
 
 import engine._numba_env  # noqa: F401
-from engine.bond_law import beam_bond, rotation_coefficients
+from engine.bond_law import MOMENT_CAPPED, MOMENT_NONE, NORMAL_RADII_SUM, beam_bond, rotation_coefficients
 from engine.cell import min_image_inv
 from engine.config import BOND_CHUNK, ERROR_MODEL, FASTMATH, PARTICLE_CHUNK
-from engine.state import H_DIST, P_BREAK, P_KB, P_KN, P_KT, P_KTW, P_L0, P_RSTAR
+from engine.state import H_DIST, P_BREAK, P_FRAC, P_KB, P_KN, P_KT, P_KTC, P_KTW, P_L0, P_RSTAR
 
 DONE, REBUILD, FIRST_BREAK, NONFINITE, RUNAWAY, MAX_STRAIN = 0, 1, 2, 3, 4, 5
 
 # ctrl (float64) slots
 C_RATE, C_TOL, C_RATE_MIN, C_RATE_MAX, C_INC, C_DEC, C_DAMP, C_MU, C_LAT_GAIN, C_LAT_MOD = range(10)
 C_PEAK, C_PEAK_STRAIN, C_RUNAWAY, C_E0, C_MAX_STRAIN, C_LAT_MAX, C_SKIN, C_HOLD = range(10, 18)
-N_CTRL = 18
+#: the broken-bond law's codes (`engine.bond_law.ContactLaw.kernel_codes`)
+C_MOMENT, C_NORMAL_REF, C_BEND_RESET = range(18, 21)
+N_CTRL = 21
 # ictrl (int64) slots
 I_AXIS, I_LATERAL, I_LOADING, I_STEP, I_ADAPT, I_NBROKEN, I_CONTACTS, I_HELD = range(8)
 N_ICTRL = 8
@@ -92,6 +94,9 @@ def run_steps(nsteps, dt,
     sig = np.zeros(9)
     axis = ictrl[I_AXIS]
     mu = ctrl[C_MU]
+    moment = int(ctrl[C_MOMENT])
+    normal_ref = int(ctrl[C_NORMAL_REF])
+    bend_reset = int(ctrl[C_BEND_RESET])
     alpha = ctrl[C_DAMP]
     h = 0.5 * dt
     q = 0.25 * dt
@@ -267,7 +272,8 @@ def run_steps(nsteps, dt,
                 j = pairs[b, 1]
                 lx, ly, lz = min_image_inv(x[j, 0] - x[i, 0], x[j, 1] - x[i, 1], x[j, 2] - x[i, 2], bx, by, bz,
                                            ibx, iby, ibz)
-                N, T2, e, fr = beam_bond(b, lx, ly, lz, drot, i, j, params, history, load, broken[b], mu)
+                N, T2, e, fr = beam_bond(b, lx, ly, lz, drot, i, j, params, history, load, broken[b], mu, moment,
+                                         normal_ref)
                 f0 = load[b, 0]
                 f1 = load[b, 1]
                 f2 = load[b, 2]
@@ -350,7 +356,7 @@ def run_steps(nsteps, dt,
                             flag[b] = 0
                             broken[b] = 1
                             bat[b] = ea
-                            r_ += _release(b, params, history, mu)
+                            r_ += _release(b, params, history, mu, moment, normal_ref, bend_reset)
                 bpart[c, 14] = r_
             for c in range(nbc):
                 if bpart[c, 12] > 0:
@@ -364,7 +370,7 @@ def run_steps(nsteps, dt,
                 j = cpairs[k, 1]
                 lx, ly, lz = min_image_inv(x[j, 0] - x[i, 0], x[j, 1] - x[i, 1], x[j, 2] - x[i, 2], bx, by, bz,
                                            ibx, iby, ibz)
-                N, T2, e, fr = beam_bond(k, lx, ly, lz, drot, i, j, cparams, chistory, cload, 1, mu)
+                N, T2, e, fr = beam_bond(k, lx, ly, lz, drot, i, j, cparams, chistory, cload, 1, mu, moment, normal_ref)
                 if N != 0.0:
                     for a in range(3):
                         fc[i, a] += cload[k, a]
@@ -548,22 +554,29 @@ run_steps_serial = numba.njit(cache=True, parallel=False, fastmath=FASTMATH, err
 
 
 @numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL)
-def _release(b, params, history, mu):
+def _release(b, params, history, mu, moment, normal_ref, bend_reset):
     """Energy released [J] when bond b breaks: its intact stored energy minus what the broken law
-    keeps (compressive normal part, Coulomb-capped tangential spring, bending); the history is
-    brought to the broken state accordingly."""
+    (`engine.bond_law.ContactLaw`: moment, normal_ref, bend_reset codes) keeps (compressive normal
+    part, Coulomb-capped tangential spring, bending); the history is brought to the broken state
+    accordingly. Negative where the broken law stores more (compression from R1 + R2 on a bond
+    bonded overlapping, a stiffer tangential spring)."""
     kn = params[b, P_KN]
     kt = params[b, P_KT]
     kb = params[b, P_KB]
-    dN = history[b, H_DIST] - params[b, P_L0]
+    dist = history[b, H_DIST]
+    dN = dist - params[b, P_L0]
     s2 = history[b, 3] ** 2 + history[b, 4] ** 2 + history[b, 5] ** 2
     t2 = history[b, 6] ** 2 + history[b, 7] ** 2 + history[b, 8] ** 2
     before = 0.5 * (kn * dN * dN + kt * s2 + params[b, P_KTW] * history[b, 9] ** 2 + kb * t2)
     history[b, 9] = 0.0
+    if normal_ref == NORMAL_RADII_SUM:
+        f = params[b, P_FRAC]
+        dN = dist - params[b, P_RSTAR] / (f * (1.0 - f))  # from R1 + R2
     if dN >= 0.0:
         for k in range(3, 9):
             history[b, k] = 0.0
         return before
+    kt = params[b, P_KTC]
     smax = -mu * kn * dN / kt
     s = math.sqrt(s2)
     if s > smax:
@@ -571,6 +584,18 @@ def _release(b, params, history, mu):
         for k in range(3, 6):
             history[b, k] *= sc
         s2 = smax * smax
+    if bend_reset != 0 or moment == MOMENT_NONE:
+        for k in range(6, 9):
+            history[b, k] = 0.0
+        t2 = 0.0
+    elif moment == MOMENT_CAPPED:
+        tmax = -mu * kn * dN * params[b, P_RSTAR] / kb
+        tm = math.sqrt(t2)
+        if tm > tmax:
+            sc = tmax / tm
+            for k in range(6, 9):
+                history[b, k] *= sc
+            t2 = tmax * tmax
     return before - 0.5 * (kn * dN * dN + kt * s2 + kb * t2)
 
 
@@ -591,7 +616,8 @@ def stability_bound(pairs: np.ndarray, params: np.ndarray, mass: np.ndarray, ine
         mj = np.where(fixed[j] != 0, np.inf, mj)
         Ii = np.where(fixed[i] != 0, np.inf, Ii)
         Ij = np.where(fixed[j] != 0, np.inf, Ij)
-    kn, kt, ktw, kb = params[:, P_KN], params[:, P_KT], params[:, P_KTW], params[:, P_KB]
+    # a broken bond in contact may be stiffer tangentially than intact (ContactLaw 'mindlin')
+    kn, kt, ktw, kb = params[:, P_KN], np.maximum(params[:, P_KT], params[:, P_KTC]), params[:, P_KTW], params[:, P_KB]
     L = params[:, P_L0]
     f = params[:, 0]
     ai, aj = f * L, (1 - f) * L

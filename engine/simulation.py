@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike
 
 from engine import config
 from engine import integrate as K
-from engine.bond_law import break_force, effective_radius, stiffnesses
+from engine.bond_law import ContactLaw, break_force, effective_radius, stiffnesses
 from engine.cell import branch_vectors
 from engine.contact import empty_contacts, rebuild_contacts
 from engine.csr import build_csr
@@ -23,11 +23,13 @@ from engine.state import (
     H_DIST,
     H_NORMAL,
     N_HISTORY,
+    N_PARAMS,
     P_BREAK,
     P_FRAC,
     P_KB,
     P_KN,
     P_KT,
+    P_KTC,
     P_KTW,
     P_L0,
     P_RSTAR,
@@ -77,6 +79,8 @@ class Simulation:
     contacts : allow new contacts between never-bonded particles (found after the first break, or
         from the start when unbonded pairs already touch).
     contact_skin : Verlet skin of the contact list [m]; default CONTACT_SKIN * mean radius.
+    contact_law : the law of broken bonds in contact and of contacts (`engine.bond_law.ContactLaw`);
+        default: Sec. 2.2 as the spec's defaults read it.
     fixed : (n,) bool, clamped particles (no translation, no rotation).
     """
 
@@ -86,7 +90,8 @@ class Simulation:
                  density: float = config.DEFAULT_DENSITY, damping: float = config.DEFAULT_DAMPING,
                  dt: float | None = None, dt_safety: float = config.DT_SAFETY, mass_scale: float = 1.0,
                  inertia_scale: float = 1.0,
-                 contacts: bool = True, contact_skin: float | None = None, fixed: ArrayLike | None = None) -> None:
+                 contacts: bool = True, contact_skin: float | None = None, fixed: ArrayLike | None = None,
+                 contact_law: ContactLaw | None = None) -> None:
         x = _arr("position", position, (3,))
         n = len(x)
         r = _arr("radius", radius, ())
@@ -158,7 +163,8 @@ class Simulation:
             position=x, velocity=z3.copy(), omega=z3.copy(), radius=r, mass=mass, inertia=inertia, phase=pp,
             fixed=fx, force=z3.copy(), torque=z3.copy(), damp_force=z3.copy(), damp_torque=z3.copy(),
             ext_force=z3.copy(), ext_torque=z3.copy(), rotation=z3.copy(), drot=drot)
-        params = np.zeros((nb, 8))
+        self.contact_law = ContactLaw() if contact_law is None else contact_law
+        params = np.zeros((nb, N_PARAMS))
         history = np.zeros((nb, N_HISTORY))
         if nb:
             ri, rj = r[pr[:, 0]], r[pr[:, 1]]
@@ -172,6 +178,7 @@ class Simulation:
             params[:, P_KTW] = ktw
             params[:, P_KB] = kb
             params[:, P_BREAK] = break_force(sr, rs)  # Eq 7
+            params[:, P_KTC] = self.contact_law.contact_stiffness(kn, kt, bp)
             history[:, H_NORMAL:H_NORMAL + 3] = l / dist[:, None]
             history[:, H_DIST] = dist
         self.bonds = BondState(pairs=pr, phase=bp, sigma_n=sn, sigma_t=st, strength=sr, params=params,
@@ -195,6 +202,7 @@ class Simulation:
         self.obs[K.O_BAD] = -1
         self.ctrl[K.C_DAMP] = damping
         self.ctrl[K.C_MU] = friction
+        self.ctrl[K.C_MOMENT], self.ctrl[K.C_NORMAL_REF], self.ctrl[K.C_BEND_RESET] = self.contact_law.kernel_codes()
         self.ctrl[K.C_RUNAWAY] = config.KE_RUNAWAY_FACTOR
         self.ctrl[K.C_MAX_STRAIN] = np.inf
         self.ctrl[K.C_SKIN] = self.contact_skin
@@ -246,7 +254,8 @@ class Simulation:
     def _rebuild_contacts(self) -> None:
         p = self.particles
         self.contacts = rebuild_contacts(self.contacts, p.position, p.radius, p.phase, self.box, self.contact_skin,
-                                         self._bonded_keys, self._sigma_n_phase, self._sigma_t_phase)
+                                         self._bonded_keys, self._sigma_n_phase, self._sigma_t_phase,
+                                         self.contact_law.tangential_ratio_phase())
         self._cref[:] = p.position / self.box
         self._cref_eps[:] = self.eps
 

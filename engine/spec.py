@@ -215,6 +215,36 @@ class Loading(_Model):
         return v
 
 
+class Contact(_Model):
+    """The law of a broken bond in contact, and of contacts between never-bonded particles (Sec. 2.2):
+    the intact normal stiffness in compression only, a tangential spring capped by Coulomb μ|N|
+    (`friction`), and the bending moment M_T. Sec. 2.2 keeps M_T; where it is silent these fields
+    choose, and docs/validation.md measures what each choice does to the failure regime
+    (`engine.bond_law.ContactLaw`)."""
+
+    moment: Literal["elastic", "capped", "none"] = Field(
+        "elastic", description="M_T of a broken bond in contact: 'elastic' (Eq 6, Sec. 2.2), 'capped' "
+        "(‖M_T‖ ≤ μ‖N‖R*, the excess dissipated as friction), 'none'. Allowed: 'elastic', 'capped', 'none'.",
+        json_schema_extra={"allowed": "'elastic', 'capped', 'none'"})
+    bending_history: Literal["kept", "reset"] = Field(
+        "kept", description="Bending rotation of a bond that breaks in compression: 'kept' (M_T goes on from "
+        "the intact bond's bending) or 'reset' (M_T counts from the break). Allowed: 'kept', 'reset'.",
+        json_schema_extra={"allowed": "'kept', 'reset'"})
+    normal_reference: Literal["bond_length", "radii_sum"] = Field(
+        "bond_length", description="Where a broken bond's compression starts: 'bond_length' (its rest length "
+        "L0, where it was stress-free) or 'radii_sum' (R1 + R2, the spheres touching). Contacts between "
+        "never-bonded particles always start at R1 + R2. Allowed: 'bond_length', 'radii_sum'.",
+        json_schema_extra={"allowed": "'bond_length', 'radii_sum'"})
+    tangential: Literal["bond", "mindlin"] = Field(
+        "bond", description="Tangential stiffness in sticking: 'bond' (the intact k_t of Eq 4) or 'mindlin' "
+        "(Hertz–Mindlin, k_t = 2(1 − ν)/(2 − ν) k_n with the bond's k_n and its phase's ν). "
+        "Allowed: 'bond', 'mindlin'.", json_schema_extra={"allowed": "'bond', 'mindlin'"})
+
+    def is_default(self) -> bool:
+        """True when every field has its default (the law every route has)."""
+        return all(getattr(self, k) == f.default for k, f in type(self).model_fields.items())
+
+
 class Discretization(_Model):
     """The particle mesh of Sec. 2.4."""
 
@@ -301,6 +331,7 @@ class Spec(_Model):
     tablet: Material = Field(default_factory=Material)
     interface: InterfaceMaterial = Field(default_factory=InterfaceMaterial)
     friction: float = _f(config.DEFAULT_FRICTION, 0.0, 2.0, doc="Coulomb friction μ of broken bonds (Sec. 2.2).")
+    contact: Contact = Field(default_factory=Contact)
     loading: Loading = Field(default_factory=Loading)
     discretization: Discretization = Field(default_factory=Discretization)
     solver: Solver = Field(default_factory=Solver)
@@ -312,6 +343,20 @@ class Spec(_Model):
         if isinstance(data, dict) and isinstance(data.get("geometry"), dict) and "type" not in data["geometry"]:
             data = {**data, "geometry": {"type": "brick_and_mortar", **data["geometry"]}}
         return data
+
+    @model_validator(mode="after")
+    def _contact_on_route(self) -> Spec:
+        # the implicit route has the default contact law only; the sequential-linear and static routes
+        # have no contact at all, so a contact law is no error there
+        if self.solver.mode == "implicit" and not self.contact.is_default():
+            changed = {k: getattr(self.contact, k) for k, f in Contact.model_fields.items()
+                       if getattr(self.contact, k) != f.default}
+            name, value = next(iter(changed.items()))
+            raise _FieldError(f"contact.{name}", value,
+                              f"contact.{name} = {value!r}: solver.mode = 'implicit' has the default contact "
+                              f"law only; allowed there: contact.{name} = {Contact.model_fields[name].default!r} "
+                              "(or solver.mode = 'full' or 'auto' for this law)")
+        return self
 
     @model_validator(mode="after")
     def _sequential_lateral(self) -> Spec:

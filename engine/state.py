@@ -12,7 +12,8 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 # Column layout of the packed per-bond arrays.
-P_FRAC, P_L0, P_RSTAR, P_KN, P_KT, P_KTW, P_KB, P_BREAK = range(8)
+P_FRAC, P_L0, P_RSTAR, P_KN, P_KT, P_KTW, P_KB, P_BREAK, P_KTC = range(9)
+N_PARAMS = 9
 H_NORMAL, H_SHEAR, H_BEND, H_TWIST, H_DIST = 0, 3, 6, 9, 10
 N_HISTORY = 11
 L_FORCE, L_TORQUE_I, L_TORQUE_J = 0, 3, 6
@@ -49,7 +50,8 @@ class BondState:
     sigma_n: np.ndarray  #: (nb,) [Pa] effective sigma_N* (Eq 2 applied)
     sigma_t: np.ndarray  #: (nb,) [Pa] effective sigma_T*
     strength: np.ndarray  #: (nb,) [Pa] sigma_Rc (Eq 7)
-    #: (nb, 8) R_i/(R_i+R_j), rest length [m], R* [m], k_n, k_t [N/m], k_twist, k_bend [N m/rad], break force [N]
+    #: (nb, 9) R_i/(R_i+R_j), rest length [m], R* [m], k_n, k_t [N/m], k_twist, k_bend [N m/rad], break force [N],
+    #: tangential stiffness of the broken bond in contact [N/m] (`engine.bond_law.ContactLaw`)
     params: np.ndarray
     #: (nb, 11) unit normal n = l/|l| (3), tangential displacement [m] (3), bending rotation [rad] (3),
     #: twist [rad], |l| [m]; l = x_j - x_i (minimum image) of the last step

@@ -32,6 +32,7 @@ NEEDS_COMPILE = True
 def make_loading(scene: Any, sn: np.ndarray, st: np.ndarray, sr: np.ndarray, sd: Mapping[str, Any],
                  direction: str) -> Any:
     """The `LoadingRun` of one direction of the spec on the scene (a fresh Simulation)."""
+    from engine.bond_law import ContactLaw
     from engine.loading import LoadingRun
     from engine.simulation import Simulation
 
@@ -39,7 +40,7 @@ def make_loading(scene: Any, sn: np.ndarray, st: np.ndarray, sr: np.ndarray, sd:
     sim = Simulation(scene.position, scene.radius, scene.box, scene.pairs, sn, st, sr, scene.bond_phase,
                      scene.particle_phase, friction=float(sd["friction"]),
                      density=float(solver["particle_density"]), damping=float(solver["damping"]),
-                     dt_safety=float(solver["time_step_factor"]))
+                     dt_safety=float(solver["time_step_factor"]), contact_law=ContactLaw.from_spec(sd))
     max_strain = sd["loading"]["max_strain"]
     return LoadingRun(sim, direction=DIRECTION_AXIS[direction], lateral=kernel_lateral(sd),
                       max_strain=None if max_strain is None else float(max_strain),

@@ -33,11 +33,14 @@ def pair(r1, r2, gap=1.0, sn=SN, st=ST, sr=SR, fixed=True, **kw):
                       fixed=[fixed, fixed], damping=0.0, **kw), L0
 
 
-def law(r1, r2, l_new, phi_i=(0, 0, 0), phi_j=(0, 0, 0), broken=0, L0=None, mu=0.5, hist=None):
-    """Call the compiled one-bond law directly from a stress-free bond along x."""
+def law(r1, r2, l_new, phi_i=(0, 0, 0), phi_j=(0, 0, 0), broken=0, L0=None, mu=0.5, hist=None, moment=0,
+        normal_ref=0, kt_contact=None):
+    """Call the compiled one-bond law directly from a stress-free bond along x (moment, normal_ref:
+    the `ContactLaw` codes; kt_contact: the broken law's k_t, default the intact one)."""
     L0 = (r1 + r2) if L0 is None else L0
     rs = rstar(r1, r2)
-    params = np.array([[r1 / (r1 + r2), L0, rs, 4 * SN * rs, 4 * ST * rs, 8 * ST * rs**3, 4 * SN * rs**3, 1.0]])
+    ktc = 4 * ST * rs if kt_contact is None else kt_contact
+    params = np.array([[r1 / (r1 + r2), L0, rs, 4 * SN * rs, 4 * ST * rs, 8 * ST * rs**3, 4 * SN * rs**3, 1.0, ktc]])
     history = np.zeros((1, 11)) if hist is None else hist
     if hist is None:
         history[0, 0] = 1.0
@@ -47,7 +50,7 @@ def law(r1, r2, l_new, phi_i=(0, 0, 0), phi_j=(0, 0, 0), broken=0, L0=None, mu=0
     for k, phi in enumerate((phi_i, phi_j)):
         drot[k, :3] = phi
         drot[k, 3:] = rotation_coefficients(*phi)
-    out = beam_bond(0, *l_new, drot, 0, 1, params, history, load, broken, mu)
+    out = beam_bond(0, *l_new, drot, 0, 1, params, history, load, broken, mu, moment, normal_ref)
     return out, load[0], history[0], params[0]
 
 

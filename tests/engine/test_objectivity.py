@@ -17,7 +17,8 @@ R = 1e-6
 
 def _params(r1, r2, L0):
     rs = r1 * r2 / (r1 + r2)
-    return np.array([[r1 / (r1 + r2), L0, rs, 4e12 * rs, 8e11 * rs, 16e11 * rs**3, 4e12 * rs**3, np.inf]]), 4e12 * rs
+    row = [r1 / (r1 + r2), L0, rs, 4e12 * rs, 8e11 * rs, 16e11 * rs**3, 4e12 * rs**3, np.inf, 8e11 * rs]
+    return np.array([row]), 4e12 * rs
 
 
 def _rigid_motion(preload: bool):

@@ -251,7 +251,8 @@ def test_hash_changes_with_any_value():
             node[key] = {"loading.max_strain": 0.1, "solver.max_steps": 1000, "geometry.end_gap_width": 0.2}[path]
         elif isinstance(value, str):
             node[key] = {"name": "other", "loading.lateral": "free", "solver.mode": "moduli",
-                         "solver.elastic_check": "none"}[path]
+                         "solver.elastic_check": "none", "contact.moment": "none", "contact.bending_history": "reset",
+                         "contact.normal_reference": "radii_sum", "contact.tangential": "mindlin"}[path]
         elif isinstance(value, list):
             node[key] = ["axial"]
         elif isinstance(value, int):

@@ -208,7 +208,8 @@ def test_alumina_failure_regimes(s_i: float, regime: int) -> None:
 @pytest.mark.parametrize(("s_i", "regime"), [(2.0e8, 1), (1.3e9, 2), (4.0e9, 3)])
 def test_alumina_failure_regimes_with_free_lateral_stresses(s_i: float, regime: int) -> None:
     """The same alumina cells with both lateral stresses free (`loading.lateral = "free_3d"`,
-    σ_yy = σ_zz = 0, ε_zz free: what 'free' meant on a brick_and_mortar cell before it became plane strain) instead of ε_yy = ε_zz = 0: the cracked interfaces can dilate and the paper's
+    σ_yy = σ_zz = 0, ε_zz free: what 'free' meant on a brick_and_mortar cell before it became plane
+    strain) instead of ε_yy = ε_zz = 0: the cracked interfaces can dilate and the paper's
     1 / 2 / 3 map holds in every seed (docs/validation.md: 3 of 3 at each Σ_i), so here all 3 seeds
     must show it. A sensitivity check of the boundary, not the issue's loading."""
     al = vr.ALUMINA
