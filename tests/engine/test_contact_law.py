@@ -134,3 +134,30 @@ def test_spec_contact_fields_and_route():
     assert _failure_route(soft, "x")[0] == "implicit"
     soft["contact"]["moment"] = "none"
     assert _failure_route(soft, "x")[0] == "full"
+
+
+def _small_alumina(contact: dict[str, str]) -> dict:
+    """A 600-particle alumina-like cell (ρ = 6, φ = 0.75, the paper's E and Σ, Σ_i = 200 MPa) loaded
+    axially to failure: a few seconds per run, and the interfaces crack and slide (regime 1)."""
+    return {"name": "contact law", "contact": contact,
+            "geometry": {"type": "brick_and_mortar", "aspect_ratio": 6, "overlap_ratio": 0.25,
+                         "tablet_fraction": 0.75, "thickness_layers": 3},
+            "tablet": {"young_modulus": 4e11, "poisson_ratio": 0.2, "strength": 5.3e9},
+            "interface": {"young_modulus": 4e10, "poisson_ratio": 0.2, "strength": 2e8},
+            "loading": {"directions": ["axial"]}, "discretization": {"particles": 600, "seed": 1},
+            "solver": {"mode": "full"}}
+
+
+@pytest.mark.parametrize("contact", [{"moment": "none"}, {"moment": "capped"}, {"bending_history": "reset"},
+                                     {"tangential": "mindlin"}])
+def test_energy_balance_through_failure(contact):
+    """Each contact law, run to the end through the spec: the energy balance (work = stored + kinetic +
+    friction + damping + released) closes within 1 % of the work over the whole curve (the solver
+    issue's bound; measured 0.12-0.28 % on this cell for these laws and the default), and the broken
+    interfaces carry friction (friction_work > 0)."""
+    import engine
+
+    sm = engine.run(_small_alumina(contact)).summary
+    assert sm["energy_balance_error"] < 1e-2, sm["energy_balance_error"]
+    assert sm["directions"]["axial"]["friction_work"] > 0
+    assert sm["route"] == "explicit"
