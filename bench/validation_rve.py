@@ -171,6 +171,8 @@ def run_one(s: dict[str, Any], cache: Cache | None = None, log: Callable[[str], 
     row["spec"] = s
     row["reason"] = {d: v.get("end_reason") for d, v in sm.get("directions", {}).items()}
     row["tablet_span_share"] = {d: v.get("tablet_span_share") for d, v in sm.get("directions", {}).items()}
+    for key in ("friction_work", "lateral_stress_at_max", "lateral_stress_max"):  # issue 20's per-direction numbers
+        row[key] = {d: v.get(key) for d, v in sm.get("directions", {}).items()}
     row["wall_s"] = time.perf_counter() - t0
     if cache is not None:
         cache.put(s, row)
@@ -634,7 +636,9 @@ def fracture_rows(cache: Cache) -> list[dict[str, Any]]:
                     "span": (r.get("tablet_span_share") or {}).get("axial"),
                     "mu": s.get("friction", DEFAULT_FRICTION),
                     "lateral": s["loading"].get("lateral", "auto"),
-                    "contact": ", ".join(f"{k} {v}" for k, v in sorted((s.get("contact") or {}).items()))})
+                    "contact": ", ".join(f"{k} {v}" for k, v in sorted((s.get("contact") or {}).items())),
+                    "fw": (r.get("friction_work") or {}).get("axial"),
+                    "lat_at_max": (r.get("lateral_stress_at_max") or {}).get("axial")})
     return out
 
 
@@ -732,6 +736,41 @@ def fig15_optimum(rows: list[dict[str, Any]], values: tuple[float, ...]) -> str:
                      f"{', '.join(f'{p[0] / 1e6:.0f} ({p[1]})' for p in per)} | {', '.join(str(p[2]) for p in per)} | "
                      f"{fmt(last1)} | {fmt(first2)} | {there or 'n/a'} | {w_there or 'n/a'} | {fmt(best_w)} |")
     return ("\n".join(lines) + "\n") if got else "_not run_\n"
+
+
+REGIME_FACTOR_SI = (5.0e7, 2.0e8)
+
+
+def regime_factor_table(rows: list[dict[str, Any]]) -> str:
+    """Issue 20's one-factor-at-a-time table: the alumina cell at the paper's strengths (Σ_t/E_t =
+    0.01325, damping 0.7) at Σ_i = 50 and 200 MPa, one line per (Σ_i, n, condition): the lateral
+    boundary, μ and the contact law of broken bonds (`contact`, default: Sec. 2.2 as the spec reads
+    it). The paper has regime 1 at both (Figs 14-15). W is the area under the curve (Σ_t²/E_t);
+    friction its part spent in Coulomb slip (`friction_work`, rows run since it is recorded);
+    Σ_yy at Σ_max the confining stress (tension positive)."""
+    al = [r for r in rows if r["rho"] == 14.0 and r["phi"] == 0.9 and abs(r["som"] - 0.01325) < 1e-4
+          and r["damp"] == 0.7 and any(abs(r["Si_abs_paper"] - v) / v < 1e-6 for v in REGIME_FACTOR_SI)]
+    if not al:
+        return "_not run_\n"
+    lines = ["| Σ_i | n | boundary | μ | contact law | seeds | regimes | Σ_max/Σ_t (mean ± std) | "
+             "W/(Σ_t²/E_t) | friction share of W | Σ_yy at Σ_max / Σ_max | tablets whole | wall [s] |",
+             "|" + "---|" * 13]
+    keys = sorted({(r["Si_abs_paper"], r["n_req"], _boundary(r), r["mu"], r.get("contact") or "")
+                   for r in al}, key=lambda k: (k[0], k[1], k[2] != "fixed", k[2], -k[3], k[4]))
+    for si, n, bnd, mu, law in keys:
+        g = sorted([r for r in al if (r["Si_abs_paper"], r["n_req"], _boundary(r), r["mu"], r.get("contact") or "")
+                    == (si, n, bnd, mu, law)], key=lambda r: r["seed"])
+        mx = np.array([r["max"] for r in g])
+        w = np.array([r["W"] for r in g])
+        st2 = [(r, r["W"]) for r in g if r.get("fw") is not None and r["W"] > 0]
+        fw = [r["fw"] / (r["W"] * (5.3e9 ** 2 / 4.0e11)) for r, _ in st2]  # the rows' strengths: 5.3 GPa, 400 GPa
+        lat = [r["lat_at_max"] / (r["max"] * 5.3e9) for r in g if r.get("lat_at_max") is not None]
+        whole = sum(1 for r in g if r.get("span") and min(r["span"]) >= 0.5)
+        lines.append(f"| {si / 1e6:.0f} MPa | {n} | {bnd} | {mu:g} | {law or 'default'} | {len(g)} | "
+                     f"{', '.join(str(r['regime']) for r in g)} | {mx.mean():.3f}{_sd(mx)} | {w.mean():.3g} | "
+                     f"{(f'{np.mean(fw):.2f}' if fw else '–')} | {(f'{np.mean(lat):+.3f}' if lat else '–')} | "
+                     f"{whole} of {len(g)} | {np.mean([r['wall'] for r in g]):.0f} |")
+    return "\n".join(lines) + "\n"
 
 
 def fracture_table(rows: list[dict[str, Any]]) -> str:
@@ -1052,6 +1091,14 @@ def render(cache: Cache, a: argparse.Namespace, bulk: dict[str, Any] | None, not
         "### Nacre-like alumina (Sec. 5): regime at Σ_i = 200 MPa, 1.3 GPa, 4 GPa (paper: 1, 2, 3)",
         "",
         alumina_table(fr, ALUMINA_SI, {2.0e8: 1, 1.3e9: 2, 4.0e9: 3}),
+        "### What decides the regime after an interface cracks (issue 20)",
+        "",
+        "One factor at a time against the default (ε_yy = 0 across, the default contact law), then the "
+        "combination; `--parts alumina --n-alumina 20000 --layers-alumina 3 --strength-over-modulus 0.01325 "
+        "--damping 0.7 --ke-tol 1e-6 --alumina-si 2e8` (and `5e7`) with `--lateral free` (plane strain, "
+        "Σ_yy = 0, ε_zz = 0), `--lateral free_3d`, `--friction`, or `--contact key=value` (`engine.spec.Contact`).",
+        "",
+        regime_factor_table(fr),
         "### Interface-strength study (Fig. 15)",
         "",
         fig15_summary(fr, FIG15_SI),

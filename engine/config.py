@@ -91,6 +91,9 @@ MAX_BREAKS = 1000
 #: largest bond force; issue 23's criterion).
 IMPLICIT_STRAIN_INCREMENT = 1e-4
 BREAKS_PER_SOLVE = 1
+#: the contact law of broken bonds the implicit route has (engine.spec.Contact fields; `tangential`
+#: it takes as given): the others at these values
+IMPLICIT_CONTACT_LAW = {"moment": "elastic", "bending_history": "kept", "normal_reference": "bond_length"}
 EQUILIBRIUM_TOLERANCE = 1e-6
 
 #: Default cap on the imposed strain when max_strain is None.

@@ -49,7 +49,7 @@ import scipy.sparse.linalg as spla
 
 from engine import config
 from engine.assembly import FluctuationStiffness, NetworkLoadingInput
-from engine.bond_law import break_force, rankine_stress
+from engine.bond_law import ContactLaw, break_force, rankine_stress
 from engine.sparse_cholesky import NotPositiveDefinite, UpdatableCholesky
 
 _AXIS = {"x": 0, "y": 1, "z": 2}
@@ -91,7 +91,8 @@ class ImplicitRun(NetworkLoadingInput):
     Inputs: those of `engine.assembly.NetworkLoadingInput` (`max_strain` None: to failure or the safe
     cap), and `friction` μ, `lateral` ('fixed', 'free_3d', 'free_plane'), `strain_increment` (largest
     strain step between two states), `breaks_per_solve`, `tol` (equilibrium residual), `max_solves`
-    (None: no cap).
+    (None: no cap), `contact_law` (`engine.bond_law.ContactLaw`; this route has its `tangential`
+    choice, and the other fields at `config.IMPLICIT_CONTACT_LAW`).
 
     Outputs: `curve` (the explicit route's curve keys), `broken_at_strain` (nb,) [-] (NaN: intact),
     `steps` (linear solves), `reason`, `residual` (worst accepted equilibrium residual),
@@ -106,6 +107,7 @@ class ImplicitRun(NetworkLoadingInput):
     max_solves: int | None = None
     finish_fraction: float = config.FINISH_FRACTION
     arrest_strain_fraction: float | None = config.ARREST_STRAIN_FRACTION
+    contact_law: ContactLaw | None = None
     steps: int = field(init=False, default=0)
     reason: str = field(init=False, default="")
     residual: float = field(init=False, default=0.0)
@@ -128,7 +130,13 @@ class ImplicitRun(NetworkLoadingInput):
         self._net = net
         self._r0, self._s0 = net.r0, net.s0
         self._B, self._D0, self._nrm, self._dof, self._vol = net.B, net.D, net.normal, net.dof, net.vol
-        self._kn, self._kt, self._kb = net.k["k_n"], net.k["k_t"], net.k["k_bend"]
+        law = ContactLaw() if self.contact_law is None else self.contact_law
+        for name, value in config.IMPLICIT_CONTACT_LAW.items():
+            if getattr(law, name) != value:
+                raise ValueError(f"contact.{name} = {getattr(law, name)!r}: the implicit route has {value!r} only")
+        # k_t of a broken bond in contact (the intact bonds' are in D0)
+        self._kn, self._kb = net.k["k_n"], net.k["k_bend"]
+        self._kt = law.contact_stiffness(net.k["k_n"], net.k["k_t"], np.asarray(self.bond_phase))
         # Eq 7 in force units: a bond breaks when |T|² = s² − s N, s = σ_Rc · 4πR*² (scaled)
         self._r_star = net.k["r_star"]
         self._strength_s = np.asarray(self.strength, float) / self._s0

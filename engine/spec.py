@@ -240,9 +240,9 @@ class Contact(_Model):
         "(Hertz–Mindlin, k_t = 2(1 − ν)/(2 − ν) k_n with the bond's k_n and its phase's ν). "
         "Allowed: 'bond', 'mindlin'.", json_schema_extra={"allowed": "'bond', 'mindlin'"})
 
-    def is_default(self) -> bool:
-        """True when every field has its default (the law every route has)."""
-        return all(getattr(self, k) == f.default for k, f in type(self).model_fields.items())
+    def implicit_unsupported(self) -> dict[str, str]:
+        """The fields whose value the implicit route does not have (`config.IMPLICIT_CONTACT_LAW`)."""
+        return {k: getattr(self, k) for k, v in config.IMPLICIT_CONTACT_LAW.items() if getattr(self, k) != v}
 
 
 class Discretization(_Model):
@@ -346,15 +346,14 @@ class Spec(_Model):
 
     @model_validator(mode="after")
     def _contact_on_route(self) -> Spec:
-        # the implicit route has the default contact law only; the sequential-linear and static routes
+        # the implicit route has some contact laws only; the sequential-linear and static routes
         # have no contact at all, so a contact law is no error there
-        if self.solver.mode == "implicit" and not self.contact.is_default():
-            changed = {k: getattr(self.contact, k) for k, f in Contact.model_fields.items()
-                       if getattr(self.contact, k) != f.default}
-            name, value = next(iter(changed.items()))
+        unsupported = self.contact.implicit_unsupported()
+        if self.solver.mode == "implicit" and unsupported:
+            name, value = next(iter(unsupported.items()))
             raise _FieldError(f"contact.{name}", value,
-                              f"contact.{name} = {value!r}: solver.mode = 'implicit' has the default contact "
-                              f"law only; allowed there: contact.{name} = {Contact.model_fields[name].default!r} "
+                              f"contact.{name} = {value!r}: solver.mode = 'implicit' does not have this contact "
+                              f"law; allowed there: contact.{name} = {config.IMPLICIT_CONTACT_LAW[name]!r} "
                               "(or solver.mode = 'full' or 'auto' for this law)")
         return self
 

@@ -155,12 +155,12 @@ def choose(sd: Mapping[str, Any], scene: Any, sn: np.ndarray, st: np.ndarray, sr
 def _failure_route(sd: Mapping[str, Any], why: str) -> tuple[str, str]:
     """(mode, reason) of a load with bond breaks: implicit on a brick-and-mortar cell whose E_i/E_t is
     at most IMPLICIT_MODULUS_RATIO (a stiff tablet on a soft interface: the explicit route's time
-    step is the tablet's, its relaxation the interface's) with the default contact law (the one the
-    implicit route has), else the explicit route."""
+    step is the tablet's, its relaxation the interface's) with a contact law the implicit route has
+    (`config.IMPLICIT_CONTACT_LAW`), else the explicit route."""
     from engine.spec import Contact
 
-    contact_default = Contact(**(sd.get("contact") or {})).is_default()
-    if sd["geometry"]["type"] == "brick_and_mortar" and contact_default:
+    implicit_has_law = not Contact(**(sd.get("contact") or {})).implicit_unsupported()
+    if sd["geometry"]["type"] == "brick_and_mortar" and implicit_has_law:
         ratio = float(sd["interface"]["young_modulus"]) / float(sd["tablet"]["young_modulus"])
         if ratio <= IMPLICIT_MODULUS_RATIO:
             return "implicit", (f"{why}; E_i/E_t = {ratio:.3g} is at most {IMPLICIT_MODULUS_RATIO:g}: the implicit "

@@ -33,6 +33,7 @@ PROGRESS_EVERY_STATES = 20
 
 def make_run(ctx: RouteContext, direction: str) -> Any:
     """The `ImplicitRun` of one direction of the spec on the scene."""
+    from engine.bond_law import ContactLaw
     from engine.implicit import ImplicitRun
 
     sd, scene = ctx.sd, ctx.scene
@@ -43,7 +44,8 @@ def make_run(ctx: RouteContext, direction: str) -> Any:
                        strain_increment=float(solver["strain_increment"]),
                        breaks_per_solve=int(solver["breaks_per_solve"]),
                        tol=float(solver["equilibrium_tolerance"]), max_solves=solver["max_steps"],
-                       arrest_strain_fraction=solver["arrest_strain_fraction"])
+                       arrest_strain_fraction=solver["arrest_strain_fraction"],
+                       contact_law=ContactLaw.from_spec(sd))
 
 
 def run(ctx: RouteContext) -> RouteOutcome:

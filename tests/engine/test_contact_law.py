@@ -121,13 +121,14 @@ def test_spec_contact_fields_and_route():
     """The spec's `contact` defaults are the law of every route; the implicit route refuses another
     law naming the field, and `auto` then takes the explicit route."""
     s = validate_spec({"name": "c"})
-    assert s.contact.is_default() and ContactLaw.from_spec(s.model_dump()) == ContactLaw()
+    assert not s.contact.implicit_unsupported() and ContactLaw.from_spec(s.model_dump()) == ContactLaw()
     with pytest.raises(SpecError) as exc:
         validate_spec({"name": "c", "contact": {"moment": "sideways"}})
     assert "contact.moment = 'sideways'" in str(exc.value) and "'elastic', 'capped' or 'none'" in str(exc.value)
     with pytest.raises(SpecError) as exc:
-        validate_spec({"name": "c", "solver": {"mode": "implicit"}, "contact": {"tangential": "mindlin"}})
-    assert "contact.tangential" in str(exc.value) and "'bond'" in str(exc.value)
+        validate_spec({"name": "c", "solver": {"mode": "implicit"}, "contact": {"moment": "capped"}})
+    assert "contact.moment = 'capped'" in str(exc.value) and "'elastic'" in str(exc.value)
+    validate_spec({"name": "c", "solver": {"mode": "implicit"}, "contact": {"tangential": "mindlin"}})
     from engine.routes.base import _failure_route
 
     soft = validate_spec({"name": "c", "interface": {"young_modulus": 4e8, "strength": 5e6}}).model_dump()

@@ -160,3 +160,18 @@ def test_checkpoint_resume_reaches_the_same_states(implicit_run):
     sa, sb = implicit_run.summary["directions"]["axial"], resumed.summary["directions"]["axial"]
     assert sb["dissipated_energy"] == pytest.approx(sa["dissipated_energy"], rel=1e-6)
     assert sb["friction_work"] == pytest.approx(sa["friction_work"], rel=1e-6)
+
+
+def test_mindlin_tangential_contact():
+    """contact.tangential = 'mindlin' on this route (broken bonds in contact stick with k_t = 2(1 − ν)/(2 − ν)
+    k_n): the run reaches failure with friction, the energy balance closes within 1 % as with the bond's
+    k_t, and the peak is that of the explicit route with the same law within 5 % (as above)."""
+    spec = rve_spec()
+    spec["contact"] = {"tangential": "mindlin"}
+    im = engine.run(spec).summary
+    spec["solver"] = {"mode": "full"}
+    ex = engine.run(spec).summary
+    d = im["directions"]["axial"]
+    assert im["route"] == "implicit" and d["end_reason"] == "failure complete" and d["friction_work"] > 0
+    assert im["energy_balance_error"] < 0.01
+    assert im["sigma_max"] == pytest.approx(ex["sigma_max"], rel=0.05)
