@@ -111,6 +111,11 @@ class Cache:
 
     @staticmethod
     def key(s: dict[str, Any]) -> str:
+        """The row's key: the hash of its spec. ε = 0 across ('fixed') hashes as the spec without a
+        lateral key: that is how the rows made while 'auto' meant 'fixed' on brick_and_mortar are keyed."""
+        if s.get("loading", {}).get("lateral") == "fixed":
+            s = copy.deepcopy(s)
+            del s["loading"]["lateral"]
         return hashlib.sha256(json.dumps(s, sort_keys=True).encode()).hexdigest()[:20]
 
     def get(self, s: dict[str, Any]) -> dict[str, Any] | None:
@@ -198,8 +203,8 @@ def fracture_spec(rho: float, k: float, phi: float, n: int, seed: int, e_ratio: 
         out["solver"]["damping"] = float(damping)
     if friction is not None:  # None: the spec default μ (the cached rows' spec has no friction key)
         out["friction"] = float(friction)
-    if lateral is not None:  # None: the spec default (ε = 0 across, Sec. 3.2)
-        out["loading"]["lateral"] = lateral
+    # None: ε = 0 across (Sec. 3.2), the boundary of the cached rows; 'auto' is plane-strain free on this cell
+    out["loading"]["lateral"] = "fixed" if lateral is None else lateral
     if contact:  # None or {}: the spec's default contact law (the cached rows' spec has no contact key)
         out["contact"] = dict(contact)
     return out
@@ -635,7 +640,8 @@ def fracture_rows(cache: Cache) -> list[dict[str, Any]]:
                     "n_req": s["discretization"]["particles"],
                     "span": (r.get("tablet_span_share") or {}).get("axial"),
                     "mu": s.get("friction", DEFAULT_FRICTION),
-                    "lateral": s["loading"].get("lateral", "auto"),
+                    # no lateral key: a row from before 'auto' meant plane-strain free, when it meant ε = 0
+                    "lateral": s["loading"].get("lateral", "fixed"),
                     "contact": ", ".join(f"{k} {v}" for k, v in sorted((s.get("contact") or {}).items())),
                     "fw": (r.get("friction_work") or {}).get("axial"),
                     "lat_at_max": (r.get("lateral_stress_at_max") or {}).get("axial")})
@@ -645,7 +651,7 @@ def fracture_rows(cache: Cache) -> list[dict[str, Any]]:
 def _cond(r: dict[str, Any]) -> str:
     """The μ column: friction, the lateral boundary when it is not the Sec. 3.2 one (ε = 0 across) and
     the contact law where it is not the default."""
-    extra = [] if r["lateral"] in ("auto", "fixed") else [f"lateral {r['lateral']}"]
+    extra = [] if _boundary(r) == "fixed" else [f"lateral {_boundary(r)}"]
     extra += [r["contact"]] if r.get("contact") else []
     return f"{r['mu']:g}" + (f" ({'; '.join(extra)})" if extra else "")
 
@@ -657,9 +663,9 @@ def _span(r: dict[str, Any]) -> str:
 
 
 def _boundary(r: dict[str, Any]) -> str:
-    """A row's lateral boundary: 'fixed' (ε = 0 across, Sec. 3.2, the spec's 'auto'), 'free' (plane
-    strain, Σ_yy = 0 and ε_zz = 0) or 'free_3d' (both lateral stresses zero)."""
-    return "fixed" if r["lateral"] in ("auto", "fixed") else r["lateral"]
+    """A row's lateral boundary: 'fixed' (ε = 0 across, Sec. 3.2), 'free' (plane strain, Σ_yy = 0 and
+    ε_zz = 0; the spec's 'auto' on these cells) or 'free_3d' (both lateral stresses zero)."""
+    return "free" if r["lateral"] == "auto" else r["lateral"]
 
 
 def fig15_set(rows: list[dict[str, Any]], lateral: str = "fixed"
@@ -1193,8 +1199,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--contact", type=lambda s: dict(kv.split("=") for kv in s.split(",")) if s else None,
                     default=None, help="contact law of the alumina and Fig. 15 runs, e.g. "
                                        "moment=none,tangential=mindlin (default: the spec's)")
-    ap.add_argument("--lateral", default=None, choices=("fixed", "free", "free_3d"),
-                    help="loading.lateral of the alumina and Fig. 15 runs (default: the spec's, ε = 0 across)")
+    ap.add_argument("--lateral", default=None, choices=("fixed", "free", "free_3d", "auto"),
+                    help="loading.lateral of the alumina and Fig. 15 runs (default: 'fixed', ε = 0 across, as "
+                         "the cached rows; 'auto' is 'free' on these cells)")
     ap.add_argument("--refresh-regime", action="store_true",
                     help="rerun the cached fracture rows that predate the tablet-cut regime rule")
     a = ap.parse_args(argv)

@@ -185,9 +185,10 @@ Direction = Literal["axial", "transverse"]
 
 
 class Loading(_Model):
-    """Tensile loading (Sec. 3.2): `axial` = ε_xx along the tablets, `transverse` = ε_yy. A
-    brick_and_mortar cell stays in plane strain (ε_zz = 0, Sec. 3.1) under `lateral` 'fixed' and 'free';
-    only 'free_3d' lets ε_zz move. The curves' `lateral_strain` holds the two other axes in x, y, z order."""
+    """Tensile loading (Secs. 3.2, 5): `axial` = ε_xx along the tablets, `transverse` = ε_yy. A
+    brick_and_mortar cell stays in plane strain (ε_zz = 0, Sec. 3.1) under `lateral` 'fixed' and 'free'
+    (the default, 'auto'); only 'free_3d' lets ε_zz move. The curves' `lateral_strain` holds the two
+    other axes in x, y, z order."""
 
     directions: list[Direction] = Field(
         default=["axial", "transverse"], min_length=1, max_length=2,
@@ -203,7 +204,9 @@ class Loading(_Model):
         "uniaxial tension); 'free_3d' (both lateral stresses zero on any cell, ε_zz free too: what 'free' "
         "meant on brick_and_mortar before, kept to reproduce past results). A free lateral boundary lets a "
         "cracked interface dilate, which changes the failure regime at low Σ_i and slows the pull-out: "
-        "docs/validation.md. 'auto' = fixed for brick_and_mortar, free for bulk. Allowed: 'auto', 'fixed', "
+        "docs/validation.md. 'auto' = free for brick_and_mortar (Sec. 5's uniaxial tension in plane strain: the "
+        "paper's failure regimes, docs/validation.md; 'fixed' on solver.mode 'sequential_linear', which has "
+        "no other) and free for bulk. Allowed: 'auto', 'fixed', "
         "'free', 'free_3d'.", json_schema_extra={"allowed": "'auto', 'fixed', 'free', 'free_3d'"})
 
     @field_validator("directions")
@@ -362,7 +365,7 @@ class Spec(_Model):
         # the sequential-linear route holds the lateral strains at 0 (the RVE's Sec. 3.2 loading):
         # 'free' and 'free_3d' (and 'auto' on bulk, which means free) are refused there
         lateral = self.loading.lateral
-        if lateral == "auto":
+        if lateral == "auto":  # engine.loading.kernel_lateral: 'fixed' on this route for brick_and_mortar
             lateral = "free" if isinstance(self.geometry, Bulk) else "fixed"
         if self.solver.mode == "sequential_linear" and lateral != "fixed":
             raise _FieldError("loading.lateral", self.loading.lateral,

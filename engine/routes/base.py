@@ -88,7 +88,7 @@ def kernel_lateral(sd: Mapping[str, Any]) -> str:
     """The lateral boundary of the spec as the loading kernel's mode (`engine.loading`)."""
     from engine.loading import kernel_lateral as mapping
 
-    return mapping(sd["loading"]["lateral"], sd["geometry"]["type"])
+    return mapping(sd["loading"]["lateral"], sd["geometry"]["type"], sd["solver"]["mode"])
 
 
 def static_moduli(sd: Mapping[str, Any], scene: Any, sn: np.ndarray, st: np.ndarray) -> dict[str, Any]:

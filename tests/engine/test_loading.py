@@ -312,12 +312,15 @@ def test_kernel_lateral_maps_spec_values():
     from engine.loading import kernel_lateral
     from engine.spec import SpecError, validate_spec
 
-    table = {("auto", "brick_and_mortar"): "fixed", ("auto", "bulk"): "free_3d",
+    table = {("auto", "brick_and_mortar"): "free_plane", ("auto", "bulk"): "free_3d",
              ("free", "brick_and_mortar"): "free_plane", ("free", "bulk"): "free_3d",
              ("free_3d", "brick_and_mortar"): "free_3d", ("free_3d", "bulk"): "free_3d",
              ("fixed", "brick_and_mortar"): "fixed", ("fixed", "bulk"): "fixed"}
     for (lateral, geometry), mode in table.items():
         assert kernel_lateral(lateral, geometry) == mode
+    # the sequential-linear route has ε = 0 across only: 'auto' is that there
+    assert kernel_lateral("auto", "brick_and_mortar", "sequential_linear") == "fixed"
+    assert kernel_lateral("auto", "brick_and_mortar", "full") == "free_plane"
     with pytest.raises(ValueError):
         kernel_lateral("free_plane", "brick_and_mortar")  # a kernel mode, not a spec value
     with pytest.raises(ValueError):
