@@ -243,9 +243,14 @@ export const PRESETS = [
   },
   {
     id: "fig15", title: "Fig. 15: interface strength", kind: "study",
-    text: "Nacre-like alumina with Σ_i from 50 MPa to 4 GPa (8 values); axial; 3 seeds.",
-    values: { ...ALUMINA, name: "Fig. 15 interface-strength study", "loading.directions": ["axial"] },
-    sweep: { "interface.strength": [50, 100, 200, 400, 700, 1300, 2200, 4000].map((x) => x * MPA) },
+    text: "Nacre-like alumina with Σ_i from 50 MPa to 4 GPa (10 values); axial; 3 seeds; plane strain with "
+      + "the lateral stress free (Σ_yy = 0, ε_zz = 0).",
+    note: "Lateral boundary 'free' (the default): Sec. 5's uniaxial tension of the plane-strain RVE. With ε_yy = 0 "
+      + "('fixed') the cracked interfaces interlock and a tablet is cut at every Σ_i below 1.3 GPa, so the paper's "
+      + "regime 1 at low Σ_i does not appear (docs/validation.md, issue 20).",
+    values: { ...ALUMINA, name: "Fig. 15 interface-strength study", "loading.directions": ["axial"],
+      "loading.lateral": "free" },
+    sweep: { "interface.strength": [50, 100, 200, 300, 400, 530, 700, 1300, 2300, 4000].map((x) => x * MPA) },
     seeds: [1, 2, 3],
   },
 ];
