@@ -3,11 +3,23 @@ processes (one per core) may add rows to the same cache at once."""
 
 from __future__ import annotations
 
+import copy
 import fcntl
 import json
 import os
 from pathlib import Path
 from typing import Any
+
+
+def legacy_key_form(spec: dict[str, Any]) -> dict[str, Any]:
+    """The spec as the caches key it: ε = 0 across (`loading.lateral` 'fixed') as the spec without a
+    lateral key, which is how the rows made while 'auto' meant 'fixed' on brick_and_mortar are keyed
+    (since then 'auto' is plane-strain free there, so the benches say 'fixed' explicitly)."""
+    if spec.get("loading", {}).get("lateral") != "fixed":
+        return spec
+    out = copy.deepcopy(spec)
+    del out["loading"]["lateral"]
+    return out
 
 
 def merge_into(path: Path, rows: dict[str, Any]) -> dict[str, Any]:

@@ -31,7 +31,8 @@ def cell(n: int, e_ratio: float) -> dict:
                                                           "thickness_layers": 3},
             "tablet": {"young_modulus": 1e11, "poisson_ratio": 0.2, "strength": 2e7},
             "interface": {"young_modulus": e_ratio * 1e11, "poisson_ratio": 0.2, "strength": 2e7 / 6},
-            "loading": {"directions": ["axial", "transverse"]}, "discretization": {"particles": n, "seed": 1},
+            "loading": {"directions": ["axial", "transverse"], "lateral": "fixed"},  # as the cached rows
+            "discretization": {"particles": n, "seed": 1},
             "solver": {}}
 
 

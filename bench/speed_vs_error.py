@@ -174,7 +174,8 @@ def fig8_spec(n: int, seed: int) -> dict[str, Any]:
             "overlap_ratio": 0.25, "tablet_fraction": 0.75, "thickness_layers": 4},
             "tablet": {"young_modulus": 1e11, "poisson_ratio": 0.2, "strength": 1e9},
             "interface": {"young_modulus": 1e10, "poisson_ratio": 0.2, "strength": 1e8},
-            "loading": {"directions": ["axial", "transverse"]},
+            # ε = 0 across: the boundary of every cached row and of the static references
+            "loading": {"directions": ["axial", "transverse"], "lateral": "fixed"},
             "discretization": {"particles": int(n), "seed": int(seed)}, "solver": {"mode": "moduli"}}
 
 
@@ -257,7 +258,9 @@ def key(spec: dict[str, Any], nthreads: int = 1, rev: str = "") -> str:
     """Cache key: the spec (results depend on it and on the code only: the kernels are bit-identical
     for any thread count), the thread count when it is not 1 (wall times depend on it), and the
     commit of a re-run (`--force`: the same spec measured again on newer code is a new row)."""
-    return (json.dumps(spec, sort_keys=True) + ("" if nthreads == 1 else f"|threads={nthreads}")
+    from results_cache import legacy_key_form
+
+    return (json.dumps(legacy_key_form(spec), sort_keys=True) + ("" if nthreads == 1 else f"|threads={nthreads}")
             + (f"|commit={rev}" if rev else ""))
 
 

@@ -53,7 +53,8 @@ def case_spec(case: str, n: int, seed: int = 1) -> dict[str, Any]:
                          "tablet_fraction": 0.75, "thickness_layers": 3},
             "tablet": {"young_modulus": et, "poisson_ratio": 0.2, "strength": st},
             "interface": {"young_modulus": ei, "poisson_ratio": 0.2, "strength": st / 6.0},
-            "loading": {"directions": ["axial"], "max_strain": None},
+            # ε = 0 across, as the sequential-linear reference (its only boundary) and the cached rows
+            "loading": {"directions": ["axial"], "max_strain": None, "lateral": "fixed"},
             "discretization": {"particles": n, "seed": seed}}
 
 

@@ -111,12 +111,10 @@ class Cache:
 
     @staticmethod
     def key(s: dict[str, Any]) -> str:
-        """The row's key: the hash of its spec. ε = 0 across ('fixed') hashes as the spec without a
-        lateral key: that is how the rows made while 'auto' meant 'fixed' on brick_and_mortar are keyed."""
-        if s.get("loading", {}).get("lateral") == "fixed":
-            s = copy.deepcopy(s)
-            del s["loading"]["lateral"]
-        return hashlib.sha256(json.dumps(s, sort_keys=True).encode()).hexdigest()[:20]
+        """The row's key: the hash of its spec in `results_cache.legacy_key_form`."""
+        from results_cache import legacy_key_form
+
+        return hashlib.sha256(json.dumps(legacy_key_form(s), sort_keys=True).encode()).hexdigest()[:20]
 
     def get(self, s: dict[str, Any]) -> dict[str, Any] | None:
         return self.data.get(self.key(s))
