@@ -7,6 +7,10 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     NACRELAB_DATA_DIR=/data
 
 WORKDIR /app
+# Exactly the locked runtime versions, each checked against its hash (requirements.lock, `make lock`),
+# then the project itself with the locked setuptools: nothing unpinned is downloaded.
+COPY requirements.lock ./
+RUN pip install --require-hashes -r requirements.lock
 COPY pyproject.toml README.md* ./
 COPY contract ./contract
 COPY engine ./engine
@@ -14,7 +18,7 @@ COPY worker ./worker
 COPY backend ./backend
 COPY nacrelab ./nacrelab
 COPY frontend ./frontend
-RUN pip install . && useradd --create-home --uid 1000 nacrelab && mkdir -p /data && chown nacrelab /data
+RUN pip install --no-deps --no-build-isolation . && useradd --create-home --uid 1000 nacrelab && mkdir -p /data && chown nacrelab /data
 
 USER nacrelab
 VOLUME ["/data"]

@@ -2,14 +2,20 @@
 PY ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
+# The locks: every runtime (LOCK) and runtime + dev (DEV_LOCK) dependency pinned with its hashes, made
+# from pyproject.toml's pins by `make lock` (the peer extra stays out); tests/test_lock.py checks they agree.
+LOCK := requirements.lock
+DEV_LOCK := requirements-dev.lock
 
-.PHONY: run test validation lint bench env screenshots
+.PHONY: run test validation lint bench env screenshots lock audit secrets
 
-# Create the virtual environment once (re-run when pyproject.toml changes).
-$(BIN)/.installed: pyproject.toml
+# Create the virtual environment once (re-run when pyproject.toml or the lock changes): exactly the
+# locked versions, each checked against its hash; then the project itself, with no dependency of its
+# own resolution and the locked setuptools (no unpinned build environment).
+$(BIN)/.installed: pyproject.toml $(DEV_LOCK)
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
-	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -e '.[dev]'
+	$(BIN)/pip install -q --require-hashes -r $(DEV_LOCK)
+	$(BIN)/pip install -q --no-deps --no-build-isolation -e .
 	touch $@
 
 env: $(BIN)/.installed
@@ -32,6 +38,29 @@ screenshots: env
 # The long physics checks against the paper (minutes to hours).
 validation: env
 	$(BIN)/python -m pytest -m validation tests
+
+# Regenerate both locks after a pin in pyproject.toml changed (LOCK_ARGS=--upgrade: every unpinned
+# transitive dependency to its newest release too). The index alone: this machine's pip configuration
+# (local wheel folders) is left out, so the hashes are the index's, the same for every platform.
+LOCK_ARGS ?=
+PIP_COMPILE := env -u PIP_FIND_LINKS -u PIP_EXTRA_INDEX_URL -u PIP_INDEX_URL -u PIP_CONSTRAINT \
+	PIP_CONFIG_FILE=/dev/null CUSTOM_COMPILE_COMMAND="make lock" $(BIN)/pip-compile -q --generate-hashes \
+	--allow-unsafe --strip-extras --all-build-deps --no-emit-index-url --no-emit-find-links $(LOCK_ARGS)
+lock: env
+	$(PIP_COMPILE) -o $(LOCK) pyproject.toml
+	$(PIP_COMPILE) --extra dev -o $(DEV_LOCK) pyproject.toml
+
+# Known vulnerabilities of every locked release (pip-audit, then the index's project data; accepted
+# findings in .ci/audit-allowlist.txt). Reads the locks only: nothing is installed or resolved.
+audit: env
+	$(BIN)/python .ci/audit.py $(LOCK) $(DEV_LOCK)
+
+# The docker compose secrets (docs/operations.md, "Lab server"): a random password per file, made once.
+secrets:
+	mkdir -p secrets && chmod 700 secrets
+	for f in postgres_password redis_password; do \
+	  test -s secrets/$$f || $(PY) -c 'import secrets; print(secrets.token_hex(32))' > secrets/$$f; \
+	  chmod 644 secrets/$$f; done
 
 lint: env
 	$(BIN)/ruff check .
