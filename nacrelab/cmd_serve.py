@@ -33,6 +33,7 @@ from urllib.parse import urlparse
 import httpx
 import redis
 
+from backend.log_redaction import redact
 from nacrelab.cmd_worker import available_cores
 from nacrelab.config import data_dir, redis_url
 
@@ -194,12 +195,12 @@ def main(args: argparse.Namespace) -> int:
     code = 0
     try:
         if redis_answers(url):
-            print(f"nacrelab serve: using the Redis at {url}", flush=True)
+            print(f"nacrelab serve: using the Redis at {redact(url)}", flush=True)
         elif (urlparse(url).hostname or "") in LOCAL_HOSTS:
             redis_child = start_redis(url, data, env)
-            print(f"nacrelab serve: started redis-server for {url} (data in {data / 'redis'})", flush=True)
+            print(f"nacrelab serve: started redis-server for {redact(url)} (data in {data / 'redis'})", flush=True)
         else:
-            print(f"nacrelab serve: nothing answers at {url}", file=sys.stderr)
+            print(f"nacrelab serve: nothing answers at {redact(url)}", file=sys.stderr)
             return 1
         token = admin_token(env)
         api = Child("api", [sys.executable, "-m", "uvicorn", *api_target(), "--host", host, "--port", str(port),

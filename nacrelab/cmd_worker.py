@@ -73,6 +73,7 @@ def main(args: argparse.Namespace) -> int:
     os.environ.setdefault("REMAP_SIGTERM", "SIGQUIT")
     if "numba" in __import__("sys").modules:  # a programming error: the pool must fork before Numba
         raise RuntimeError("numba was imported before the worker forked its pool")
+    from backend.log_redaction import redact  # the URL's password, if any, is not printed
     from contract.tasks import QUEUE
     from nacrelab.config import data_dir, redis_url
     from worker.celery_app import app
@@ -80,7 +81,7 @@ def main(args: argparse.Namespace) -> int:
     data_dir()  # create it
     queues = args.queues or QUEUE
     name = getattr(args, "name", None) or f"nacrelab-{os.getpid()}@{socket.gethostname()}"
-    print(f"nacrelab worker {name}: queues {queues}, {threads} Numba thread(s), broker {redis_url()}",
+    print(f"nacrelab worker {name}: queues {queues}, {threads} Numba thread(s), broker {redact(redis_url())}",
           flush=True)
     argv = ["worker", "--pool=prefork", "--concurrency=1", f"--queues={queues}", f"--hostname={name}",
             f"--loglevel={getattr(args, 'loglevel', None) or 'INFO'}", "--prefetch-multiplier=1",

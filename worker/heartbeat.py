@@ -28,9 +28,12 @@ from types import TracebackType
 
 import redis
 
+from contract.config import redis_url as default_redis_url
 from contract.redis_schema import heartbeat_key, lock_key
 
 log = logging.getLogger("nacrelab.heartbeat")
+#: The sidecar's Redis URL, set by `Sidecar` in the child's environment (it may hold a password).
+REDIS_URL_ENV = "NACRELAB_HEARTBEAT_REDIS_URL"
 
 # Refresh the lock's expiry only while it is ours; take it back if it vanished (a wiped Redis).
 _REFRESH = """
@@ -85,7 +88,10 @@ class Sidecar:
 
     def __init__(self, redis_url: str, job_id: str, token: str, interval_s: float, ttl_s: float,
                  lock_ttl_s: float) -> None:
-        self.cmd = [sys.executable, "-m", "worker.heartbeat", "--redis-url", redis_url, "--job", job_id,
+        # The Redis URL may carry the broker's password: it goes by environment, never on the command
+        # line (which `ps` shows to every user of the host or container).
+        self.redis_url = redis_url
+        self.cmd = [sys.executable, "-m", "worker.heartbeat", "--job", job_id,
                     "--token", token, "--interval", str(interval_s), "--ttl", str(ttl_s),
                     "--lock-ttl", str(lock_ttl_s)]
         self.proc: subprocess.Popen[bytes] | None = None
@@ -93,6 +99,7 @@ class Sidecar:
     def __enter__(self) -> Sidecar:
         env = dict(os.environ)
         env.pop("NUMBA_NUM_THREADS", None)
+        env[REDIS_URL_ENV] = self.redis_url
         self.proc = subprocess.Popen(self.cmd, stdin=subprocess.PIPE, env=env, close_fds=True)
         return self
 
@@ -119,7 +126,7 @@ class Sidecar:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m worker.heartbeat")
-    p.add_argument("--redis-url", required=True)
+    p.add_argument("--redis-url", default=None, help=f"default: ${REDIS_URL_ENV}, else $REDIS_URL")
     p.add_argument("--job", required=True)
     p.add_argument("--token", required=True)
     p.add_argument("--interval", type=float, default=5.0)
@@ -128,7 +135,8 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="[heartbeat %(process)d] %(message)s")
     try:
-        return serve(a.redis_url, a.job, a.token, a.interval, a.ttl, a.lock_ttl)
+        url = a.redis_url or os.environ.get(REDIS_URL_ENV) or default_redis_url()
+        return serve(url, a.job, a.token, a.interval, a.ttl, a.lock_ttl)
     except KeyboardInterrupt:
         return 0
 
