@@ -273,3 +273,26 @@ class JobsComparison(BaseModel):
     units: dict[str, dict[str, Any]] = Field(description="per key number: {scale, unit} for one prefix a row")
     differs: dict[str, list[Any]] = Field(description="spec path -> each job's value, where they differ")
     plot: PlotlyFigure = Field(description="the stress-strain curves overlaid")
+
+
+class ParticleStateData(BaseModel):
+    """One particle state of a finished job (docs/results.md, /states/<direction>/<state>), per
+    particle as columns (index i is particle i in every column): for the job page's deformed-cell view."""
+
+    direction: str = Field(description="the loaded direction (axial or transverse)")
+    state: str = Field(description="reference (before loading), init (Σ_init), peak (Σ_max) or final (the end)")
+    directions: list[str] = Field(description="the directions the result holds states of")
+    states: list[str] = Field(description="the states this direction has (init only if enough bonds broke)")
+    strain: float = Field(description="the imposed strain at this state [-]")
+    stress: list[float] = Field(description="the Voigt stress at this state (xx yy zz yz xz xy) [Pa]")
+    box: list[float] = Field(description="the deformed periodic cell at this state, from the origin [m]")
+    reference_box: list[float] = Field(description="the reference (unloaded) cell [m]")
+    layers: int = Field(description="particle layers through z (geometry.thickness_layers)")
+    n: int = Field(description="particles")
+    broken_bonds_total: int = Field(description="bonds broken at this state [count]")
+    x: list[float] = Field(description="centre x, wrapped into [0, box[0]) [m], 6 significant digits of the cell")
+    y: list[float] = Field(description="centre y, wrapped into [0, box[1]) [m]")
+    z: list[float] = Field(description="centre z, wrapped into [0, box[2]) [m]")
+    radius: list[float] = Field(description="radius [m]")
+    phase: list[int] = Field(description="0 tablet, 1 interface")
+    broken_bonds: list[int] = Field(description="broken bonds of each particle at this state [count]")

@@ -4,7 +4,8 @@
 - `X-Frame-Options: DENY` and CSP `frame-ancestors 'none'`: no page of the service in another
   site's frame (clickjacking a signed-in dashboard).
 - `Referrer-Policy: no-referrer`: no URL of the service leaves in a Referer header.
-- `Content-Security-Policy`: scripts, styles, images, fonts and fetches from this origin only. The
+- `Content-Security-Policy`: scripts, styles, images, fonts and fetches from this origin only (the
+  dashboard's page also allows 'unsafe-eval', which plotly's WebGL plots need: DASHBOARD_CSP). The
   dashboard (its own files and plotly.min.js, served from the installed plotly package) and Swagger
   UI at /docs (`backend.api_docs`, assets from an installed package, no inline script) run under it
   unchanged, plotly with the hashes of the two <style> elements it writes (PLOTLY_STYLE_HASHES) and
@@ -44,6 +45,15 @@ CSP = "; ".join([
     "form-action 'self'",
     "frame-ancestors 'none'",
 ])
+#: The policy of the dashboard's page itself ("/", its index.html): CSP's one more permission, and only
+#: for that document (the one whose policy governs the dashboard's scripts), is 'unsafe-eval'. plotly.js
+#: draws its WebGL traces (scattergl: the Fig. 14 map, the deformed cell) through regl, which compiles
+#: its draw commands with `new Function`; without it every WebGL plot shows plotly's "WebGL is not
+#: supported" in its place (measured in Chromium: a CSP 'eval' violation inside regl, caught by plotly,
+#: no console error). plotly's CSP-safe "strict" bundle (precompiled regl code) is not in the plotly
+#: package the backend serves. Still no inline script and nothing from another origin.
+DASHBOARD_CSP = CSP.replace("script-src 'self'", "script-src 'self' 'unsafe-eval'", 1)
+DASHBOARD_PATHS = ("/", "/index.html")
 #: The policy of the ReDoc page (/redoc): still nothing from another origin, but its bundle writes its
 #: styles as <style> text (styled-components) and builds its search index in a blob: worker.
 REDOC_CSP = "; ".join([
@@ -71,7 +81,8 @@ COMMON = {
 def headers_for(path: str) -> dict[str, str]:
     """The security headers of a response to `path`."""
     docs = any(path == p or path.startswith(p + "/") for p in REDOC_PATHS)
-    return {**COMMON, "content-security-policy": REDOC_CSP if docs else CSP}
+    csp = REDOC_CSP if docs else DASHBOARD_CSP if path in DASHBOARD_PATHS else CSP
+    return {**COMMON, "content-security-policy": csp}
 
 
 class SecurityHeadersMiddleware:

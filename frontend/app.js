@@ -11,6 +11,7 @@ import { badge, clear, fill, fmtDuration, fmtTime, h } from "./dom.js";
 import { liveText, progressBar } from "./progress.js";
 import { queueLine } from "./queue.js";
 import { compareHref, pageCompare } from "./compare.js";
+import { cellFigure, cellView, drawCell } from "./cell.js";
 
 // Plot names of the API's plot endpoints (backend/plots.py: JOB_PLOTS, STUDY_PLOTS).
 export const JOB_PLOTS = { stress: "stress_strain", broken: "broken_bonds", map: "broken_bonds_map" };
@@ -782,6 +783,8 @@ function pageJob(id) {
   const map = plotCard("Broken bonds per particle (Fig. 14)", "plot-map", { tall: true,
     note: "shown when the job has succeeded" });
   const mapBtn = h("button", { type: "button", id: "open-map", class: "secondary", text: "Show the broken-bond map", disabled: true });
+  const cell = cellView(id, plotCard); // the particles at Σ_max and at the end, beside the map
+  const cellBtn = h("button", { type: "button", id: "open-cell", class: "secondary", text: "Show the deformed cell", disabled: true });
   const summaryBox = h("div", { class: "panel", id: "summary-panel" }, h("h2", { text: "Summary" }),
     h("p", { class: "muted", text: "The summary appears when the job has finished." }));
   const analyticBox = h("div", { class: "panel", id: "analytic-panel" });
@@ -789,11 +792,13 @@ function pageJob(id) {
   const downloads = h("div", { class: "downloads", id: "downloads" });
   const specBox = h("pre", { class: "spec mono", id: "spec-json" });
   const plotsRow = h("div", { class: "grid-2" }, stress.card, broken.card);
-  const mapRow = h("div", {}, h("div", { class: "toolbar", style: "margin-bottom:.6rem" }, mapBtn), map.card);
+  const mapRow = h("div", {}, h("div", { class: "toolbar", style: "margin-bottom:.6rem" }, mapBtn, cellBtn),
+    h("div", { class: "grid-maps" }, map.card, cell.card));
   root.append(head, h("div", { class: "panel" }, progressBox, live, downloads), plotsRow,
     h("div", { class: "grid-2" }, summaryBox, h("div", {}, analyticBox, costBox)), mapRow,
     h("details", { class: "panel" }, h("summary", { text: "Spec (SI units, defaults filled)" }), specBox));
   map.card.hidden = true;
+  cell.card.hidden = true;
 
   let job = null;
   let lastPlot = 0;
@@ -807,6 +812,13 @@ function pageJob(id) {
     map.card.hidden = !mapOpen;
     mapBtn.textContent = mapOpen ? "Hide the broken-bond map" : "Show the broken-bond map";
     if (mapOpen && job?.status === "succeeded") load(map.div, `jobs/${enc}/plots/${JOB_PLOTS.map}`, ui("map"));
+  });
+  let cellOpen = false;
+  cellBtn.addEventListener("click", () => {
+    cellOpen = !cellOpen;
+    cell.card.hidden = !cellOpen;
+    cellBtn.textContent = cellOpen ? "Hide the deformed cell" : "Show the deformed cell";
+    if (cellOpen && job?.status === "succeeded") cell.open(job.spec?.loading?.directions || []);
   });
 
   let headKey = "";
@@ -903,6 +915,7 @@ function pageJob(id) {
     specBox.textContent = JSON.stringify(job.spec ?? {}, null, 2);
     if (job.status === "succeeded" && job.summary) {
       mapBtn.disabled = false;
+      cellBtn.disabled = false;
       if (!summaryBox.dataset.filled) {
         summaryBox.dataset.filled = "1";
         fill(summaryBox, summaryPanel(job.summary));
@@ -1164,4 +1177,4 @@ function pageStudy(id, params = new URLSearchParams()) {
 }
 
 // for the console and the tests
-window.nacrelab = { draw, parseValues, FIELDS };
+window.nacrelab = { draw, drawCell, cellFigure, parseValues, FIELDS };

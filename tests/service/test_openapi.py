@@ -48,6 +48,7 @@ OPERATION_IDS = {
     ("get", "/api/v1/jobs/{job_id}/export.vtu"): "export_vtu",
     ("get", "/api/v1/jobs/{job_id}/export.data"): "export_lammps",
     ("get", "/api/v1/jobs/{job_id}/summary.json"): "get_summary",
+    ("get", "/api/v1/jobs/{job_id}/states/{direction}/{state}"): "get_particle_state",
     ("get", "/api/v1/jobs/{job_id}/plots/{name}"): "get_job_plot",
     ("get", "/api/v1/jobs/{job_id}/live"): "get_job_live", ("get", "/api/v1/jobs/{job_id}/verify"): "verify_result",
     ("delete", "/api/v1/jobs/{job_id}/result"): "purge_result",

@@ -34,7 +34,10 @@ def assert_secure(headers, path: str) -> dict[str, list[str]]:  # noqa: ANN001
     d = directives(headers["content-security-policy"])
     assert d["frame-ancestors"] == ["'none'"] and d["object-src"] == ["'none'"], path
     for name in ("default-src", "script-src", "connect-src", "font-src"):
-        assert d[name] == ["'self'"], (path, name, d[name])  # this origin only, no inline script, no eval
+        # this origin only, no inline script, no eval; the dashboard's page: eval, for plotly's WebGL
+        # plots (regl compiles its draw commands; backend.security_headers.DASHBOARD_CSP)
+        want = ["'self'", "'unsafe-eval'"] if name == "script-src" and path in ("/", "/index.html") else ["'self'"]
+        assert d[name] == want, (path, name, d[name])
     # images: this origin, or made by the page itself (data:, blob:), never another origin
     assert d["img-src"][0] == "'self'" and set(d["img-src"]) <= {"'self'", "data:", "blob:"}, path
     return d

@@ -17,8 +17,17 @@ from backend.core.config import API_PREFIX, Settings
 from backend.models import Job, StudyPoint, User
 from backend.plots import JOB_PLOTS, job_figure
 from backend.purge import NotFinished, purge_result
-from backend.results import curves_csv, read_summary_attr
-from backend.schemas import JobDetail, JobPublic, JobsPublic, JobSubmitted, PlotlyFigure, ResultSummary, job_public
+from backend.results import PARTICLE_STATES, curves_csv, particle_state, read_summary_attr
+from backend.schemas import (
+    JobDetail,
+    JobPublic,
+    JobsPublic,
+    JobSubmitted,
+    ParticleStateData,
+    PlotlyFigure,
+    ResultSummary,
+    job_public,
+)
 from backend.services import submit_job
 from backend.sync import cancel, sync_job
 from backend.timeutil import aware
@@ -207,6 +216,33 @@ def export_lammps(session: SessionDep, settings: SettingsDep, r: RedisDep, user:
     """`atom_style hybrid sphere bond` (SI units), bond type 2 for the bonds broken at that state
     (docs/spec.md, "Export"). 404 if the job has no result or the state is absent."""
     return _export(session, settings, r, user, job_id, "data", direction, state)
+
+
+StateDirection = Annotated[Literal["axial", "transverse"], Path(description="a loaded direction")]
+StateName = Annotated[Literal[PARTICLE_STATES], Path(  # type: ignore[valid-type]
+    description="reference (before loading), init (Σ_init), peak (Σ_max) or final (the end of the run)")]
+
+
+@router.get("/{job_id}/states/{direction}/{state}", operation_id="get_particle_state",
+            responses={200: {"model": ParticleStateData, "description": "the particles at that state"}, **ERRORS},
+            summary="One particle state as JSON columns (the deformed-cell view)")
+def particle_state_json(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
+                        job_id: JobId, direction: StateDirection, state: StateName) -> Response:
+    """The particles of one state of one loaded direction (docs/results.md): centres wrapped into the
+    state's periodic cell [m], radius [m], phase and broken bonds per particle at that state, as
+    columns, with the cell, the strain and the stress. 404 if the job has no result, or the result
+    lacks that direction or state (the message names what it has); 422 for a direction or state
+    that is none of the allowed ones."""
+    import json
+
+    from engine.export import ExportError
+
+    _, path = _result_path(session, settings, r, user, job_id)
+    try:
+        data = particle_state(path, direction, state)
+    except ExportError as exc:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, str(exc)) from None
+    return Response(json.dumps(data, separators=(",", ":")), media_type="application/json")
 
 
 @router.get("/{job_id}/summary.json", response_model=ResultSummary, response_model_exclude_unset=True,
