@@ -7,6 +7,9 @@ kernel asks, and turns kernel failure codes into `SimulationError`.
 
 from __future__ import annotations
 
+import dataclasses
+import json
+
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -405,6 +408,7 @@ class Simulation:
             st[f"sim.{k}"] = getattr(self, k)
         for k in self._ARRAYS:
             st[f"sim.{k}"] = np.array(getattr(self, k), copy=True)
+        st["sim.contact_law"] = json.dumps(dataclasses.asdict(self.contact_law))
         return st
 
     @classmethod
@@ -418,6 +422,8 @@ class Simulation:
             v = state[f"sim.{k}"]
             setattr(self, k, v.item() if isinstance(v, np.ndarray | np.generic) else v)
         self.contacts_allowed = bool(self.contacts_allowed)
+        law = json.loads(str(state["sim.contact_law"]))
+        self.contact_law = ContactLaw(**{**law, "poisson": tuple(law["poisson"])})
         self._finish_setup()
         for k in self._ARRAYS:
             setattr(self, k, np.array(state[f"sim.{k}"], copy=True))

@@ -162,3 +162,16 @@ def test_energy_balance_through_failure(contact):
     assert sm["energy_balance_error"] < 1e-2, sm["energy_balance_error"]
     assert sm["directions"]["axial"]["friction_work"] > 0
     assert sm["route"] == "explicit"
+
+
+def test_contact_law_survives_a_checkpoint():
+    """Simulation.get_state / from_state carry the law (its kernel codes and the contacts' k_t rule)."""
+    from dem_helpers import make_sim
+
+    from engine.simulation import Simulation
+
+    law = ContactLaw(moment="capped", bending_history="reset", tangential="mindlin", poisson=(0.2, 0.25))
+    sim = make_sim((4, 4, 4), contact_law=law)
+    back = Simulation.from_state(sim.get_state())
+    assert back.contact_law == law
+    assert np.array_equal(back.ctrl, sim.ctrl) and np.array_equal(back.bonds.params, sim.bonds.params)
