@@ -57,6 +57,8 @@ _AXIS = {"x": 0, "y": 1, "z": 2}
 INTACT, OPEN, STICK, SLIP = 0, 1, 2, 3
 #: relative residual of each CG solve of a Newton correction
 CG_TOLERANCE = 1e-10
+#: shortest load increment (fraction of strain_increment) tried by Newton before the relaxation takes it
+MIN_STEP_FRACTION = 1.0 / 64.0
 #: Newton iterations per equilibrium before the state is refused
 MAX_NEWTON = 60
 #: halvings of a Newton step that does not reduce the residual
@@ -574,8 +576,18 @@ class ImplicitRun(NetworkLoadingInput):
         """Raise the strain by the increment (to the cap at most), stopping at the first break."""
         eps0 = self.strain
         de = min(self._step, self._cap() - eps0)
-        q1, e1, f1, trial1, res1 = self._equilibrate(eps0 + de, self._q + de * self._rate_q,
-                                                     self._e + de * self._rate_e)
+        try:
+            q1, e1, f1, trial1, res1 = self._equilibrate(eps0 + de, self._q + de * self._rate_q,
+                                                         self._e + de * self._rate_e)
+        except RuntimeError:
+            # Newton finds no equilibrium over the increment (after breaks, a block held by slipping
+            # contacts, or a free lateral axis whose cell is nearly cut): shorter increments first,
+            # then the relaxation over the shortest
+            if de > float(self.strain_increment) * MIN_STEP_FRACTION:
+                self._step = de / 4.0
+                return
+            self._relaxed_load_step(eps0 + de)
+            return
         self._rate_q, self._rate_e = (q1 - self._q) / de, (e1 - self._e) / de
         t = self._crossing(f_now, f1)
         tb = float(t.min())
@@ -600,6 +612,25 @@ class ImplicitRun(NetworkLoadingInput):
         self._commit(q, e, f, trial, res)
         self._record(f, res)
         self._step = max(de, 1e-12)
+
+    def _relaxed_load_step(self, eps: float) -> None:
+        """A load step to `eps` by the relaxation (`_relax`), bonds breaking on the way. The work is the
+        trapezoid of the step, as in `_commit`; the energy the breaks released is what the balance of
+        the step leaves (work − Δstored − friction), the only way to split it on a path that is not
+        solved state by state."""
+        relaxed = self._relax(eps)
+        if relaxed is None:
+            raise RuntimeError(f"implicit route: no equilibrium at strain {eps:.4g} by Newton or the relaxation")
+        q, e, f, trial, res = relaxed
+        before = dict(self.energies)
+        self._commit(q, e, f, trial, res)
+        stored_after = float(self._bond_energy(self._delta(e, q), f).sum()) * self._escale
+        E = self.energies
+        E["released"] += ((E["work"] - before["work"]) - (stored_after - before["stored"])
+                          - (E["friction"] - before["friction"]))
+        if np.isfinite(self.broken_at_strain).any():
+            self._strain_last_break = max(self._strain_last_break, float(np.nanmax(self.broken_at_strain)))
+        self._record(f, res)
 
     def _break_and_relax(self, ratios: np.ndarray, f_now: np.ndarray) -> None:
         """Break the most overstressed bond(s) at the current strain and re-equilibrate (the load drop)."""

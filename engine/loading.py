@@ -38,7 +38,9 @@ def kernel_lateral(lateral: str, geometry_type: str, mode: str | None = None) ->
     - "auto": "free_plane" on brick_and_mortar (Sec. 5's uniaxial tension of the plane-strain RVE:
       Σ_yy = 0, ε_zz = 0; its slope is Eq 22's E_x, and its failure regimes are the paper's: docs/
       validation.md, issue 20), except on the sequential-linear route, which has "fixed" only (ε = 0
-      across, Sec. 3.2's moduli tests); "free_3d" on bulk;
+      across, Sec. 3.2's moduli tests), and on the implicit route, whose free lateral axis does not
+      yet reach equilibrium reliably after the cell has cracked (Newton and CG stall on a 600-particle
+      cell: docs/benchmarks.md); "free_3d" on bulk;
     - "free": "free_plane" on brick_and_mortar (in-plane lateral stress 0, ε_zz = 0: the paper's
       plane-strain RVE, Sec. 3.1), "free_3d" on bulk (uniaxial stress);
     - "free_3d": "free_3d" on any cell (both lateral stresses 0: the "free" of earlier versions);
@@ -47,7 +49,7 @@ def kernel_lateral(lateral: str, geometry_type: str, mode: str | None = None) ->
     if geometry_type not in ("brick_and_mortar", "bulk"):
         raise ValueError(f"geometry_type: {geometry_type!r} is not 'brick_and_mortar' or 'bulk'")
     rve = geometry_type == "brick_and_mortar"
-    auto_rve = "fixed" if mode == "sequential_linear" else "free_plane"
+    auto_rve = "fixed" if mode in ("sequential_linear", "implicit") else "free_plane"
     table = {"auto": auto_rve if rve else "free_3d", "free": "free_plane" if rve else "free_3d",
              "free_3d": "free_3d", "fixed": "fixed"}
     if lateral not in table:

@@ -236,7 +236,9 @@ class Contact(_Model):
     normal_reference: Literal["bond_length", "radii_sum"] = Field(
         "bond_length", description="Where a broken bond's compression starts: 'bond_length' (its rest length "
         "L0, where it was stress-free) or 'radii_sum' (R1 + R2, the spheres touching). Contacts between "
-        "never-bonded particles always start at R1 + R2. Allowed: 'bond_length', 'radii_sum'.",
+        "never-bonded particles always start at R1 + R2. 'radii_sum' is for packings bonded at contact: "
+        "the generated packings are bonded about 8 % overlapped (D = 0.65, Sec. 2.4), so each break frees "
+        "that overlap and the cell flies apart (docs/validation.md). Allowed: 'bond_length', 'radii_sum'.",
         json_schema_extra={"allowed": "'bond_length', 'radii_sum'"})
     tangential: Literal["bond", "mindlin"] = Field(
         "bond", description="Tangential stiffness in sticking: 'bond' (the intact k_t of Eq 4) or 'mindlin' "

@@ -84,11 +84,12 @@ def progress_report(direction: str, step: int, strain: float, stress: float, bro
             "broken_bonds": int(broken_bonds), "fraction": fraction, "eta_s": eta, **extra}
 
 
-def kernel_lateral(sd: Mapping[str, Any]) -> str:
-    """The lateral boundary of the spec as the loading kernel's mode (`engine.loading`)."""
+def kernel_lateral(sd: Mapping[str, Any], route_mode: str | None = None) -> str:
+    """The lateral boundary of the spec as the loading kernel's mode (`engine.loading`) on the route
+    of `route_mode` (default: the spec's solver.mode)."""
     from engine.loading import kernel_lateral as mapping
 
-    return mapping(sd["loading"]["lateral"], sd["geometry"]["type"], sd["solver"]["mode"])
+    return mapping(sd["loading"]["lateral"], sd["geometry"]["type"], route_mode or sd["solver"]["mode"])
 
 
 def static_moduli(sd: Mapping[str, Any], scene: Any, sn: np.ndarray, st: np.ndarray) -> dict[str, Any]:
@@ -163,6 +164,8 @@ def _failure_route(sd: Mapping[str, Any], why: str) -> tuple[str, str]:
     if sd["geometry"]["type"] == "brick_and_mortar" and implicit_has_law:
         ratio = float(sd["interface"]["young_modulus"]) / float(sd["tablet"]["young_modulus"])
         if ratio <= IMPLICIT_MODULUS_RATIO:
+            lateral = ("; loading.lateral 'auto' is 'fixed' (ε = 0 across) on this route"
+                       if sd["loading"]["lateral"] == "auto" else "")
             return "implicit", (f"{why}; E_i/E_t = {ratio:.3g} is at most {IMPLICIT_MODULUS_RATIO:g}: the implicit "
-                                "route, which inertia does not slow, with friction and contact")
+                                f"route, which inertia does not slow, with friction and contact{lateral}")
     return "full", f"{why}: the explicit route, with friction and contact"

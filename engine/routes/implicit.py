@@ -39,7 +39,7 @@ def make_run(ctx: RouteContext, direction: str) -> Any:
     sd, scene = ctx.sd, ctx.scene
     solver = sd["solver"]
     return ImplicitRun(scene.position, scene.radius, scene.box, scene.pairs, ctx.sn, ctx.st, ctx.sr,
-                       scene.bond_phase, direction=DIRECTION_AXIS[direction], lateral=kernel_lateral(sd),
+                       scene.bond_phase, direction=DIRECTION_AXIS[direction], lateral=kernel_lateral(sd, "implicit"),
                        friction=float(sd["friction"]), max_strain=sd["loading"]["max_strain"],
                        strain_increment=float(solver["strain_increment"]),
                        breaks_per_solve=int(solver["breaks_per_solve"]),

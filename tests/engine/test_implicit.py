@@ -26,7 +26,8 @@ from engine.static_solve import BondNetwork
 def rve_spec(n: int = 600) -> dict:
     """ρ = 6, k = 0.5, φ = 0.75, 3 layers, E_i/E_t = 0.1, Σ/E = 3e-3: the cell of test_runner, axial only."""
     spec = runner_rve_spec(n)
-    spec.update(name="implicit RVE", loading={"directions": ["axial"], "max_strain": None},
+    # ε = 0 across: 'auto' on this route, and pinned so that the explicit route compares on it
+    spec.update(name="implicit RVE", loading={"directions": ["axial"], "max_strain": None, "lateral": "fixed"},
                 solver={"mode": "implicit"})
     return spec
 

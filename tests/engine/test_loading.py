@@ -321,6 +321,7 @@ def test_kernel_lateral_maps_spec_values():
     # the sequential-linear route has ε = 0 across only: 'auto' is that there
     assert kernel_lateral("auto", "brick_and_mortar", "sequential_linear") == "fixed"
     assert kernel_lateral("auto", "brick_and_mortar", "full") == "free_plane"
+    assert kernel_lateral("auto", "brick_and_mortar", "implicit") == "fixed"
     with pytest.raises(ValueError):
         kernel_lateral("free_plane", "brick_and_mortar")  # a kernel mode, not a spec value
     with pytest.raises(ValueError):

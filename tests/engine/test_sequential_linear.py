@@ -155,6 +155,7 @@ def test_matches_the_explicit_route_at_a_tight_tolerance() -> None:
     from test_hard_cases import rho10
 
     s = rho10(4000, 2.5, 0.1)
+    s["loading"]["lateral"] = "fixed"  # the sequential-linear route's only boundary
     s["solver"]["kinetic_energy_tolerance"] = 1e-8
     ex = engine.run(copy.deepcopy(s))
     s["solver"]["kinetic_energy_tolerance"] = 1e-6
