@@ -577,26 +577,23 @@ def _release(b, params, history, mu, moment, normal_ref, bend_reset):
             history[b, k] = 0.0
         return before
     kt = params[b, P_KTC]
-    smax = -mu * kn * dN / kt
-    s = math.sqrt(s2)
-    if s > smax:
-        sc = smax / s
-        for k in range(3, 6):
-            history[b, k] *= sc
-        s2 = smax * smax
+    s2 = _cap_history(history, b, 3, s2, -mu * kn * dN / kt)  # Coulomb: |k_t s| <= mu |N|
     if bend_reset != 0 or moment == MOMENT_NONE:
-        for k in range(6, 9):
-            history[b, k] = 0.0
-        t2 = 0.0
+        t2 = _cap_history(history, b, 6, t2, 0.0)
     elif moment == MOMENT_CAPPED:
-        tmax = -mu * kn * dN * params[b, P_RSTAR] / kb
-        tm = math.sqrt(t2)
-        if tm > tmax:
-            sc = tmax / tm
-            for k in range(6, 9):
-                history[b, k] *= sc
-            t2 = tmax * tmax
+        t2 = _cap_history(history, b, 6, t2, -mu * kn * dN * params[b, P_RSTAR] / kb)  # |M_T| <= mu |N| R*
     return before - 0.5 * (kn * dN * dN + kt * s2 + kb * t2)
+
+
+@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL, inline="always")
+def _cap_history(history, b, k0, v2, vmax):
+    """Scale the 3-vector history[b, k0:k0 + 3] (squared norm v2) to norm vmax at most; its new v2."""
+    if v2 <= vmax * vmax:
+        return v2
+    sc = vmax / math.sqrt(v2) if v2 > 0.0 else 0.0
+    for k in range(k0, k0 + 3):
+        history[b, k] *= sc
+    return vmax * vmax
 
 
 def stability_bound(pairs: np.ndarray, params: np.ndarray, mass: np.ndarray, inertia: np.ndarray,
