@@ -220,3 +220,20 @@ def test_alumina_failure_regimes_with_free_lateral_stresses(s_i: float, regime: 
                              e_t=al["E_t"], damping=0.7, lateral="free_3d")
         regimes.append(_summary(s)["regime"])
     assert regimes == [regime] * len(SEEDS), regimes
+
+
+@pytest.mark.validation
+@pytest.mark.parametrize("s_i", [5.0e7, 2.0e8])
+def test_weak_interface_is_regime_1_under_the_default_boundary(s_i: float) -> None:
+    """Issue 20: under the default lateral boundary of a brick-and-mortar cell (plane strain with the
+    in-plane lateral stress free, `loading.lateral = "free"`) a weak interface fails in regime 1 with
+    the tablets whole, the paper's headline (Figs 14-15): docs/validation.md has 3 of 3 seeds at both
+    Σ_i (Σ_max 0.065 and 0.229 Σ_t, seed std 0.001-0.004), so all 3 seeds here, and Σ_max below
+    the 0.4 Σ_t plateau of a tablet cut (0.30: more than 5 seed stds below the ε = 0 runs' 0.416 ± 0.020)."""
+    al = vr.ALUMINA
+    for seed in SEEDS:
+        s = vr.fracture_spec(al["aspect_ratio"], al["overlap_ratio"], al["tablet_fraction"], N_FULL, seed,
+                             al["E_i"] / al["E_t"], s_i / al["S_t"], al["S_t"] / al["E_t"], 3, 1e-6,
+                             e_t=al["E_t"], damping=0.7, lateral="free")
+        sm = _summary(s)
+        assert sm["regime"] == 1 and sm["sigma_max"] / al["S_t"] < 0.30, (seed, sm["regime"], sm["sigma_max"])
