@@ -309,47 +309,48 @@ def beam_bond(b, lx, ly, lz, drot, i, j, params, history, load, broken, mu, mome
     kb = params[b, P_KB]
     ktw = params[b, P_KTW]
     dN = dist - params[b, P_L0]
-    if broken != 0 and normal_ref == NORMAL_RADII_SUM:
-        dN = dist - params[b, P_RSTAR] / (f * (1.0 - f))  # R* / (f (1 - f)) = R1 + R2
     fric = 0.0
     if broken == 0:
         N = kn * dN  # Eq 3
-    elif dN < 0.0:
-        # Broken bond in contact: the same normal stiffness, compression only; tangential force
-        # incremental (sticking, stiffness P_KTC) capped by Coulomb mu |N|; no twisting moment.
-        N = kn * dN
-        kt = params[b, P_KTC]
-        ktw = 0.0
-        twist = 0.0
-        s = math.sqrt(sx * sx + sy * sy + sz * sz)
-        smax = -mu * N / kt
-        if s > smax:
-            fric = kt * smax * (s - smax)  # mu |N| times the slip of this step
-            sc = smax / s
-            sx *= sc
-            sy *= sc
-            sz *= sc
-        if moment == MOMENT_NONE:
-            kb = 0.0
-            tx = ty = tz = 0.0
-        elif moment == MOMENT_CAPPED:
-            tm = math.sqrt(tx * tx + ty * ty + tz * tz)
-            tmax = -mu * N * params[b, P_RSTAR] / kb  # |M_T| <= mu |N| R*
-            if tm > tmax:
-                fric += kb * tmax * (tm - tmax)
-                sc = tmax / tm
-                tx *= sc
-                ty *= sc
-                tz *= sc
     else:
-        # Broken bond, open: no force, no moment; the history restarts at the next closure.
-        N = 0.0
-        kt = 0.0
-        kb = 0.0
-        ktw = 0.0
-        sx = sy = sz = 0.0
-        tx = ty = tz = 0.0
-        twist = 0.0
+        if normal_ref == NORMAL_RADII_SUM:
+            dN = dist - params[b, P_RSTAR] / (f * (1.0 - f))  # R* / (f (1 - f)) = R1 + R2
+        if dN < 0.0:
+            # Broken bond in contact: the same normal stiffness, compression only; tangential force
+            # incremental (sticking, stiffness P_KTC) capped by Coulomb mu |N|; no twisting moment.
+            N = kn * dN
+            kt = params[b, P_KTC]
+            ktw = 0.0
+            twist = 0.0
+            s = math.sqrt(sx * sx + sy * sy + sz * sz)
+            smax = -mu * N / kt
+            if s > smax:
+                fric = kt * smax * (s - smax)  # mu |N| times the slip of this step
+                sc = smax / s
+                sx *= sc
+                sy *= sc
+                sz *= sc
+            if moment == MOMENT_NONE:
+                kb = 0.0
+                tx = ty = tz = 0.0
+            elif moment == MOMENT_CAPPED:
+                tm = math.sqrt(tx * tx + ty * ty + tz * tz)
+                tmax = -mu * N * params[b, P_RSTAR] / kb  # |M_T| <= mu |N| R*
+                if tm > tmax:
+                    fric += kb * tmax * (tm - tmax)
+                    sc = tmax / tm
+                    tx *= sc
+                    ty *= sc
+                    tz *= sc
+        else:
+            # Broken bond, open: no force, no moment; the history restarts at the next closure.
+            N = 0.0
+            kt = 0.0
+            kb = 0.0
+            ktw = 0.0
+            sx = sy = sz = 0.0
+            tx = ty = tz = 0.0
+            twist = 0.0
     history[b, 0] = nx
     history[b, 1] = ny
     history[b, 2] = nz
