@@ -46,7 +46,11 @@ def test_dashboard_page_carries_the_policy(page: Page, service, console) -> None
     for name, value in (("x-content-type-options", "nosniff"), ("x-frame-options", "DENY"),
                         ("referrer-policy", "no-referrer")):
         assert response.headers[name] == value
-    assert "script-src 'self';" in response.headers["content-security-policy"]
+    # the dashboard's scripts come from this origin only, inline scripts are refused; 'unsafe-eval' is
+    # the one exception, on this page only, for plotly's WebGL plots (backend/security_headers.py)
+    csp = response.headers["content-security-policy"]
+    script_src = csp.split("script-src")[1].split(";")[0]
+    assert script_src.split() == ["'self'", "'unsafe-eval'"], csp
     expect(page.locator("#nav")).to_be_visible()  # signed in from the fragment, under the policy
     assert "token=" not in page.url
     assert console.unexpected() == [], console.unexpected()
