@@ -3,10 +3,16 @@
 Cases (brick-and-mortar cells of ρ = 6, k = 0.5, φ = 0.75, 3 layers, Σ_t/E_t = 3e-3 unless said):
 - `nacre`: E_i/E_t = 0.1, Σ_i/Σ_t = 1/6 (the cell of tests/engine/test_runner.py);
 - `soft`: E_i/E_t = 1e-3, Σ_t/E_t = 5e-4, Σ_i/Σ_t = 1/6 (issue 23's soft interface, Σ_i/E_i = 0.083);
-- `mid`: E_i/E_t = 1e-2, the strengths of `soft`.
+- `mid`: E_i/E_t = 1e-2, the strengths of `soft`;
+- `alumina`: examples/alumina.json (the nacre-like alumina of Sec. 5, 4 layers, both directions, the
+  loading's defaults: issue 23's target case);
+- `soft_rho1`: ρ = 10, ρ0 = 1, φ = 0.87, E_i/E_t = 1e-3, Σ_t/E_t = 5e-4, Σ_i/Σ_t = 1/6, 4 layers, both
+  directions (issue 23's soft-interface target).
 
 Each case runs on the routes asked (`--routes`): `explicit` (solver.mode full at the default Eq 8
-tolerance), `explicit_tight` (tolerance 1e-8: the reference of Σ_max, W and friction), `implicit`,
+tolerance), `explicit_tight` (tolerance 1e-8: the reference of Σ_max, W and friction), `predicted`
+(the explicit route with the static predictor, what `solver.mode = "auto"` runs; `predicted_tight` at
+tolerance 1e-7), `implicit`,
 `sequential_linear` (the reference of Σ_init), and `implicit_half`, `implicit_quarter` (the implicit
 route at half and a quarter of its default strain increment: its convergence). For each: particles,
 bonds, steps (explicit) or linear solves (implicit, sequential), the wall time split into packing,
@@ -37,8 +43,24 @@ from bench.results_cache import merge_into
 CACHE = Path(__file__).with_name("results") / "time_to_solution.json"
 
 
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
 def case_spec(case: str, n: int, seed: int = 1) -> dict[str, Any]:
-    """The spec of a case (axial direction, to failure)."""
+    """The spec of a case (axial direction, to failure; `alumina` and `soft_rho1`: both directions, the
+    loading's defaults)."""
+    if case == "alumina":  # issue 23's target: examples/alumina.json (4 layers, both directions)
+        spec = json.loads((EXAMPLES / "alumina.json").read_text())
+        spec["discretization"] = {**spec["discretization"], "particles": n, "seed": seed}
+        return spec
+    if case == "soft_rho1":  # issue 23's soft target: ρ = 10, ρ0 = 1, φ = 0.87, E_i/E_t = 1e-3, 4 layers
+        return {"name": "time to solution: soft_rho1",
+                "geometry": {"type": "brick_and_mortar", "aspect_ratio": 10, "overlap_ratio": 0.1,
+                             "tablet_fraction": 0.87, "thickness_layers": 4},
+                "tablet": {"young_modulus": 1e11, "poisson_ratio": 0.2, "strength": 5e7},
+                "interface": {"young_modulus": 1e8, "poisson_ratio": 0.2, "strength": 5e7 / 6},
+                "loading": {"directions": ["axial", "transverse"], "max_strain": None},
+                "discretization": {"particles": n, "seed": seed}}
     et = 1.0e11
     if case == "nacre":
         st, ei = 3.0e8, 1.0e10
@@ -59,6 +81,10 @@ def case_spec(case: str, n: int, seed: int = 1) -> dict[str, Any]:
 
 
 ROUTE_SOLVER = {"explicit": {"mode": "full"}, "explicit_tight": {"mode": "full", "kinetic_energy_tolerance": 1e-8},
+                # the explicit route with the static predictor (engine/predictor.py): what `auto` loads to
+                # failure with; `predicted_tight` is it at 1e-7, its own convergence in the tolerance
+                "predicted": {"mode": "full", "predictor": "static"},
+                "predicted_tight": {"mode": "full", "predictor": "static", "kinetic_energy_tolerance": 1e-7},
                 "implicit": {"mode": "implicit"}, "sequential_linear": {"mode": "sequential_linear"},
                 # the implicit route's convergence in its load increment (default 1e-4, halved twice)
                 "implicit_half": {"mode": "implicit", "strain_increment": 5e-5},
@@ -102,7 +128,11 @@ def run_route(case: str, route: str, n: int) -> dict[str, Any]:
             "dissipated_energy": d["dissipated_energy"], "friction_work": d["friction_work"], "regime": s["regime"],
             "end_reason": d["end_reason"], "energy_balance_error": s["energy_balance_error"],
             "max_equilibrium_residual": float(np.max(c["ke_normalized"])) if route.startswith("implicit") else None,
-            "broken": int(sum(d["broken_bonds"].values())), "threads": int(os.environ.get("NUMBA_NUM_THREADS", 0))}
+            "broken": int(sum(d["broken_bonds"].values())), "threads": int(os.environ.get("NUMBA_NUM_THREADS", 0)),
+            "steps_by_direction": {k: v["steps"] for k, v in s["directions"].items()},
+            "E_y": s["E_y"], "E_y_explicit": s.get("E_y_explicit"),
+            "sigma_max_by_direction": {k: v["sigma_max"] for k, v in s["directions"].items()},
+            "predictor": s.get("predictor")}
 
 
 def _err(v: Any, ref: Any) -> str:

@@ -46,21 +46,22 @@ C_PEAK, C_PEAK_STRAIN, C_RUNAWAY, C_E0, C_MAX_STRAIN, C_LAT_MAX, C_SKIN, C_HOLD 
 C_MOMENT, C_NORMAL_REF, C_BEND_RESET = range(18, 21)
 N_CTRL = 21
 # ictrl (int64) slots
-I_AXIS, I_LATERAL, I_LOADING, I_STEP, I_ADAPT, I_NBROKEN, I_CONTACTS, I_HELD = range(8)
-N_ICTRL = 8
+I_AXIS, I_LATERAL, I_LOADING, I_STEP, I_ADAPT, I_NBROKEN, I_CONTACTS, I_HELD, I_PREDICT = range(9)
+N_ICTRL = 9
 # ictrl[I_LATERAL] codes (kept from the first checkpoints: 1 was "free", both other axes servoed).
 # Each call expands the code into per-axis servo flags once, before the step loop.
 LAT_FIXED, LAT_FREE_3D, LAT_SHEAR, LAT_FREE_PLANE = 0, 1, 2, 3
 # acc (float64) energy ledger [J]
-A_WCELL, A_WFORCE, A_STORED, A_KT, A_KR, A_FRIC, A_DAMP, A_BREAK = range(8)
-N_ACC = 8
+A_WCELL, A_WFORCE, A_STORED, A_KT, A_KR, A_FRIC, A_DAMP, A_BREAK, A_WPRED = range(9)
+N_ACC = 9
 # obs (float64) observables of the last step
 O_KE_NORM, O_MAXNR, O_BAD, O_DISP, O_DEPS0, O_DEPS1, O_DEPS2 = range(7)
 N_OBS = 8
 # per-bond-chunk partial columns: stress 0..8, stored 9, fric 10, maxNR 11, nflag 12, bad 13, release 14
 NB_PART = 15
-# per-particle-chunk partial columns: kin trans 0, kin rot 1, damp 2, ext work 3, max disp^2 4
-NP_PART = 5
+# per-particle-chunk partial columns: kin trans 0, kin rot 1, damp 2, ext work 3, max disp^2 4,
+# predictor work 5
+NP_PART = 6
 
 
 @numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL, inline="always")
@@ -71,7 +72,7 @@ def _sgn(a):
 
 @numba.njit(cache=True, parallel=True, fastmath=FASTMATH, error_model=ERROR_MODEL)
 def run_steps(nsteps, dt,
-              x, v, w, m, inertia, radius, fixed, F, T, Fd, Td, Fext, Text, rot, drot,
+              x, v, w, m, inertia, radius, fixed, F, T, Fd, Td, Fext, Text, rot, drot, chi,
               pairs, params, history, load, broken, flag, bat,
               indptr, adj,
               cpairs, cparams, chistory, cload, fc, tc, cref, cref_eps,
@@ -175,11 +176,13 @@ def run_steps(nsteps, dt,
         sy_ = scale[1]
         sz_ = scale[2]
         contacts = ictrl[I_CONTACTS]
+        predict = ictrl[I_PREDICT] != 0 and (deps[0] != 0.0 or deps[1] != 0.0 or deps[2] != 0.0)
         # 2. first half kick, drift, affine move, rotation increments
         for c in numba.prange(npc):
             dmp = 0.0
             wex = 0.0
             dmax = 0.0
+            wpr = 0.0
             for p in range(c * PARTICLE_CHUNK, min(n, (c + 1) * PARTICLE_CHUNK)):
                 if fixed[p] != 0:
                     drot[p, 0] = 0.0
@@ -204,12 +207,37 @@ def run_steps(nsteps, dt,
                         w[p, a] = wb
                         dmp += Td[p, a] * (wa + wb)
                         wex += Text[p, a] * (wa + wb)
-                    xn0 = (x[p, 0] + v[p, 0] * dt) * sx_
-                    xn1 = (x[p, 1] + v[p, 1] * dt) * sy_
-                    xn2 = (x[p, 2] + v[p, 2] * dt) * sz_
+                    xn0 = x[p, 0] + v[p, 0] * dt
+                    xn1 = x[p, 1] + v[p, 1] * dt
+                    xn2 = x[p, 2] + v[p, 2] * dt
                     px = w[p, 0] * dt
                     py = w[p, 1] * dt
                     pz = w[p, 2] * dt
+                    if predict:
+                        # the quasi-static predictor: the linear fluctuation of this step's strain
+                        # increment (chi per unit strain), moved kinematically, velocities untouched;
+                        # its work is booked with the internal forces before and after the move
+                        for k in range(6):
+                            du = chi[0, p, k] * deps[0] + chi[1, p, k] * deps[1] + chi[2, p, k] * deps[2]
+                            if k < 3:
+                                wpr -= (F[p, k] - Fd[p, k] - Fext[p, k]) * du
+                            else:
+                                wpr -= (T[p, k - 3] - Td[p, k - 3] - Text[p, k - 3]) * du
+                            if k == 0:
+                                xn0 += du
+                            elif k == 1:
+                                xn1 += du
+                            elif k == 2:
+                                xn2 += du
+                            elif k == 3:
+                                px += du
+                            elif k == 4:
+                                py += du
+                            else:
+                                pz += du
+                    xn0 *= sx_
+                    xn1 *= sy_
+                    xn2 *= sz_
                     c1, c2 = rotation_coefficients(px, py, pz)
                     drot[p, 0] = px
                     drot[p, 1] = py
@@ -244,15 +272,19 @@ def run_steps(nsteps, dt,
             ppart[c, 2] = dmp
             ppart[c, 3] = wex
             ppart[c, 4] = dmax
+            ppart[c, 5] = wpr
         dmp = 0.0
         wex = 0.0
         dmax = 0.0
+        wpr = 0.0
         for c in range(npc):
             dmp += ppart[c, 2]
             wex += ppart[c, 3]
             dmax = max(dmax, ppart[c, 4])
+            wpr += ppart[c, 5]
         acc[A_DAMP] -= q * dmp
         acc[A_WFORCE] += q * wex
+        acc[A_WPRED] += 0.5 * wpr
         obs[O_DISP] = math.sqrt(dmax)
         box[0] = bx
         box[1] = by
@@ -407,6 +439,7 @@ def run_steps(nsteps, dt,
             kr_ = 0.0
             dmp = 0.0
             wex = 0.0
+            wpr = 0.0
             for p in range(c * PARTICLE_CHUNK, min(n, (c + 1) * PARTICLE_CHUNK)):
                 f0 = Fext[p, 0]
                 f1 = Fext[p, 1]
@@ -457,6 +490,22 @@ def run_steps(nsteps, dt,
                         v[p, a] = 0.0
                         w[p, a] = 0.0
                     continue
+                if predict:
+                    # the predictor's work, second half: internal forces after the move
+                    for k in range(6):
+                        du = chi[0, p, k] * deps[0] + chi[1, p, k] * deps[1] + chi[2, p, k] * deps[2]
+                        if k == 0:
+                            wpr -= (f0 - Fext[p, 0]) * du
+                        elif k == 1:
+                            wpr -= (f1 - Fext[p, 1]) * du
+                        elif k == 2:
+                            wpr -= (f2 - Fext[p, 2]) * du
+                        elif k == 3:
+                            wpr -= (t0 - Text[p, 0]) * du
+                        elif k == 4:
+                            wpr -= (t1 - Text[p, 1]) * du
+                        else:
+                            wpr -= (t2 - Text[p, 2]) * du
                 # local non-viscous damping: -alpha |F| sign(v) per component
                 d0 = -alpha * abs(f0) * _sgn(v[p, 0])
                 d1 = -alpha * abs(f1) * _sgn(v[p, 1])
@@ -495,15 +544,19 @@ def run_steps(nsteps, dt,
             ppart[c, 1] = kr_
             ppart[c, 2] = dmp
             ppart[c, 3] = wex
+            ppart[c, 5] = wpr
         kt_ = 0.0
         kr_ = 0.0
         dmp = 0.0
         wex = 0.0
+        wpr = 0.0
         for c in range(npc):
             kt_ += ppart[c, 0]
             kr_ += ppart[c, 1]
             dmp += ppart[c, 2]
             wex += ppart[c, 3]
+            wpr += ppart[c, 5]
+        acc[A_WPRED] += 0.5 * wpr
         acc[A_KT] = 0.5 * kt_
         acc[A_KR] = 0.5 * kr_
         acc[A_DAMP] -= q * dmp

@@ -28,7 +28,7 @@ from engine.simulation import Simulation
 
 CURVE_KEYS = ("step", "strain", "stress", "lateral_strain", "broken_interface", "broken_tablet", "broken_mixed",
               "kinetic_energy", "ke_normalized", "work_cell", "stored_energy", "friction_energy",
-              "damping_energy", "released_energy", "energy_residual")
+              "damping_energy", "released_energy", "energy_residual", "work_predictor")
 
 
 def kernel_lateral(lateral: str, geometry_type: str, mode: str | None = None) -> str:
@@ -174,6 +174,7 @@ class LoadingRun:
         cv["damping_energy"].append(e["damping"])
         cv["released_energy"].append(e["released"])
         cv["energy_residual"].append(e["residual"])
+        cv["work_predictor"].append(e["work_predictor"])
 
     def fraction_done(self) -> float:
         """Rough estimate of the fraction done: strain over the cap, or the post-peak stress drop."""
@@ -277,5 +278,8 @@ class LoadingRun:
         self.progress = progress
         self.progress_every_s = float(sc("run.progress_every_s"))
         self._last_progress = -np.inf
-        self._curve = {k: list(np.asarray(state[f"curve.{k}"])) for k in CURVE_KEYS}
+        # a state from before the predictor has no work_predictor curve: zeros of its length
+        n_rec = len(np.asarray(state["curve.step"]))
+        self._curve = {k: list(np.asarray(state[f"curve.{k}"]) if f"curve.{k}" in state else np.zeros(n_rec))
+                       for k in CURVE_KEYS}
         return self

@@ -258,6 +258,10 @@ def _summarize(sd: Mapping[str, Any], scene: Scene, params: Mapping[str, Any], c
                 slope_moduli["nu"] = float(-(e[use] @ lat[use]) / (e[use] @ e[use])) if use.any() else None
     s.update(slope_moduli)
     explicit = route_name == "explicit" and bool(runs)
+    if route_name == "explicit":
+        from engine.routes.base import predictor_of
+
+        s["predictor"] = predictor_of(sd)  # 'static' or 'none' (engine/predictor.py)
     if static is not None:
         # E_x, E_y (bulk: E, ν) are the quasi-static values of the network: the static solve's where
         # one was made; an explicit run's own slopes keep their names `<key>_explicit`

@@ -249,6 +249,7 @@ class Simulation:
         self._tc = np.zeros((n, 3))
         self._cref = np.zeros((n, 3))
         self._cref_eps = np.zeros(3)
+        self.chi = np.zeros((3, n, 6))
 
     def _enable_contacts(self) -> None:
         self.ictrl[K.I_CONTACTS] = 1
@@ -304,7 +305,7 @@ class Simulation:
             kernel = K.run_steps_serial if self.n < below else K.run_steps
             code, done = kernel(
                 left, self.dt, p.position, p.velocity, p.omega, p.mass, p.inertia, p.radius, p.fixed, p.force,
-                p.torque, p.damp_force, p.damp_torque, p.ext_force, p.ext_torque, p.rotation, p.drot,
+                p.torque, p.damp_force, p.damp_torque, p.ext_force, p.ext_torque, p.rotation, p.drot, self.chi,
                 b.pairs, b.params, b.history, b.load, b.broken, b.flag, b.broken_at_strain,
                 self.indptr, self.adj, c.pairs, c.params, c.history, c.load, self._fc, self._tc, self._cref,
                 self._cref_eps, self.box0, self.eps, self.box, self.ctrl, self.ictrl, self.acc,
@@ -331,6 +332,26 @@ class Simulation:
             elif code == K.MAX_STRAIN:
                 return code
         return code
+
+    def set_predictor(self, chi: ArrayLike | None) -> None:
+        """Quasi-static predictor of the loading: chi (3, n, 6) is the fluctuation [m] and rotation
+        [rad] of each particle per unit normal strain ε_xx, ε_yy, ε_zz (the linear static solve of the
+        network, `engine.static_solve.BondNetwork.fluctuation`). Each loading step then moves the
+        particles by chi · Δε besides the affine move, so that a linear elastic network follows its
+        equilibrium with no kinetic energy; the dynamics corrects what the predictor misses (breaks,
+        contacts, friction), and the work of the internal forces along the predicted moves is booked
+        as `work_predictor` in the energy balance. None switches it off."""
+        if chi is None:
+            self.chi = np.zeros((3, self.n, 6))
+            self.ictrl[K.I_PREDICT] = 0
+            return
+        chi = np.asarray(chi, dtype=float)
+        if chi.shape != (3, self.n, 6) or not np.all(np.isfinite(chi)):
+            raise SetupError(f"predictor: expected a finite (3, {self.n}, 6) array, got shape {chi.shape}")
+        chi = chi.copy()
+        chi[:, self.particles.fixed != 0] = 0.0
+        self.chi = chi
+        self.ictrl[K.I_PREDICT] = 1
 
     def step(self, nsteps: int = 1) -> None:
         """Free dynamics for nsteps steps under the current (fixed) cell."""
@@ -372,8 +393,8 @@ class Simulation:
         self.acc[K.A_KT] = 0.5 * float(np.sum(p.mass[:, None] * p.velocity**2))
         self.acc[K.A_KR] = 0.5 * float(np.sum(p.inertia[:, None] * p.omega**2))
         self.ctrl[K.C_E0] = self.acc[K.A_KT] + self.acc[K.A_KR] + self.acc[K.A_STORED] - (
-            self.acc[K.A_WCELL] + self.acc[K.A_WFORCE] - self.acc[K.A_FRIC] - self.acc[K.A_DAMP]
-            - self.acc[K.A_BREAK])
+            self.acc[K.A_WCELL] + self.acc[K.A_WFORCE] + self.acc[K.A_WPRED] - self.acc[K.A_FRIC]
+            - self.acc[K.A_DAMP] - self.acc[K.A_BREAK])
 
     @property
     def broken_count(self) -> int:
@@ -396,7 +417,8 @@ class Simulation:
     # -- checkpoint ------------------------------------------------------------------------------
     _SCALARS = ("friction", "density", "mass_scale", "inertia_scale", "contacts_allowed", "contact_skin", "dt",
                 "dt_critical")
-    _ARRAYS = ("box0", "box", "eps", "ctrl", "ictrl", "acc", "stress_tensor", "obs", "_fc", "_tc", "_cref", "_cref_eps")
+    _ARRAYS = ("box0", "box", "eps", "ctrl", "ictrl", "acc", "stress_tensor", "obs", "_fc", "_tc", "_cref", "_cref_eps",
+               "chi")
 
     def get_state(self) -> dict:
         """Everything needed to resume bit-identically: a dict of NumPy arrays and scalars."""
@@ -426,5 +448,6 @@ class Simulation:
         self.contact_law = ContactLaw(**{**law, "poisson": tuple(law["poisson"])})
         self._finish_setup()
         for k in self._ARRAYS:
-            setattr(self, k, np.array(state[f"sim.{k}"], copy=True))
+            if f"sim.{k}" in state:  # a state without the predictor (chi) keeps it off
+                setattr(self, k, np.array(state[f"sim.{k}"], copy=True))
         return self

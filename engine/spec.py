@@ -284,7 +284,7 @@ class Solver(_Model):
         "auto", description="'auto' (default): the cheapest route that gives what the spec asks "
         "(engine.routes.choose; the summary's route and route_reason say which and why): the static solve "
         "when every loaded direction stays below the linear first-break strain (max_strain set); to failure "
-        "the implicit route on a brick-and-mortar cell with E_i/E_t <= 1e-3, else the explicit route; "
+        "the explicit route with the static predictor (solver.predictor); "
         "'full': load to failure (explicit, with friction and contact after breakage); "
         "'moduli': elastic moduli only, by the static solve of the intact bond network; 'sequential_linear': "
         "the elastic-brittle part without time stepping, one linear solve per bond break (initiation, "
@@ -320,6 +320,14 @@ class Solver(_Model):
         "route) and reports the explicit moduli's error against it (summary E_x_static, E_y_static, "
         "elastic_route_error; one static solve more, docs/benchmarks.md); 'none' skips it. Allowed: "
         "'static', 'none'.", json_schema_extra={"allowed": "'static', 'none'"})
+    predictor: Literal["auto", "static", "none"] = Field(
+        "auto", description="Explicit route: 'static' moves each particle with every strain increment along "
+        "the linear static solve's fluctuation per unit strain (engine/predictor.py), so that the time stepping "
+        "relaxes only what the linear network does not know (breaks, contacts, friction); the quasi-static "
+        "limit is unchanged and the loading reaches it in fewer steps (docs/benchmarks.md); 'none': the affine "
+        "move only (the paper's loading); 'auto' (default): 'static' where solver.mode is 'auto', 'none' where "
+        "it is 'full' (the paper's reference). Allowed: 'auto', 'static', 'none'.",
+        json_schema_extra={"allowed": "'auto', 'static', 'none'"})
     strain_step_max: float = _f(config.STRAIN_STEP_MAX, 1e-10, 1e-4,
                                 doc="Largest imposed strain increment per time step (the strain rate cap of the "
                                     "Eq 8 controller, which adapts below it).")

@@ -17,12 +17,17 @@ DIRECTION_COL = {"axial": 0, "transverse": 1}
 #: (tests/engine/test_static_solve.py, agreement with the explicit engine), so a 10 % margin keeps
 #: every bond intact on the loading the static route replaces.
 FIRST_BREAK_MARGIN = 0.9
-#: `auto` loads a brick-and-mortar cell to failure on the implicit route when E_i/E_t is at most this:
-#: measured at 1e-3 (bench/time_to_solution.py, docs/benchmarks.md), the implicit route costs what the
-#: explicit default costs (600 and 1,500 particles) and its Σ_init is the quasi-static one (−0.3 %,
-#: +5.6 % against the sequential-linear route, where the explicit default is −8.4 %, −68.6 %); at
-#: 1e-2 and 0.1 the explicit default is 6-15× cheaper, so they stay on the explicit route
-IMPLICIT_MODULUS_RATIO = 1e-3
+
+
+def predictor_of(sd: Mapping[str, Any]) -> str:
+    """The explicit route's predictor of a filled-in spec: `solver.predictor`, where 'auto' is
+    'static' on `solver.mode = "auto"` (the default route to failure) and 'none' on 'full' (the
+    paper's loading, the reference)."""
+    solver = sd["solver"]
+    asked = solver.get("predictor", "auto")
+    if asked != "auto":
+        return asked
+    return "static" if solver["mode"] == "auto" else "none"
 
 
 @dataclass
@@ -133,9 +138,8 @@ def choose(sd: Mapping[str, Any], scene: Any, sn: np.ndarray, st: np.ndarray, sr
 
     `auto`: moduli only when every direction has a `max_strain` below `FIRST_BREAK_MARGIN` of its
     linear first-break strain (the static solve decides; no bond breaks, so the static answer is the
-    quasi-static limit exactly); loading to failure: the implicit route on a brick-and-mortar cell
-    with E_i/E_t ≤ IMPLICIT_MODULUS_RATIO, else the explicit route (the paper's); both keep friction
-    and contact after breakage.
+    quasi-static limit exactly); loading to failure: the explicit route with the static predictor
+    (`_failure_route`), friction and contact after breakage kept.
     """
     mode = sd["solver"]["mode"]
     if mode != "auto":
@@ -154,18 +158,11 @@ def choose(sd: Mapping[str, Any], scene: Any, sn: np.ndarray, st: np.ndarray, sr
 
 
 def _failure_route(sd: Mapping[str, Any], why: str) -> tuple[str, str]:
-    """(mode, reason) of a load with bond breaks: implicit on a brick-and-mortar cell whose E_i/E_t is
-    at most IMPLICIT_MODULUS_RATIO (a stiff tablet on a soft interface: the explicit route's time
-    step is the tablet's, its relaxation the interface's) with a contact law the implicit route has
-    (`config.IMPLICIT_CONTACT_LAW`), else the explicit route."""
-    from engine.spec import Contact
-
-    implicit_has_law = not Contact(**(sd.get("contact") or {})).implicit_unsupported()
-    if sd["geometry"]["type"] == "brick_and_mortar" and implicit_has_law:
-        ratio = float(sd["interface"]["young_modulus"]) / float(sd["tablet"]["young_modulus"])
-        if ratio <= IMPLICIT_MODULUS_RATIO:
-            lateral = ("; loading.lateral 'auto' is 'fixed' (ε = 0 across) on this route"
-                       if sd["loading"]["lateral"] == "auto" else "")
-            return "implicit", (f"{why}; E_i/E_t = {ratio:.3g} is at most {IMPLICIT_MODULUS_RATIO:g}: the implicit "
-                                f"route, which inertia does not slow, with friction and contact{lateral}")
-    return "full", f"{why}: the explicit route, with friction and contact"
+    """(mode, reason) of a load with bond breaks: the explicit route with the static predictor
+    (`engine.predictor`): an intact network follows its equilibrium at any loading rate, so the
+    time stepping relaxes only the breaks and what follows them. On the benchmark cells it is the
+    cheapest route to failure at every E_i/E_t measured (bench/time_to_solution.py, docs/benchmarks.md),
+    the soft interfaces included, where the implicit route stalls after the peak."""
+    pred = predictor_of(sd)
+    how = "with the static predictor" if pred == "static" else "without a predictor (solver.predictor 'none')"
+    return "full", f"{why}: the explicit route {how}, with friction and contact"

@@ -18,6 +18,7 @@ from engine.routes.base import (
     RouteOutcome,
     flatten,
     kernel_lateral,
+    predictor_of,
     progress_report,
     scalar,
     static_moduli,
@@ -30,8 +31,10 @@ NEEDS_COMPILE = True
 
 
 def make_loading(scene: Any, sn: np.ndarray, st: np.ndarray, sr: np.ndarray, sd: Mapping[str, Any],
-                 direction: str) -> Any:
-    """The `LoadingRun` of one direction of the spec on the scene (a fresh Simulation)."""
+                 direction: str, static: Mapping[str, Any] | None = None) -> Any:
+    """The `LoadingRun` of one direction of the spec on the scene (a fresh Simulation); with
+    the static predictor (`predictor_of`) the static solve `static` (`static_moduli`; solved here if
+    None) gives its quasi-static predictor."""
     from engine.bond_law import ContactLaw
     from engine.loading import LoadingRun
     from engine.simulation import Simulation
@@ -41,6 +44,12 @@ def make_loading(scene: Any, sn: np.ndarray, st: np.ndarray, sr: np.ndarray, sd:
                      scene.particle_phase, friction=float(sd["friction"]),
                      density=float(solver["particle_density"]), damping=float(solver["damping"]),
                      dt_safety=float(solver["time_step_factor"]), contact_law=ContactLaw.from_spec(sd))
+    if predictor_of(sd) == "static":
+        from engine.predictor import predictor_field
+
+        if static is None:
+            static = static_moduli(sd, scene, sn, st)
+        sim.set_predictor(predictor_field(static["network"], sim.n))
     max_strain = sd["loading"]["max_strain"]
     return LoadingRun(sim, direction=DIRECTION_AXIS[direction], lateral=kernel_lateral(sd),
                       max_strain=None if max_strain is None else float(max_strain),
@@ -77,6 +86,11 @@ def run(ctx: RouteContext) -> RouteOutcome:
 
     static, extra = _static_check(ctx)
     sd, checkpoint, progress = ctx.sd, ctx.checkpoint, ctx.progress
+    predictor_static = ctx.static if static is None else static
+    if predictor_of(sd) == "static" and predictor_static is None:
+        t0 = time.perf_counter()
+        predictor_static = static_moduli(sd, ctx.scene, ctx.sn, ctx.st)  # the predictor's solve
+        ctx.timings["static_check"] = ctx.timings.get("static_check", 0.0) + time.perf_counter() - t0
     saved = checkpoint.load() if checkpoint is not None else None
     interval = float(getattr(checkpoint, "interval_s", 30.0)) if checkpoint is not None else np.inf
     # wall time of one compiled chunk between progress reports and checkpoint chances
@@ -95,7 +109,7 @@ def run(ctx: RouteContext) -> RouteOutcome:
         if saved is not None and current == direction:
             lr = LoadingRun.from_state(unflatten(direction, saved))
         else:
-            lr = make_loading(ctx.scene, ctx.sn, ctx.st, ctx.sr, sd, direction)
+            lr = make_loading(ctx.scene, ctx.sn, ctx.st, ctx.sr, sd, direction, predictor_static)
         runs[direction] = lr
         capture = captures[direction] = _capture(ctx, direction, saved)
         finished = lr.finished

@@ -131,8 +131,8 @@ def test_spec_contact_fields_and_route():
     validate_spec({"name": "c", "solver": {"mode": "implicit"}, "contact": {"tangential": "mindlin"}})
     from engine.routes.base import _failure_route
 
+    # `auto` loads to failure on the explicit route, which has every law
     soft = validate_spec({"name": "c", "interface": {"young_modulus": 4e8, "strength": 5e6}}).model_dump()
-    assert _failure_route(soft, "x")[0] == "implicit"
     soft["contact"]["moment"] = "none"
     assert _failure_route(soft, "x")[0] == "full"
 

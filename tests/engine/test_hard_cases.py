@@ -30,14 +30,14 @@ def alumina(n: int, s_i_over_s_t: float, seed: int = 1, **solver) -> dict:
             "solver": {"mode": "full", "kinetic_energy_tolerance": 1e-6, **solver}}
 
 
-def rho10(n: int, rho0: float, e_ratio: float, seed: int = 1) -> dict:
+def rho10(n: int, rho0: float, e_ratio: float, seed: int = 1, predictor: str = "none") -> dict:
     return {"name": "hard case", "geometry": {"type": "brick_and_mortar", "aspect_ratio": 10.0,
                                               "overlap_ratio": rho0 / 10.0, "tablet_fraction": 0.87,
                                               "thickness_layers": 3},
             "tablet": {"young_modulus": 1e11, "poisson_ratio": 0.2, "strength": 2e7},
             "interface": {"young_modulus": e_ratio * 1e11, "poisson_ratio": 0.2, "strength": 2e7 / 6},
             "loading": {"directions": ["axial"]}, "discretization": {"particles": n, "seed": seed},
-            "solver": {"mode": "full", "kinetic_energy_tolerance": 1e-6}}
+            "solver": {"mode": "full", "kinetic_energy_tolerance": 1e-6, "predictor": predictor}}
 
 
 def report(case: str, **values) -> None:
@@ -76,17 +76,26 @@ def test_time_step_factor_outside_the_range_names_the_field() -> None:
         validate_spec(s)
 
 
-def test_near_critical_time_step_never_diverges_silently() -> None:
+@pytest.mark.parametrize("predictor", ["none", "static"])
+def test_near_critical_time_step_never_diverges_silently(predictor: str) -> None:
     """At the largest allowed factor (0.95 of the setup bound) a fracture run with contacts either
     finishes with a finite summary and a closed energy balance, or stops with SimulationError
     naming the step: it never returns NaN. Energy balance bound 5 %: the released-energy
     bookkeeping of breaks is exact, the residual is the trapezoid work of the affine steps (2 %
-    measured on alumina at the default factor)."""
+    measured on alumina at the default factor). The same with the static predictor (the default
+    route to failure, engine/predictor.py): its moves are booked as work in the balance."""
     from dem_helpers import make_sim
 
     from engine.loading import LoadingRun
+    from engine.predictor import predictor_field
+    from engine.static_solve import BondNetwork
 
     sim = make_sim((10, 6, 6), strength=2e9, dt_safety=0.95)
+    if predictor == "static":
+        b, p = sim.bonds, sim.particles
+        net = BondNetwork(p.position, p.radius, sim.box, b.pairs, b.sigma_n, b.sigma_t, columns=(0, 1, 2),
+                          solver="direct")
+        sim.set_predictor(predictor_field(net, sim.n))
     run = LoadingRun(sim, "x", "fixed", record_every=50)
     try:
         run.advance(max_steps=100000)
@@ -154,23 +163,26 @@ def dt_critical(spec: dict) -> float:
 
 @pytest.mark.validation
 @pytest.mark.timeout(3600)
-def test_avalanche_at_4_gpa() -> None:
+@pytest.mark.parametrize("predictor", ["none", "static"])
+def test_avalanche_at_4_gpa(predictor: str) -> None:
     """Σ_i = 4 GPa (Σ_i/Σ_t = 0.755, regime 3): the tablets fail in one avalanche. No NaN; the
     loading was held while the burst decayed (Eq 8: the controller's hold counter); halving the
-    strain step moves Σ_max by under 3 % (the quasi-static limit is reached)."""
+    strain step moves Σ_max by under 3 % (the quasi-static limit is reached). On the paper's loading
+    and with the static predictor (the default route to failure)."""
     from engine import config
 
-    res = engine.run(copy.deepcopy(alumina(9500, 4.0 / 5.3)))
+    res = engine.run(copy.deepcopy(alumina(9500, 4.0 / 5.3, predictor=predictor)))
     sm = res.summary
     finite_summary(sm)
     cv = res.curves["axial"]
     assert np.max(cv["ke_normalized"]) > 1e-6  # a burst happened
     assert sm["regime"] == 3
-    slow = alumina(9500, 4.0 / 5.3)
+    slow = alumina(9500, 4.0 / 5.3, predictor=predictor)
     slow["solver"]["strain_step_max"] = config.STRAIN_STEP_MAX / 2  # half the strain rate cap
     sm2 = engine.run(copy.deepcopy(slow)).summary
     finite_summary(sm2)
-    report("avalanche 4 GPa", particles=sm["particles"], sigma_max_over_S_t=sm["sigma_max"] / S_T,
+    report(f"avalanche 4 GPa, predictor {predictor}", particles=sm["particles"],
+           sigma_max_over_S_t=sm["sigma_max"] / S_T,
            sigma_max_half_step_over_S_t=sm2["sigma_max"] / S_T, shift=sm2["sigma_max"] / sm["sigma_max"] - 1,
            max_ke_normalized=float(np.max(cv["ke_normalized"])), steps=int(sm["steps"]),
            regime=sm["regime"], energy_balance=sm["energy_balance_error"],
@@ -181,7 +193,8 @@ def test_avalanche_at_4_gpa() -> None:
 
 @pytest.mark.validation
 @pytest.mark.timeout(5400)
-def test_overlap_near_critical_has_no_jump() -> None:
+@pytest.mark.parametrize("predictor", ["none", "static"])
+def test_overlap_near_critical_has_no_jump(predictor: str) -> None:
     """ρ0 from 2.5 to 4 around (ρ0)_c = Σ_t/(2Σ_i) = 3 (ρ = 10, E_i/E_t = 0.1, 4,000 particles, mean
     of 3 seeds): Σ_init and Σ_max move by less than 15 % between neighbouring ρ0 (no spurious switch
     of the failure mode); every run's energy balance error is under 5 % (the trapezoid work of the
@@ -190,7 +203,7 @@ def test_overlap_near_critical_has_no_jump() -> None:
     seeds = (1, 2, 3)
     vals = []
     for rho0 in (2.5, 3.0, 3.5, 4.0):
-        sms = [engine.run(rho10(4000, rho0, 0.1, seed=seed)).summary for seed in seeds]
+        sms = [engine.run(rho10(4000, rho0, 0.1, seed=seed, predictor=predictor)).summary for seed in seeds]
         for sm in sms:
             finite_summary(sm)
             assert sm["energy_balance_error"] < 0.05
@@ -200,7 +213,7 @@ def test_overlap_near_critical_has_no_jump() -> None:
                      "regimes": [sm["regime"] for sm in sms],
                      "energy": max(sm["energy_balance_error"] for sm in sms)})
         v = vals[-1]
-        report("overlap near critical", rho0=rho0, sigma_max_over_S_t=v["sigma_max"] / 2e7,
+        report(f"overlap near critical, predictor {predictor}", rho0=rho0, sigma_max_over_S_t=v["sigma_max"] / 2e7,
                sigma_init_over_S_t=v["sigma_init"] / 2e7, sigma_init_std_over_S_t=v["sigma_init_std"] / 2e7,
                regimes=v["regimes"], energy_balance=v["energy"])
     for a, b in zip(vals[:-1], vals[1:], strict=True):

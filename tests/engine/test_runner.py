@@ -297,12 +297,11 @@ def test_auto_route_chooses_from_what_the_spec_asks():
     assert s["route"] == "explicit" and s["route_reason"].startswith("loading to failure")
 
 
-@pytest.mark.parametrize(("ratio", "route"), [(1e-3, "implicit"), (5e-4, "implicit"), (1e-2, "full"), (0.1, "full")])
-def test_auto_loads_a_soft_interface_on_the_implicit_route(ratio, route):
-    """solver.mode = auto, loading to failure on a brick-and-mortar cell: the implicit route where
-    E_i/E_t ≤ 1e-3 (measured there as cheap as the explicit default and at the quasi-static limit;
-    docs/benchmarks.md), the explicit route above (measured 6-15× cheaper at 1e-2 and 0.1). A bulk
-    sample has no interface: the explicit route."""
+@pytest.mark.parametrize("ratio", [1e-3, 5e-4, 1e-2, 0.1])
+def test_auto_loads_to_failure_on_the_predicted_explicit_route(ratio):
+    """solver.mode = auto, loading to failure: the explicit route with the static predictor at every
+    E_i/E_t (measured the cheapest route to failure from 1e-3 to 0.1: docs/benchmarks.md, time to
+    solution by route), and on a bulk sample; `solver.predictor = 'none'` is said in the reason."""
     from engine.routes.base import choose
     from engine.spec import validate_spec
 
@@ -311,7 +310,10 @@ def test_auto_loads_a_soft_interface_on_the_implicit_route(ratio, route):
     spec["interface"]["strength"] = min(spec["interface"]["strength"], 0.2 * spec["interface"]["young_modulus"])
     sd = validate_spec(spec).model_dump(mode="json")
     mode, why, static = choose(sd, None, None, None, None, ["axial"])
-    assert (mode, static) == (route, None)
-    assert why.startswith("loading to failure") and (f"{ratio:.3g}" in why) == (route == "implicit")
+    assert (mode, static) == ("full", None)
+    assert why.startswith("loading to failure") and "with the static predictor" in why
+    spec["solver"] = {"predictor": "none"}
+    sd = validate_spec(spec).model_dump(mode="json")
+    assert "without a predictor" in choose(sd, None, None, None, None, ["axial"])[1]
     bulk = validate_spec(bulk_spec(400)).model_dump(mode="json")
     assert choose(bulk, None, None, None, None, ["axial"])[0] == "full"

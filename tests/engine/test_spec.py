@@ -252,7 +252,8 @@ def test_hash_changes_with_any_value():
         elif isinstance(value, str):
             node[key] = {"name": "other", "loading.lateral": "free", "solver.mode": "moduli",
                          "solver.elastic_check": "none", "contact.moment": "none", "contact.bending_history": "reset",
-                         "contact.normal_reference": "radii_sum", "contact.tangential": "mindlin"}[path]
+                         "contact.normal_reference": "radii_sum", "contact.tangential": "mindlin",
+                         "solver.predictor": "none"}[path]
         elif isinstance(value, list):
             node[key] = ["axial"]
         elif isinstance(value, int):
