@@ -191,7 +191,7 @@ def fracture_spec(rho: float, k: float, phi: float, n: int, seed: int, e_ratio: 
                   strength_over_modulus: float, layers: int, ke_tol: float, e_t: float = E_T,
                   n_init: int | None = None, damping: float | None = None,
                   friction: float | None = None, lateral: str | None = None,
-                  contact: dict[str, str] | None = None) -> dict[str, Any]:
+                  contact: dict[str, str] | None = None, predictor: str | None = None) -> dict[str, Any]:
     s_t = strength_over_modulus * e_t
     out = spec(rho, k, phi, n, seed, e_t=e_t, e_i=e_ratio * e_t, s_t=s_t, s_i=s_ratio * s_t, mode="full",
                layers=layers, directions=("axial",), ke_tol=ke_tol)
@@ -205,6 +205,8 @@ def fracture_spec(rho: float, k: float, phi: float, n: int, seed: int, e_ratio: 
     out["loading"]["lateral"] = "fixed" if lateral is None else lateral
     if contact:  # None or {}: the spec's default contact law (the cached rows' spec has no contact key)
         out["contact"] = dict(contact)
+    if predictor is not None:  # None: mode full's own, the paper's loading (the cached rows' spec has no key)
+        out["solver"]["predictor"] = predictor
     return out
 
 
@@ -317,7 +319,8 @@ def alumina_spec(a: argparse.Namespace, s_i: float, seed: int = 1) -> dict[str, 
     return fracture_spec(al["aspect_ratio"], al["overlap_ratio"], al["tablet_fraction"], a.n_alumina, seed,
                          al["E_i"] / al["E_t"], s_i / al["S_t"], som, a.layers_alumina, a.ke_tol, e_t=al["E_t"],
                          n_init=scaled_n_init(a.n_alumina, a.init_per_20000) if a.init_per_20000 else None,
-                         damping=a.damping, friction=a.friction, lateral=a.lateral, contact=a.contact)
+                         damping=a.damping, friction=a.friction, lateral=a.lateral, contact=a.contact,
+                         predictor=a.predictor)
 
 
 def part_alumina(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
@@ -640,7 +643,10 @@ def fracture_rows(cache: Cache) -> list[dict[str, Any]]:
                     "mu": s.get("friction", DEFAULT_FRICTION),
                     # no lateral key: a row from before 'auto' meant plane-strain free, when it meant ε = 0
                     "lateral": s["loading"].get("lateral", "fixed"),
-                    "contact": ", ".join(f"{k} {v}" for k, v in sorted((s.get("contact") or {}).items())),
+                    # the conditions beyond boundary and μ: the contact law where not the default, and the
+                    # static predictor (engine/predictor.py) where the row ran with it
+                    "contact": ", ".join([f"{k} {v}" for k, v in sorted((s.get("contact") or {}).items())]
+                                         + (["static predictor"] if s["solver"].get("predictor") == "static" else [])),
                     "fw": (r.get("friction_work") or {}).get("axial"),
                     "lat_at_max": (r.get("lateral_stress_at_max") or {}).get("axial")})
     return out
@@ -1200,6 +1206,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--lateral", default=None, choices=("fixed", "free", "free_3d", "auto"),
                     help="loading.lateral of the alumina and Fig. 15 runs (default: 'fixed', ε = 0 across, as "
                          "the cached rows; 'auto' is 'free' on these cells)")
+    ap.add_argument("--predictor", default=None, choices=("static", "none"),
+                    help="solver.predictor of the alumina and Fig. 15 runs (default: none given, mode full's "
+                         "own: the paper's loading, as the cached rows; 'static': the default route's)")
     ap.add_argument("--refresh-regime", action="store_true",
                     help="rerun the cached fracture rows that predate the tablet-cut regime rule")
     a = ap.parse_args(argv)
