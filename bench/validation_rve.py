@@ -783,6 +783,35 @@ def regime_factor_table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def predictor_table(rows: list[dict[str, Any]]) -> str:
+    """Issue 23's old-and-new table: each alumina row run with the static predictor (the default route
+    to failure) beside the row of the same spec on the paper's loading (the explicit route without
+    the predictor): steps, wall time, Σ_max, W, regime."""
+    tag = "static predictor"
+    new = [r for r in rows if r["rho"] == 14.0 and r["phi"] == 0.9 and tag in (r.get("contact") or "")]
+    if not new:
+        return "_not run_\n"
+
+    def key(r: dict[str, Any], label: str) -> tuple:
+        return (r["Si_abs_paper"], r["n_req"], r["seed"], r["som"], r["damp"], r["ke"], _boundary(r), r["mu"], label)
+
+    old = {key(r, r.get("contact") or ""): r for r in rows if tag not in (r.get("contact") or "")}
+    lines = ["| Σ_i | n | seed | boundary | explicit: steps | wall [s] | Σ_max/Σ_t | W/(Σ_t²/E_t) | regime | "
+             "predicted: steps | wall [s] | Σ_max/Σ_t | W/(Σ_t²/E_t) | regime | Σ_max new/old | W new/old |",
+             "|" + "---|" * 16]
+    for r in sorted(new, key=lambda r: (r["Si_abs_paper"], r["n_req"], r["seed"])):
+        label = ", ".join(p for p in (r.get("contact") or "").split(", ") if p != tag)
+        o = old.get(key(r, label))
+        if o is None:
+            continue
+        w_rel = _pct(_rel(r["W"], o["W"])) if o["W"] else "–"
+        lines.append(f"| {r['Si_abs_paper'] / 1e6:.0f} MPa | {r['n_req']} | {r['seed']} | {_boundary(r)} | "
+                     f"{o['steps']:,} | {o['wall']:.0f} | {o['max']:.3f} | {o['W']:.4g} | {o['regime']} | "
+                     f"{r['steps']:,} | {r['wall']:.0f} | {r['max']:.3f} | {r['W']:.4g} | {r['regime']} | "
+                     f"{_pct(_rel(r['max'], o['max']))} | {w_rel} |")
+    return "\n".join(lines) + "\n"
+
+
 def fracture_table(rows: list[dict[str, Any]]) -> str:
     rs = [r for r in rows if r["rho"] == 10.0 and abs(r["Si"] - 1 / 6) < 1e-9]
     rs.sort(key=lambda r: (r["n_req"], r["som"], r["Ei"], r["rho0"], -r["ke"], r["N"], r["seed"]))
@@ -1109,6 +1138,14 @@ def render(cache: Cache, a: argparse.Namespace, bulk: dict[str, Any] | None, not
         "Σ_yy = 0, ε_zz = 0), `--lateral free_3d`, `--friction`, or `--contact key=value` (`engine.spec.Contact`).",
         "",
         regime_factor_table(fr),
+        "### The new default route to failure against the paper's loading (issue 23)",
+        "",
+        "The alumina rows run with the static predictor (`solver.predictor = \"static\"`, what `solver.mode = "
+        "\"auto\"` loads to failure with: `--predictor static`) beside the same spec on the explicit route "
+        "without it (the paper's loading). Same packing and seed, so the differences are the route's; both at "
+        "the Eq 8 tolerance 1e-6.",
+        "",
+        predictor_table(fr),
         "### Interface-strength study (Fig. 15)",
         "",
         fig15_summary(fr, FIG15_SI),
