@@ -105,6 +105,8 @@ def run_steps(nsteps, dt,
     # half-kick factors dt/(2m), dt/(2I): once per call, not two divisions per particle per kick
     kick_v = np.empty(n)
     kick_w = np.empty(n)
+    # the predictor's move of each particle in this step (engine.predictor)
+    dq = np.zeros((n, 6))
     for p in range(n):
         kick_v[p] = h / m[p]
         kick_w[p] = h / inertia[p]
@@ -216,25 +218,20 @@ def run_steps(nsteps, dt,
                     if predict:
                         # the quasi-static predictor: the linear fluctuation of this step's strain
                         # increment (chi per unit strain), moved kinematically, velocities untouched;
-                        # its work is booked with the internal forces before and after the move
+                        # its work is booked with the internal forces before and after the move (the
+                        # move is kept in dq for the second half, in the gather pass)
                         for k in range(6):
-                            du = chi[0, p, k] * deps[0] + chi[1, p, k] * deps[1] + chi[2, p, k] * deps[2]
-                            if k < 3:
-                                wpr -= (F[p, k] - Fd[p, k] - Fext[p, k]) * du
-                            else:
-                                wpr -= (T[p, k - 3] - Td[p, k - 3] - Text[p, k - 3]) * du
-                            if k == 0:
-                                xn0 += du
-                            elif k == 1:
-                                xn1 += du
-                            elif k == 2:
-                                xn2 += du
-                            elif k == 3:
-                                px += du
-                            elif k == 4:
-                                py += du
-                            else:
-                                pz += du
+                            dq[p, k] = chi[0, p, k] * deps[0] + chi[1, p, k] * deps[1] + chi[2, p, k] * deps[2]
+                        for k in range(3):
+                            wpr -= (F[p, k] - Fd[p, k] - Fext[p, k]) * dq[p, k]
+                        for k in range(3):
+                            wpr -= (T[p, k] - Td[p, k] - Text[p, k]) * dq[p, 3 + k]
+                        xn0 += dq[p, 0]
+                        xn1 += dq[p, 1]
+                        xn2 += dq[p, 2]
+                        px += dq[p, 3]
+                        py += dq[p, 4]
+                        pz += dq[p, 5]
                     xn0 *= sx_
                     xn1 *= sy_
                     xn2 *= sz_
@@ -492,20 +489,9 @@ def run_steps(nsteps, dt,
                     continue
                 if predict:
                     # the predictor's work, second half: internal forces after the move
-                    for k in range(6):
-                        du = chi[0, p, k] * deps[0] + chi[1, p, k] * deps[1] + chi[2, p, k] * deps[2]
-                        if k == 0:
-                            wpr -= (f0 - Fext[p, 0]) * du
-                        elif k == 1:
-                            wpr -= (f1 - Fext[p, 1]) * du
-                        elif k == 2:
-                            wpr -= (f2 - Fext[p, 2]) * du
-                        elif k == 3:
-                            wpr -= (t0 - Text[p, 0]) * du
-                        elif k == 4:
-                            wpr -= (t1 - Text[p, 1]) * du
-                        else:
-                            wpr -= (t2 - Text[p, 2]) * du
+                    wpr -= ((f0 - Fext[p, 0]) * dq[p, 0] + (f1 - Fext[p, 1]) * dq[p, 1] + (f2 - Fext[p, 2]) * dq[p, 2]
+                            + (t0 - Text[p, 0]) * dq[p, 3] + (t1 - Text[p, 1]) * dq[p, 4]
+                            + (t2 - Text[p, 2]) * dq[p, 5])
                 # local non-viscous damping: -alpha |F| sign(v) per component
                 d0 = -alpha * abs(f0) * _sgn(v[p, 0])
                 d1 = -alpha * abs(f1) * _sgn(v[p, 1])
