@@ -272,7 +272,8 @@ def part_convergence(a: argparse.Namespace, cache: Cache, log: Callable[[str], N
 def fracture_convergence_spec(a: argparse.Namespace, n: int, seed: int) -> dict[str, Any]:
     """The (c) convergence RVE (ρ = 20, k = 0.25, φ, E_i/E_t = 0.1, Σ_i/Σ_t = 0.1) to failure, axial, 4
     layers, at the current spec default damping (0.7; the older fracture rows pin 0.05)."""
-    s = fracture_spec(20.0, 0.25, a.phi_convergence, n, seed, 0.1, 0.1, a.strength_over_modulus, 4, a.ke_tol)
+    s = fracture_spec(20.0, 0.25, a.phi_convergence, n, seed, 0.1, 0.1, a.strength_over_modulus, 4, a.ke_tol,
+                      predictor=getattr(a, "predictor", None))
     s["solver"]["damping"] = 0.7
     return s
 
@@ -289,7 +290,7 @@ def part_fracture(a: argparse.Namespace, cache: Cache, log: Callable[[str], None
             s = fracture_spec(10.0, rho0 / 10.0, 0.87, a.n_fracture, seed, e_ratio, 1.0 / 6.0,
                               a.strength_over_modulus, a.layers_fracture, a.ke_tol,
                               n_init=scaled_n_init(a.n_fracture, a.init_per_20000) if a.init_per_20000 else None,
-                              damping=a.damping)
+                              damping=a.damping, predictor=a.predictor)
             if a.max_steps:
                 s["solver"]["max_steps"] = a.max_steps
             run_one(s, cache, log)
@@ -586,7 +587,7 @@ def _convergence_group(cache: Cache, rs: list[dict[str, Any]], phi: float, gap: 
 
 def fracture_convergence_table(rows: list[dict[str, Any]], phi: float) -> str:
     """One table per (Σ_t/E_t, KE tolerance) group: different strength scalings are different experiments."""
-    rs = [r for r in rows if r["rho"] == 20.0 and r["phi"] == phi and abs(r["Ei"] - 0.1) < 1e-12 and r["n_req"] >= 5000]
+    rs = [r for r in rows if _convergence_cell(r, phi) and not _predicted(r)]  # the predictor's: `predictor_table`
     out = []
     for som, ke in sorted({(r["som"], r["ke"]) for r in rs}, key=lambda g: (-g[0], g[1])):
         table = _fracture_convergence_group([r for r in rs if (r["som"], r["ke"]) == (som, ke)])
@@ -619,6 +620,10 @@ def _fracture_convergence_group(rs: list[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: the contact-column label of a row run with the static predictor
+PREDICTOR_TAG = "static predictor"
+
+
 def fracture_rows(cache: Cache) -> list[dict[str, Any]]:
     out = []
     for r in _rows_for(cache, lambda s: s["solver"]["mode"] == "full" and s["loading"]["directions"] == ["axial"]
@@ -646,7 +651,7 @@ def fracture_rows(cache: Cache) -> list[dict[str, Any]]:
                     # the conditions beyond boundary and μ: the contact law where not the default, and the
                     # static predictor (engine/predictor.py) where the row ran with it
                     "contact": ", ".join([f"{k} {v}" for k, v in sorted((s.get("contact") or {}).items())]
-                                         + (["static predictor"] if s["solver"].get("predictor") == "static" else [])),
+                                         + ([PREDICTOR_TAG] if s["solver"].get("predictor") == "static" else [])),
                     "fw": (r.get("friction_work") or {}).get("axial"),
                     "lat_at_max": (r.get("lateral_stress_at_max") or {}).get("axial")})
     return out
@@ -783,37 +788,64 @@ def regime_factor_table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def predictor_table(rows: list[dict[str, Any]]) -> str:
-    """Issue 23's old-and-new table: each alumina row run with the static predictor (the default route
-    to failure) beside the row of the same spec on the paper's loading (the explicit route without
-    the predictor): steps, wall time, Σ_max, W, regime."""
-    tag = "static predictor"
-    new = [r for r in rows if r["rho"] == 14.0 and r["phi"] == 0.9 and tag in (r.get("contact") or "")]
+def _predicted(r: dict[str, Any]) -> bool:
+    """A row run with the static predictor (the default route to failure, issue 23)."""
+    return PREDICTOR_TAG in (r.get("contact") or "")
+
+
+def predictor_table(rows: list[dict[str, Any]], select: Callable[[dict[str, Any]], bool] | None = None) -> str:
+    """Issue 23's old-and-new table: each row run with the static predictor (the default route to
+    failure) beside the row of the same spec on the paper's loading (the explicit route without the
+    predictor): steps, wall time, Σ_init, Σ_max, W, regime. `select`: which rows (default: the alumina
+    cell, ρ = 14, φ = 0.9)."""
+    if select is None:
+        def select(r: dict[str, Any]) -> bool:
+            return r["rho"] == 14.0 and r["phi"] == 0.9
+    new = [r for r in rows if select(r) and _predicted(r)]
     if not new:
         return "_not run_\n"
 
     def key(r: dict[str, Any], label: str) -> tuple:
-        return (r["Si_abs_paper"], r["n_req"], r["seed"], r["som"], r["damp"], r["ke"], _boundary(r), r["mu"], label)
+        return (r["rho"], r["phi"], r["rho0"], r["Ei"], r["Si"], r["n_req"], r["seed"], r["som"], r["damp"],
+                r["ke"], _boundary(r), r["mu"], label)
 
-    old = {key(r, r.get("contact") or ""): r for r in rows if tag not in (r.get("contact") or "")}
-    lines = ["| Σ_i | n | seed | boundary | explicit: steps | wall [s] | Σ_max/Σ_t | W/(Σ_t²/E_t) | regime | "
-             "predicted: steps | wall [s] | Σ_max/Σ_t | W/(Σ_t²/E_t) | regime | Σ_max new/old | W new/old |",
-             "|" + "---|" * 16]
-    for r in sorted(new, key=lambda r: (r["Si_abs_paper"], r["n_req"], r["seed"])):
-        label = ", ".join(p for p in (r.get("contact") or "").split(", ") if p != tag)
+    def init(r: dict[str, Any]) -> str:
+        return "n/a" if r["init"] is None else f"{r['init']:.3f}"
+
+    old = {key(r, r.get("contact") or ""): r for r in rows if select(r) and not _predicted(r)}
+    lines = ["| case | n | seed | boundary | explicit: steps | wall [s] | Σ_init/Σ_t | Σ_max/Σ_t | W/(Σ_t²/E_t) | "
+             "regime | predicted: steps | wall [s] | Σ_init/Σ_t | Σ_max/Σ_t | W/(Σ_t²/E_t) | regime | "
+             "steps new/old | Σ_init new/old | Σ_max new/old | W new/old |", "|" + "---|" * 20]
+    for r in sorted(new, key=lambda r: (r["rho"], r["Ei"], r["rho0"], r["Si_abs_paper"], r["som"], r["n_req"],
+                                        r["seed"])):
+        label = ", ".join(p for p in (r.get("contact") or "").split(", ") if p != PREDICTOR_TAG)
         o = old.get(key(r, label))
         if o is None:
             continue
+        case = (f"Σ_i = {r['Si_abs_paper'] / 1e6:.0f} MPa" if r["rho"] == 14.0
+                else f"E_i/E_t = {r['Ei']:g}, ρ0 = {r['rho0']:g}, Σ_t/E_t = {r['som']:.3g}")
         w_rel = _pct(_rel(r["W"], o["W"])) if o["W"] else "–"
-        lines.append(f"| {r['Si_abs_paper'] / 1e6:.0f} MPa | {r['n_req']} | {r['seed']} | {_boundary(r)} | "
-                     f"{o['steps']:,} | {o['wall']:.0f} | {o['max']:.3f} | {o['W']:.4g} | {o['regime']} | "
-                     f"{r['steps']:,} | {r['wall']:.0f} | {r['max']:.3f} | {r['W']:.4g} | {r['regime']} | "
-                     f"{_pct(_rel(r['max'], o['max']))} | {w_rel} |")
+        i_rel = _pct(_rel(r["init"], o["init"])) if (r["init"] is not None and o["init"]) else "–"
+        lines.append(f"| {case} | {r['n_req']} | {r['seed']} | {_boundary(r)} | "
+                     f"{o['steps']:,} | {o['wall']:.0f} | {init(o)} | {o['max']:.3f} | {o['W']:.4g} | {o['regime']} | "
+                     f"{r['steps']:,} | {r['wall']:.0f} | {init(r)} | {r['max']:.3f} | {r['W']:.4g} | {r['regime']} | "
+                     f"{r['steps'] / o['steps']:.2f} | {i_rel} | {_pct(_rel(r['max'], o['max']))} | {w_rel} |")
     return "\n".join(lines) + "\n"
 
 
+def _fracture_cell(r: dict[str, Any]) -> bool:
+    """The (d) cells: ρ = 10, φ = 0.87, Σ_i/Σ_t = 1/6."""
+    return r["rho"] == 10.0 and abs(r["Si"] - 1 / 6) < 1e-9
+
+
+def _convergence_cell(r: dict[str, Any], phi: float) -> bool:
+    """The (c) fracture convergence cells: ρ = 20, E_i/E_t = 0.1, at φ, n ≥ 5,000."""
+    return r["rho"] == 20.0 and r["phi"] == phi and abs(r["Ei"] - 0.1) < 1e-12 and r["n_req"] >= 5000
+
+
 def fracture_table(rows: list[dict[str, Any]]) -> str:
-    rs = [r for r in rows if r["rho"] == 10.0 and abs(r["Si"] - 1 / 6) < 1e-9]
+    """The (d) runs on the paper's loading (the predictor rows are in `predictor_table`)."""
+    rs = [r for r in rows if _fracture_cell(r) and not _predicted(r)]
     rs.sort(key=lambda r: (r["n_req"], r["som"], r["Ei"], r["rho0"], -r["ke"], r["N"], r["seed"]))
     if not rs:
         return "_not run_\n"
@@ -1146,6 +1178,16 @@ def render(cache: Cache, a: argparse.Namespace, bulk: dict[str, Any] | None, not
         "the Eq 8 tolerance 1e-6.",
         "",
         predictor_table(fr),
+        "The (d) cells (ρ = 10, φ = 0.87, Σ_i/Σ_t = 1/6, axial, ε = 0 across) on the new default beside the "
+        "rows of the same spec above (`--parts fracture --predictor static`, the other arguments as those rows'); "
+        "Σ_init's reference is the sequential-linear route's (d′) table, Σ_max's and W's the explicit route "
+        "at a tight tolerance where it was run (docs/benchmarks.md):",
+        "",
+        predictor_table(fr, _fracture_cell),
+        "The (c) fracture convergence cells (ρ = 20, k = 0.25, E_i/E_t = 0.1) on the new default "
+        "(`--parts fracture_convergence --predictor static`):",
+        "",
+        predictor_table(fr, lambda r: _convergence_cell(r, a.phi_convergence)),
         "### Interface-strength study (Fig. 15)",
         "",
         fig15_summary(fr, FIG15_SI),
