@@ -7,7 +7,7 @@ BIN := $(VENV)/bin
 LOCK := requirements.lock
 DEV_LOCK := requirements-dev.lock
 
-.PHONY: run test validation lint bench env screenshots lock audit secrets
+.PHONY: run test validation lint bench env screenshots lock lock-openapi-client audit secrets
 
 # Create the virtual environment once (re-run when pyproject.toml or the lock changes): exactly the
 # locked versions, each checked against its hash; then the project itself, with no dependency of its
@@ -49,6 +49,16 @@ PIP_COMPILE := env -u PIP_FIND_LINKS -u PIP_EXTRA_INDEX_URL -u PIP_INDEX_URL -u 
 lock: env
 	$(PIP_COMPILE) -o $(LOCK) pyproject.toml
 	$(PIP_COMPILE) --extra dev -o $(DEV_LOCK) pyproject.toml
+
+# The lock of the generated-client test's own environment (tests/service/test_openapi_client.py):
+# openapi-python-client and what the client it writes imports, from tests/service/openapi_client/
+# requirements.in. Apart from the project's locks: the generator needs httpx<0.29, the project pins 0.29.
+OPENAPI_CLIENT_LOCK := requirements-openapi-client.lock
+lock-openapi-client: env
+	env -u PIP_FIND_LINKS -u PIP_EXTRA_INDEX_URL -u PIP_INDEX_URL -u PIP_CONSTRAINT PIP_CONFIG_FILE=/dev/null \
+	CUSTOM_COMPILE_COMMAND="make lock-openapi-client" $(BIN)/pip-compile -q --generate-hashes --allow-unsafe \
+	--strip-extras --no-emit-index-url --no-emit-find-links $(LOCK_ARGS) -o $(OPENAPI_CLIENT_LOCK) \
+	tests/service/openapi_client/requirements.in
 
 # Known vulnerabilities of every locked release (pip-audit, then the index's project data; accepted
 # findings in .ci/audit-allowlist.txt). Reads the locks only: nothing is installed or resolved.
