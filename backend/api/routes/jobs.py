@@ -6,13 +6,14 @@ from pathlib import Path as PathLib
 from typing import Annotated, Any, Literal
 
 import redis
-from fastapi import APIRouter, Body, HTTPException, Path, Query, Response, status
+from fastapi import APIRouter, Body, HTTPException, Path, Query, Request, Response, status
 from fastapi.responses import FileResponse
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from backend.api.deps import CurrentUser, RedisDep, SessionDep, SettingsDep, owned, visible_job
 from backend.api.responses import content, errors
+from backend.compression import json_response
 from backend.core.config import API_PREFIX, Settings
 from backend.models import Job, StudyPoint, User
 from backend.plots import JOB_PLOTS, job_figure
@@ -226,13 +227,13 @@ StateName = Annotated[Literal[PARTICLE_STATES], Path(  # type: ignore[valid-type
 @router.get("/{job_id}/states/{direction}/{state}", operation_id="get_particle_state",
             responses={200: {"model": ParticleStateData, "description": "the particles at that state"}, **ERRORS},
             summary="One particle state as JSON columns (the deformed-cell view)")
-def particle_state_json(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
-                        job_id: JobId, direction: StateDirection, state: StateName) -> Response:
+def particle_state_json(request: Request, session: SessionDep, settings: SettingsDep, r: RedisDep,
+                        user: CurrentUser, job_id: JobId, direction: StateDirection, state: StateName) -> Response:
     """The particles of one state of one loaded direction (docs/results.md): centres wrapped into the
     state's periodic cell [m], radius [m], phase and broken bonds per particle at that state, as
     columns, with the cell, the strain and the stress. 404 if the job has no result, or the result
     lacks that direction or state (the message names what it has); 422 for a direction or state
-    that is none of the allowed ones."""
+    that is none of the allowed ones. gzip-compressed for a client that accepts it (backend.compression)."""
     import json
 
     from engine.export import ExportError
@@ -242,7 +243,7 @@ def particle_state_json(session: SessionDep, settings: SettingsDep, r: RedisDep,
         data = particle_state(path, direction, state)
     except ExportError as exc:
         raise HTTPException(status.HTTP_404_NOT_FOUND, str(exc)) from None
-    return Response(json.dumps(data, separators=(",", ":")), media_type="application/json")
+    return json_response(request, json.dumps(data, separators=(",", ":")))
 
 
 @router.get("/{job_id}/summary.json", response_model=ResultSummary, response_model_exclude_unset=True,
@@ -256,9 +257,9 @@ def download_summary(session: SessionDep, settings: SettingsDep, r: RedisDep, us
 @router.get("/{job_id}/plots/{name}", operation_id="get_job_plot",
             responses={200: {"model": PlotlyFigure, "description": "the figure"}, **ERRORS},
             summary="A plotly figure (JSON) of the result")
-def job_plot(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
+def job_plot(request: Request, session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
              job_id: JobId, name: PlotName) -> Response:
     """`stress_strain` (per direction, Σ_init and Σ_max marked), `broken_bonds` (against strain, by
     phase), `broken_bonds_map` (broken bonds per particle on the x-y plane, Fig. 14)."""
     job, path = _result_path(session, settings, r, user, job_id)
-    return Response(job_figure(name, path, job.summary), media_type="application/json")
+    return json_response(request, job_figure(name, path, job.summary))  # the Fig. 14 map: one point a particle
