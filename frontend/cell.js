@@ -2,8 +2,9 @@
 // Σ_init, or the reference), from GET /api/v1/jobs/{id}/states/{direction}/{state} (docs/results.md),
 // drawn with plotly in WebGL (scattergl) beside the Fig. 14 map. Coloured by broken bonds per particle
 // or by phase; one z-layer at a time or all projected; the server wraps every centre into the state's
-// periodic cell. `drawCell` is the drawing function (exposed as window.nacrelab.drawCell: the browser
-// test feeds it 80,000 synthetic particles and times a pan).
+// periodic cell. The markers follow the zoom (each particle at its diameter in data units). `drawCell`
+// is the drawing function (also window.nacrelab.drawCell); tests/frontend/test_cell_viewer.py loads
+// 80,000 particles through the states path and times a pan.
 
 import { api } from "./api.js";
 import { fill, h } from "./dom.js";
@@ -47,10 +48,10 @@ export function cellFigure(data, { color = "broken", layer = "all", width = 600,
     rSum += data.radius[i];
   }
   const rMean = pick.length ? rSum / pick.length : 0;
-  // marker diameter in px: the mean particle diameter at the scale of the cell as drawn (fixed: a
-  // zoom does not re-size the markers)
+  // marker diameter in px: the mean particle diameter at the scale of the cell as fitted; once drawn,
+  // followZoom keeps it at the particles' size in data units as the view zooms
   const pxPerM = Math.min(Math.max(width - 65, 50) / bx, Math.max(height - 105, 50) / by) / (1 + 2 * PAD);
-  const size = Math.min(14, Math.max(2, 2 * rMean * pxPerM));
+  const size = markerSize(rMean, pxPerM);
   const traces = [];
   const hover = "x %{x:.4g} µm<br>y %{y:.4g} µm";
   if (color === "phase") {
@@ -94,9 +95,35 @@ export function cellFigure(data, { color = "broken", layer = "all", width = 600,
       yaxis: { title: { text: "y [µm]" }, zeroline: false }, // one scale with x: drawCell
       legend: { title: { text: color === "phase" ? "phase" : "broken<br>bonds" }, itemsizing: "constant" },
       margin: { l: 55, r: 10, t: 60, b: 45 },
+      meta: { rMean }, // [m] the mean radius of the particles drawn, for followZoom
     },
-    config: { scrollZoom: true },
+    // plotly's WebGL canvases default to twice the screen's pixels whatever the screen: on a 1x screen
+    // that is 4 times the pixels to fill (measured: 80,000 particles panned in headless software WebGL,
+    // 750 -> 360 ms a frame); the screen's own ratio keeps a 2x or 3x screen sharp
+    config: { scrollZoom: true, plotGlPixelRatio: Math.min(3, Math.max(1, window.devicePixelRatio || 1)) },
   };
+}
+
+const MIN_PX = 2; // a particle stays visible however far the view zooms out
+const MAX_PX = 200; // a handful of particles across the plot (WebGL also caps the size of a point)
+/** The marker diameter [px] of particles of mean radius `rMean` [m] at `pxPerM` px per metre. */
+function markerSize(rMean, pxPerM) {
+  const d = 2 * rMean * pxPerM;
+  return Number.isFinite(d) && d > 0 ? Math.min(MAX_PX, Math.max(MIN_PX, Math.round(d * 10) / 10)) : MIN_PX;
+}
+
+/** Markers at the particles' diameter in data units for the current view (after a zoom); a pan keeps
+ *  the scale and changes nothing (a restyle of 80,000 WebGL points re-computes the traces). */
+function followZoom(div) {
+  const s = plotArea(div);
+  const xr = div._fullLayout?.xaxis?.range;
+  const rMean = div.layout?.meta?.rMean;
+  if (!s || !xr || !(xr[1] > xr[0]) || !rMean || !div.data?.length) return;
+  const size = markerSize(rMean, s.w / ((xr[1] - xr[0]) / UM));
+  const now = div._fullData?.[0]?.marker?.size;
+  if (typeof now === "number" && Math.abs(size - now) <= 0.05 * now) return; // the same within 5 %
+  div.dataset.markerPx = String(size);
+  window.Plotly.restyle(div, { "marker.size": size }).catch((err) => console.warn("restyle failed:", err.message || err));
 }
 
 // x and y keep one scale (µm per px) by the ranges drawCell sets, not by plotly's `scaleanchor`: with
@@ -145,6 +172,8 @@ function keepScale(div, ranged) {
   const want = ranged ? equalRanges(div, s) : fitRanges(s, div._cellBox);
   if (want && !same(div, want)) {
     window.Plotly.relayout(div, want).catch((err) => console.warn("relayout failed:", err.message || err));
+  } else {
+    followZoom(div); // at one scale: the markers at the particles' size in this view
   }
 }
 
@@ -156,7 +185,7 @@ function plotHeight(width, box) {
 
 /** Draw a state into `div` (plots.draw: errors in its place); returns true when drawn. The view (the
  *  axis ranges) stays across redraws with the same `uirevision`, else the cell is fitted; x and y
- *  keep one scale. The marker size follows the scale at the time of drawing. */
+ *  keep one scale. The markers follow the zoom: each particle drawn at its diameter in data units. */
 export function drawCell(div, data, opts = {}) {
   const width = div.clientWidth || 600;
   const height = plotHeight(width, data.box);

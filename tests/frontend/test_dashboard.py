@@ -404,9 +404,7 @@ CELL_SPEC = {"name": "deformed cell (browser test)",
              "loading": {"directions": ["axial", "transverse"], "max_strain": 0.0035},
              "geometry": {"type": "brick_and_mortar", "tablet_fraction": 0.75, "thickness_layers": 3},
              "discretization": {"particles": 2000, "seed": 23}, "solver": {"mode": "implicit"}}
-PAN_PARTICLES = 80_000
-PAN_FRAME_MS = 50.0  # the issue's budget for one pan frame of 80,000 particles
-HEADLESS_FRAME_MS = 1000.0  # the whole frame in headless software WebGL, as measured (see the test)
+# (80,000 particles panned, zoomed and sent gzipped through the real API path: test_cell_viewer.py)
 
 
 def test_deformed_cell_view(page: Page, service, console) -> None:
@@ -503,62 +501,6 @@ def test_deformed_cell_view(page: Page, service, console) -> None:
     assert purged.status_code == 200, purged.text
     gone = httpx.get(f"{states}/axial/peak", headers=auth(service), timeout=30)
     assert gone.status_code == 404 and "Result not available (purged" in gone.json()["detail"], gone.text
-
-
-def test_deformed_cell_pans_80000_particles(page: Page, service, console) -> None:
-    """The page's own drawing function (window.nacrelab.drawCell) fed 80,000 synthetic particles (a
-    400 × 60 × 3 µm cell, 3 z-layers projected, 5 % of the particles with 1 to 6 broken bonds), then
-    10 pans after one to warm up: each a Plotly.relayout of both axis ranges (the view shifted by 5 %
-    of its width and height, the scale kept), timed with performance.now() from the call to the next
-    animation frame; the relayout's own part (until its promise resolves) is timed too.
-
-    The issue asks for a frame under 50 ms. Headless Chromium has no GPU here: WebGL is SwiftShader, a
-    CPU rasteriser, on 2 cores busy with physics runs, and there the frame is measured at 150-450 ms
-    (a frame of only 1,000 particles already takes 60-80 ms; one of 0 particles 5-10 ms). So the
-    whole frame is held at what was measured (HEADLESS_FRAME_MS: it failed, at about 800 ms, for the
-    first version's colour-array trace under scaleanchor), and the 50 ms budget is held on the part of
-    the pan that is not rasterisation, plotly's relayout (measured 10-45 ms)."""
-    login(page, service)
-    ms = page.evaluate("""async (n) => {
-        let seed = 12345; const rnd = () => (seed = (seed * 1103515245 + 12345) % 2147483648) / 2147483648;
-        const box = [400e-6, 60e-6, 3e-6], d = {direction: 'axial', state: 'peak', layers: 3, box,
-            reference_box: [399e-6, 60e-6, 3e-6], x: [], y: [], z: [], radius: [], phase: [], broken_bonds: []};
-        for (let i = 0; i < n; i++) {
-            d.x.push(rnd() * box[0]); d.y.push(rnd() * box[1]); d.z.push(rnd() * box[2]);
-            d.radius.push(0.45e-6 + 0.1e-6 * rnd()); d.phase.push(rnd() < 0.25 ? 1 : 0);
-            d.broken_bonds.push(rnd() < 0.05 ? 1 + Math.floor(rnd() * 6) : 0);
-        }
-        const div = document.createElement('div'); div.id = 'pan-test'; div.className = 'plot tall';
-        document.getElementById('app').append(div);
-        const frame = () => new Promise((r) => requestAnimationFrame(() => r()));
-        const t0 = performance.now();
-        if (!window.nacrelab.drawCell(div, d, {color: 'broken', layer: 'all'})) return null;
-        await frame();
-        const draw = performance.now() - t0;
-        await frame();  // the equal-scale fit after the first drawing
-        const pans = [], js = [];
-        for (let k = 0; k < 11; k++) {
-            const [x0, x1] = div._fullLayout.xaxis.range, [y0, y1] = div._fullLayout.yaxis.range;
-            const sx = 0.05 * (x1 - x0), sy = 0.05 * (y1 - y0);
-            const t = performance.now();
-            await window.Plotly.relayout(div, {'xaxis.range': [x0 + sx, x1 + sx], 'yaxis.range': [y0 + sy, y1 + sy]});
-            js.push(performance.now() - t);
-            await frame();
-            pans.push(performance.now() - t);
-        }
-        return {draw, pans: pans.slice(1), js: js.slice(1), points: Number(div.dataset.points),
-                traces: div.data.length};
-    }""", PAN_PARTICLES)
-    assert ms is not None, "drawCell refused the synthetic particles"
-    assert ms["points"] == PAN_PARTICLES
-    frames, js = sorted(ms["pans"]), sorted(ms["js"])
-    median, worst, js_median = frames[len(frames) // 2], frames[-1], js[len(js) // 2]
-    print(f"\n80,000 particles ({ms['traces']} traces): first draw {ms['draw']:.0f} ms; pan frame median "
-          f"{median:.1f} ms, worst {worst:.1f} ms, of which Plotly.relayout median {js_median:.1f} ms "
-          f"(frames: {', '.join(f'{p:.0f}' for p in ms['pans'])}; relayout: {', '.join(f'{p:.0f}' for p in ms['js'])})")
-    assert js_median < PAN_FRAME_MS, ms
-    assert median < HEADLESS_FRAME_MS, ms
-    assert_clean(console)
 
 
 def test_queue_line_and_an_honest_eta_to_failure(page: Page, service, console) -> None:
