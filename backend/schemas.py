@@ -6,7 +6,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, SerializerFunctionWrapHandler, model_serializer
 
 from backend.models import Job
 from backend.timeutil import aware
@@ -29,7 +29,7 @@ class JobPublic(BaseModel):
     owner: str
     progress: dict[str, Any] | None = Field(
         None, description="last progress: status, step, strain, stress, broken_bonds, fraction, eta_s, ...")
-    summary: dict[str, Any] | None = Field(None, description="the DESIGN.md result summary once succeeded")
+    summary: ResultSummary | None = Field(None, description="the DESIGN.md result summary once succeeded (SI units)")
     error: str | None = None
     attempts: int = Field(description="deliveries to a worker so far")
     cancel_requested: bool = False
@@ -204,11 +204,23 @@ class InputErrors(BaseModel):
     detail: list[InputErrorItem]
 
 
-class ResultSummary(BaseModel):
-    """The result summary of DESIGN.md (SI units; more keys than those listed here may be present:
-    broken_bonds, timings [s], analytic, calibration, directions, provenance, ...)."""
+class OpenModel(BaseModel):
+    """A typed open object: the listed keys are typed (and documented, with units, for a generated
+    client), any other key passes through; dumped, it holds exactly the keys it was given (a listed key
+    that was absent is not added as null), wherever it is nested and whatever the route's options."""
 
     model_config = ConfigDict(extra="allow")
+
+    @model_serializer(mode="wrap")
+    def _given_keys_only(self, handler: SerializerFunctionWrapHandler):  # noqa: ANN202 (the schema stays the model's)
+        out = handler(self)
+        listed = type(self).model_fields
+        return {k: v for k, v in out.items() if k not in listed or k in self.model_fields_set}
+
+
+class ResultSummary(OpenModel):
+    """The result summary of DESIGN.md (SI units; more keys than those listed here may be present:
+    broken_bonds, timings [s], analytic, calibration, directions, provenance, ...)."""
 
     E_x: float | None = Field(None, description="axial modulus [Pa] (Eq 22)")
     E_y: float | None = Field(None, description="transverse modulus [Pa] (Eq 23)")
@@ -296,3 +308,8 @@ class ParticleStateData(BaseModel):
     radius: list[float] = Field(description="radius [m]")
     phase: list[int] = Field(description="0 tablet, 1 interface")
     broken_bonds: list[int] = Field(description="broken bonds of each particle at this state [count]")
+
+
+# JobPublic names ResultSummary, defined below it
+for _model in (JobPublic, JobDetail, JobSubmitted, JobsPublic):
+    _model.model_rebuild()

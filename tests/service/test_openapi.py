@@ -134,6 +134,8 @@ def test_units_are_in_the_schema(doc: dict[str, Any]) -> None:
     assert "[Pa]" in schemas["ResultSummary"]["properties"]["sigma_max"]["description"]
     assert "[Pa]" in schemas["AnalyticValues"]["properties"]["E_x_barthelat"]["description"]
     assert "stress [Pa]" in schemas["JobLive"]["properties"]["progress"]["description"]
+    for name in ("JobPublic", "JobDetail", "JobSubmitted"):  # a job's record types its summary too
+        assert {"$ref": "#/components/schemas/ResultSummary"} in schemas[name]["properties"]["summary"]["anyOf"], name
 
 
 def test_the_design_paths_are_present(doc: dict[str, Any]) -> None:
@@ -158,5 +160,16 @@ def test_typed_open_models_pass_every_key_through_unchanged() -> None:
 
     summary = summary_for(regime=None, code_version={"package": "0.1.0"}, directions={"axial": {"sigma_max": 1.0}})
     assert ResultSummary.model_validate(summary).model_dump(mode="json", exclude_unset=True) == summary
+    # nested in a job's record, dumped without exclude_unset (as FastAPI does there): the same dict
+    from backend.schemas import JobPublic
+
+    links = {"self": "/j", "result": "/r", "curves": "/c", "summary": "/s", "plots": {}}
+    record = JobPublic.model_validate({"id": "a" * 32, "name": "n", "status": "succeeded", "owner": "alice",
+                                       "attempts": 1, "created": "2026-12-18T12:00:00Z", "wall_time_limit_s": 60.0,
+                                       "particles": 500, "spec_hash": "h", "engine_version": "0.1.0",
+                                       "links": links, "summary": summary})
+    assert isinstance(record.summary, ResultSummary)
+    assert record.model_dump(mode="json")["summary"] == summary
+    assert json.loads(record.model_dump_json())["summary"] == summary
     values = {"E_x_barthelat": 2.1e11, "E_y_bertoldi": None, "E_x_barthelat_printed": 2.0e11}
     assert AnalyticValues.model_validate(values).model_dump(mode="json", exclude_unset=True) == values

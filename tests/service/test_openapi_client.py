@@ -123,6 +123,7 @@ def test_a_generated_client_has_short_method_names_and_runs_a_small_job(
     assert s["sigma_max"] > 0 and s["particles"] > 250 and s["bonds"] > s["particles"] and s["wall_time_s"] > 0, s
     assert {"broken_bonds", "code_version", "spec_hash", "analytic"} <= set(s["extra_keys"]), s
     assert s["as_dict_sigma_max"] == s["sigma_max"]
+    assert out["job_summary_type"] == "ResultSummary" and out["job_summary_sigma_max"] == s["sigma_max"], out
     # the same numbers as the API's own JSON
     with service.client("alice") as http:
         plain = http.get(f"/jobs/{out['job_id']}/summary.json").json()

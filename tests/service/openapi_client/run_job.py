@@ -41,7 +41,9 @@ def main(base: str, token: str, spec_json: str, timeout_s: float) -> dict[str, o
         bad = dict(spec, discretization={**spec["discretization"], "particles": 3})
         refused = submit_job.sync(client=c, body=Spec.from_dict(bad))
     out: dict[str, object] = {"job_id": submitted.id, "statuses": statuses, "error": job.error,
-                              "created_type": type(job.created).__name__}
+                              "created_type": type(job.created).__name__,
+                              "job_summary_type": type(job.summary).__name__,  # the record's summary, typed too
+                              "job_summary_sigma_max": getattr(job.summary, "sigma_max", None)}
     if isinstance(summary, ResultSummary):
         out["summary"] = {
             "type": type(summary).__name__,
