@@ -3,7 +3,8 @@
 A tiny real job is run to success, then its result file is replaced by one of 80,000 synthetic
 particles written with the engine's result writer (big_cell.py), so the page loads the state as a
 user's would: `GET /api/v1/jobs/{id}/states/axial/peak` (gzip on the wire), drawn by the job page's
-own viewer. Then, at laptop width: the pan frame time in a requestAnimationFrame loop, the marker
+own viewer. Then, at laptop width: the pan frame time in a requestAnimationFrame loop (all three z-layers
+projected, then one z-layer, the viewer's decimation by layer), the marker
 size following a zoom, the bytes on the wire; at phone width: the same view drawn; no console error.
 Screenshots go to the temporary folder of test_dashboard.shots_dir (never docs/screenshots).
 """
@@ -134,6 +135,16 @@ def test_80000_particles_pan_zoom_and_bytes(page: Page, service, console, big_jo
         const c = d.querySelector('.gl-container canvas');
         return {canvas: c.width, layout: d._fullLayout.width, dpr: window.devicePixelRatio}; }""")
     assert canvas["canvas"] == round(canvas["layout"] * canvas["dpr"]), canvas
+
+    # one z-layer of the three (the viewer's decimation by layer): about a third of the points a frame
+    page.select_option("#cell-layer", "0")
+    expect(cell).to_have_attribute("data-layer", "0")
+    one = page.evaluate(PAN_JS, [PAN_FRAMES // 2, WARMUP])
+    print(f"one z-layer ({one['points']:,} particles): pan frame median {statistics.median(one['intervals']):.1f} ms, "
+          f"p90 {pct(one['intervals'], 0.9):.1f} ms")
+    assert 0 < one["points"] < N / 2 and statistics.median(one["intervals"]) < HEADLESS_FRAME_MS, one
+    page.select_option("#cell-layer", "all")
+    expect(cell).to_have_attribute("data-points", str(N))
 
     # the bytes on the wire: gzip (backend.compression), the same JSON once decoded
     assert wire[0]["decoded"] == len(plain.content), wire
