@@ -12,6 +12,7 @@ Screenshots go to the temporary folder of test_dashboard.shots_dir (never docs/s
 from __future__ import annotations
 
 import statistics
+import time
 import warnings
 
 import httpx
@@ -81,7 +82,8 @@ def pct(values: list[float], q: float) -> float:
 
 @pytest.fixture(scope="module")
 def big_job(service) -> str:
-    """A finished tiny job whose result file now holds 80,000 particles; its id."""
+    """A finished tiny job whose result file now holds 80,000 particles; its id. (Its record keeps the
+    SHA-256 of the tiny result: /verify would report the swap; nothing here reads it.)"""
     r = httpx.post(f"{service.base}/api/v1/jobs", json=TINY, headers=auth(service), timeout=30)
     assert r.status_code == 202, r.text
     job_id = r.json()["id"]
@@ -89,8 +91,6 @@ def big_job(service) -> str:
 
     def status() -> str:
         return httpx.get(f"{service.base}/api/v1/jobs/{job_id}", headers=auth(service), timeout=30).json()["status"]
-
-    import time
 
     t0 = time.monotonic()
     while (s := status()) not in ("succeeded", "failed", "cancelled") and time.monotonic() - t0 < deadline:
