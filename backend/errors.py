@@ -201,9 +201,12 @@ class BodyLimitMiddleware:
     chunked uploads too and the app never sees a partial body.
     """
 
-    def __init__(self, app: ASGIApp, max_bytes: int) -> None:
+    def __init__(self, app: ASGIApp, max_bytes: int, exempt_puts_under: str | None = None) -> None:
         self.app = app
         self.max_bytes = max_bytes
+        # PUTs under this path stream their bodies themselves, under their own limit (a remote
+        # worker's uploads: backend.uploads), and must not be held in memory here
+        self.exempt_puts_under = exempt_puts_under
 
     async def _too_large(self, send: Send, size: int | None) -> None:
         item = {"field": "body", "loc": ["body"], "value": size, "allowed": f"<= {self.max_bytes} bytes",
@@ -215,7 +218,8 @@ class BodyLimitMiddleware:
         await send({"type": "http.response.body", "body": body})
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http":
+        if scope["type"] != "http" or (self.exempt_puts_under and scope.get("method") == "PUT"
+                                       and scope.get("path", "").startswith(self.exempt_puts_under)):
             await self.app(scope, receive, send)
             return
         headers = dict(scope.get("headers") or [])

@@ -24,8 +24,9 @@ _NAMES = "|".join(SECRET_PARAMS)
 _PARAM = re.compile(rf"(?<![A-Za-z0-9_])((?:{_NAMES})=)[^&;#\s\"']*", re.IGNORECASE)
 #: `Authorization: Bearer x`, `Basic x`, also as a repr'd header pair ('authorization', 'Bearer x').
 _AUTH = re.compile(r"((?:Bearer|Basic)\s+)[^\s\"',;]+", re.IGNORECASE)
-#: A NacreLab token (backend.crud.TOKEN_PREFIX + 43 url-safe characters) wherever it appears.
-_NL_TOKEN = re.compile(r"\bnl_[A-Za-z0-9_-]{16,}")
+#: A NacreLab token (backend.crud.TOKEN_PREFIX + 43 url-safe characters) wherever it appears, and a
+#: worker token (contract.worker_api.TOKEN_PREFIX, `nlw_`), masked the same way.
+_NL_TOKEN = re.compile(r"\b(nlw?_)[A-Za-z0-9_-]{16,}")
 #: `scheme://user:password@host`: the password part.
 _URL_PASSWORD = re.compile(r"([a-zA-Z][a-zA-Z0-9+.-]*://[^:/@\s]*:)[^@\s/]+@")
 
@@ -34,7 +35,7 @@ def redact(text: str) -> str:
     """`text` with every secret the patterns above know replaced by MASK."""
     text = _PARAM.sub(rf"\1{MASK}", text)
     text = _AUTH.sub(rf"\1{MASK}", text)
-    text = _NL_TOKEN.sub(f"nl_{MASK}", text)
+    text = _NL_TOKEN.sub(rf"\1{MASK}", text)
     return _URL_PASSWORD.sub(rf"\1{MASK}@", text)
 
 

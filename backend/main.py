@@ -17,7 +17,7 @@ from prometheus_client import CONTENT_TYPE_LATEST
 
 from backend import api_docs
 from backend.api.responses import content
-from backend.api.routes import analytic, health, integrity, jobs, live, queue, studies, users
+from backend.api.routes import analytic, health, integrity, jobs, live, queue, studies, users, worker
 from backend.broker import make_celery, make_redis
 from backend.core.config import API_PREFIX, Settings, get_settings
 from backend.db import Database
@@ -27,6 +27,7 @@ from backend.metrics import Metrics, MetricsMiddleware
 from backend.scheduler import Scheduler
 from backend.security_headers import SecurityHeadersMiddleware
 from backend.state import AppState
+from contract.worker_api import PREFIX as WORKER_PREFIX
 from engine import ENGINE_VERSION
 from engine.spec import Spec, SpecError, StudySpec
 
@@ -90,10 +91,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     install_exception_handlers(app, SpecError)
     metrics = Metrics(state)
     app.state.metrics = metrics
-    app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
+    # the worker endpoints stream their uploads to disk under `max_upload_bytes` (backend.uploads)
+    app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes, exempt_puts_under=WORKER_PREFIX + "/")
     app.add_middleware(MetricsMiddleware, metrics=metrics)  # outside the body limit: a 413 is counted
     app.add_middleware(SecurityHeadersMiddleware)  # added last: outermost, so on a 413 too
-    for module in (jobs, live, studies, analytic, users, health, queue, integrity):
+    for module in (jobs, live, studies, analytic, users, health, queue, integrity, worker):
         app.include_router(module.router, prefix=API_PREFIX)
     app.add_api_route("/healthz", health.health, methods=["GET"], include_in_schema=False)
     # Prometheus text at the root (DESIGN.md): counts and timings only, no job names or user data

@@ -67,6 +67,21 @@ class Token(Base):
     user: Mapped[User] = relationship(back_populates="tokens")
 
 
+class WorkerToken(Base):
+    """A worker's credential (`nacrelab worker-token add NAME`): accepted on the worker endpoints
+    (`contract.worker_api.PREFIX`) only, as a user token is accepted everywhere but there. Stored as its
+    SHA-256 hex digest only; revoking deletes the row."""
+
+    __tablename__ = "worker_tokens"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    name: Mapped[str] = mapped_column(String(100), unique=True)
+    token_hash: Mapped[str] = mapped_column(String(64), unique=True)
+    created: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    # the last request made with it, to the minute (as users.last_used)
+    last_used: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), default=None)
+
+
 class Job(Base):
     __tablename__ = "jobs"
 

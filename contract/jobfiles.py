@@ -97,6 +97,21 @@ def write_outcome(path: Path, status: str, *, summary: dict[str, Any] | None = N
     return outcome if written else None
 
 
+def read_deliveries(path: Path) -> int:
+    """How many times a worker started the job (0 before the first start or for an unreadable file)."""
+    try:
+        return int(path.read_text().strip() or 0)
+    except (FileNotFoundError, NotADirectoryError, ValueError):
+        return 0
+
+
+def bump_deliveries(path: Path) -> int:
+    """Count one more start of the job (the caller holds the job lock); the new count."""
+    n = read_deliveries(path) + 1
+    atomic_write(path, f"{n}\n")
+    return n
+
+
 def read_outcome(path: Path) -> dict[str, Any] | None:
     """The job's outcome, or None while none is written.
 

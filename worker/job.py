@@ -13,6 +13,10 @@ Errors: input errors (`engine.errors.SpecError`, `SetupError`) and physics failu
 (`SimulationError`) end the job as `failed` with the message, at once. Anything else is an
 infrastructure error and is raised, for the Celery task to retry with backoff.
 
+The files are those of a store (`worker.store`): the shared data directory `D` by default, or, for a
+remote worker (the API URL and a worker token set), the API's worker endpoints, with checkpoints and
+the result uploaded and the spec and outcome sent as JSON; the paths above are then the API's.
+
 Redis is used best-effort during a run: progress, heartbeat, cancel flag and lock survive a Redis
 restart (they are written again at the next call), and a Redis outage never fails a job.
 """
@@ -32,15 +36,13 @@ from typing import Any
 
 import redis
 
-from contract.atomic import atomic_write
 from contract.config import data_dir, redis_url
-from contract.integrity import file_sha256
-from contract.jobfiles import JobFiles, jsonable, read_outcome, read_spec, write_outcome
+from contract.jobfiles import JobFiles, jsonable
 from contract.progress import UNKNOWN_STARTING, Estimator, append_trace
 from contract.redis_schema import cancel_key, encode_progress, heartbeat_key, lock_key, progress_key
 from contract.states import CANCELLED, FAILED, SUCCEEDED
-from worker.checkpoint import HDF5Checkpoint
 from worker.heartbeat import Sidecar, release_lock
+from worker.store import Store, store_for
 
 log = logging.getLogger("nacrelab.worker")
 
@@ -230,7 +232,7 @@ class LockLost(RuntimeError):
     """Another worker took over this job (its lock is no longer ours)."""
 
 
-def _acquire_lock(r: Redis, job_id: str, token: str, ttl_s: float, outcome_path: Path) -> str:
+def _acquire_lock(r: Redis, job_id: str, token: str, ttl_s: float, store: Store) -> str:
     """Take the job lock: 'ok', 'done' (someone finished it meanwhile) or 'busy' (a live holder)."""
     deadline = time.monotonic() + ttl_s + 5.0
     while True:
@@ -239,37 +241,28 @@ def _acquire_lock(r: Redis, job_id: str, token: str, ttl_s: float, outcome_path:
             return "ok"  # Redis is down: run anyway (a duplicate run writes the same files)
         if got:
             return "ok"
-        if outcome_path.exists():
+        if store.outcome() is not None:
             return "done"
         if time.monotonic() > deadline:
             return "busy"
         time.sleep(0.5)
 
 
-def _bump_deliveries(path: Path) -> int:
-    try:
-        n = int(path.read_text().strip() or 0)
-    except (FileNotFoundError, ValueError):
-        n = 0
-    n += 1
-    atomic_write(path, f"{n}\n")
-    return n
-
-
 def finish(job_id: str, status: str, summary: dict[str, Any] | None = None, error: str | None = None,
-           attempt: int = 1, data: Path | None = None, r: Redis | None = None,
+           attempt: int = 1, data: Path | None = None, r: Redis | None = None, store: Store | None = None,
            **extra: Any) -> dict[str, Any]:
-    """Write the terminal outcome (atomically, last) and the final progress status; return it."""
-    files = job_files(job_id, data)
-    outcome = write_outcome(files.outcome, status, summary=summary, error=error, attempt=attempt, **extra)
+    """Write the terminal outcome (atomically, last) and the final progress status; return it.
+    `store`: where the job's files are (default: `store_for(job_id, data)`)."""
+    store = store or store_for(job_id, data)
+    outcome = store.write_outcome(status, summary=summary, error=error, attempt=attempt, **extra)
     if outcome is None:
         # Someone decided first (the backend failed the job as lost, or another copy finished): a
         # job has exactly one terminal state, so theirs stands, and a result file exists only for
         # a succeeded outcome.
-        theirs = read_outcome(files.outcome) or {"status": "duplicate"}  # (the folder was purged meanwhile)
+        theirs = store.outcome() or {"status": "duplicate"}  # (the folder was purged meanwhile)
         log.warning("job %s: outcome already written (%s); this %s is dropped", job_id, theirs["status"], status)
         if theirs["status"] != SUCCEEDED and status == SUCCEEDED:
-            files.result.unlink(missing_ok=True)
+            store.drop_result()
         return theirs
     r = r or Redis(redis_url())
     fields = {"status": status, "error": error, "attempt": attempt, "updated": time.time()}
@@ -297,8 +290,8 @@ def execute(job_id: str, worker: str | None = None, data: Path | None = None,
     Raises on infrastructure errors (the caller retries); the checkpoint survives for the retry.
     """
     cfg = settings()
-    files = job_files(job_id, data)
-    done = read_outcome(files.outcome)
+    store = store_for(job_id, data)  # the shared data directory, or the API for a remote worker
+    done = store.outcome()
     if done is not None:
         log.info("job %s already %s: nothing to do", job_id, done["status"])
         return done
@@ -306,29 +299,29 @@ def execute(job_id: str, worker: str | None = None, data: Path | None = None,
     url = url or redis_url()
     r = Redis(url)
     token = f"{worker or socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
-    got = _acquire_lock(r, job_id, token, cfg["lock_ttl_s"], files.outcome)
+    got = _acquire_lock(r, job_id, token, cfg["lock_ttl_s"], store)
     if got == "done":
-        return read_outcome(files.outcome) or {"status": "duplicate"}
+        return store.outcome() or {"status": "duplicate"}
     if got == "busy":
         log.warning("job %s is running on another worker: this delivery is a duplicate", job_id)
         return {"status": "duplicate"}
 
     try:
-        done = read_outcome(files.outcome)  # finished while we waited for the lock
+        done = store.outcome()  # finished while we waited for the lock
         if done is not None:
             return done
         # First beat at once (the sidecar starts a moment later): a redelivered job's heartbeat must
         # not lapse while its new process gets going, or the reaper would requeue it needlessly.
         r.call("set", heartbeat_key(job_id), f"{time.time():.3f} {token}", px=int(cfg["heartbeat_ttl_s"] * 1000))
-        attempt = _bump_deliveries(files.deliveries)
+        attempt = store.bump_deliveries()
         if r.call("exists", cancel_key(job_id)):
-            return finish(job_id, CANCELLED, attempt=attempt, data=data, r=r, resumed=False)
+            return finish(job_id, CANCELLED, attempt=attempt, r=r, store=store, resumed=False)
         if attempt > cfg["max_deliveries"]:
-            return finish(job_id, FAILED, attempt=attempt, data=data, r=r,
+            return finish(job_id, FAILED, attempt=attempt, r=r, store=store,
                           error=f"the job was started {attempt - 1} times without finishing "
                                 "(its worker died each time); giving up")
-        spec = read_spec(files.spec)  # OSError: infrastructure
-        return _run(job_id, spec, files, r, token, attempt, cfg, url, data, deadline)
+        spec = store.spec()  # OSError, ApiError: infrastructure
+        return _run(job_id, spec, store, r, token, attempt, cfg, url, deadline)
     finally:
         release_lock_quietly(r, job_id, token)
 
@@ -340,8 +333,8 @@ def release_lock_quietly(r: Redis, job_id: str, token: str) -> None:
         pass
 
 
-def _run(job_id: str, spec: Any, files: JobFiles, r: Redis, token: str, attempt: int,
-         cfg: dict[str, float], url: str, data: Path | None, deadline: float | None = None) -> dict[str, Any]:
+def _run(job_id: str, spec: Any, store: Store, r: Redis, token: str, attempt: int,
+         cfg: dict[str, float], url: str, deadline: float | None = None) -> dict[str, Any]:
     import engine  # here, not at import: the prefork parent must never import Numba
     from engine import provenance
     from engine.results_io import write_with_attrs
@@ -349,10 +342,10 @@ def _run(job_id: str, spec: Any, files: JobFiles, r: Redis, token: str, attempt:
     errors = engine_errors()
     # the key of the code this process imported (hashed once per process, at its first job): a
     # checkpoint written by other engine code is refused, and the run starts afresh
-    ckpt = HDF5Checkpoint(files.checkpoint, interval_s=cfg["checkpoint_interval_s"],
-                          spec_sha256=spec_sha256(spec), code_key=provenance.code_key())
+    ckpt = store.checkpoint(interval_s=cfg["checkpoint_interval_s"], spec_sha256=spec_sha256(spec),
+                            code_key=provenance.code_key())
     progress = Progress(r, job_id, token, attempt, errors.Cancelled, deadline=deadline, checkpoint=ckpt,
-                        spec=spec, trace=files.trace)
+                        spec=spec, trace=store.trace)
     progress.publish({"status": "running", "step": 0, "fraction": 0.0, "broken_bonds": 0,
                       "strain": 0.0, "eta_s": None, "eta_unknown": UNKNOWN_STARTING, "direction": None})
     t0 = time.monotonic()
@@ -389,15 +382,17 @@ def _run(job_id: str, spec: Any, files: JobFiles, r: Redis, token: str, attempt:
             # root attributes of the result file, written to a temp file and moved into place
             prov = provenance.provenance(spec)
             result.summary.update(prov)
-            write_with_attrs(result, files.result, provenance.hdf5_attrs(prov))
-            # the file's hash as it now is on disk, recorded in the outcome (the registry keeps it;
-            # `nacrelab verify` and GET /jobs/{id}/verify re-check the file against it)
-            recorded["result_sha256"] = file_sha256(files.result)
+            write_with_attrs(result, store.result, provenance.hdf5_attrs(prov))
+            # the file's hash as it now is on disk (a remote worker's: as the API verified it on upload),
+            # recorded in the outcome (the registry keeps it; `nacrelab verify` and GET /jobs/{id}/verify
+            # re-check the file against it)
+            recorded["result_sha256"] = store.publish_result()
             status, error, summary = SUCCEEDED, None, jsonable(result.summary)  # with timings.io
     numba = sys.modules.get("numba")
-    outcome = finish(job_id, status, summary=summary, error=error, attempt=attempt, data=data, r=r, **recorded,
+    outcome = finish(job_id, status, summary=summary, error=error, attempt=attempt, r=r, store=store, **recorded,
                      resumed=ckpt.loaded, checkpoints_saved=ckpt.saves,
                      worker_wall_s=round(time.monotonic() - t0, 3),
                      numba_threads=numba.get_num_threads() if numba is not None else None)
     ckpt.discard()  # the outcome is final: the checkpoint is garbage (a crash before this leaves a stale file)
+    store.cleanup()
     return outcome

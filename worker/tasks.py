@@ -135,6 +135,6 @@ def _brief(job_id: str, outcome: dict[str, Any]) -> dict[str, Any]:
 
 def _attempt(job_id: str) -> int:
     try:
-        return int(job.job_files(job_id).deliveries.read_text().strip())
+        return job.store_for(job_id).deliveries() or 1
     except (OSError, ValueError):
         return 1

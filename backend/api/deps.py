@@ -11,17 +11,23 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy import Select
 from sqlalchemy.orm import InstrumentedAttribute, Session
 
+from backend import worker_tokens
 from backend.accounts import touch_last_used
 from backend.core.config import Settings
-from backend.crud import check_token
-from backend.models import Job, Study, User
+from backend.crud import INVALID_TOKEN, check_token
+from backend.models import Job, Study, User, WorkerToken
 from backend.state import AppState
+from contract.worker_api import PREFIX as WORKER_PREFIX
 
 _bearer = HTTPBearer(auto_error=False, description="API token printed by `nacrelab user add NAME`")
 
 NOT_AUTHENTICATED = "Not authenticated"
 JOB_NOT_FOUND = "Job not found"
 STUDY_NOT_FOUND = "Study not found"
+WORKER_TOKEN_ON_USER_ENDPOINT = (f"A worker token is accepted on the worker endpoints ({WORKER_PREFIX}/...) only; "
+                                 "use a user token (nacrelab user add NAME) here")
+USER_TOKEN_ON_WORKER_ENDPOINT = ("The worker endpoints accept a worker token only, not a user's token; "
+                                 "create one with `nacrelab worker-token add NAME`")
 
 
 def get_state(request: Request) -> AppState:
@@ -55,6 +61,8 @@ def get_current_user(session: SessionDep,
         raise HTTPException(status.HTTP_401_UNAUTHORIZED, NOT_AUTHENTICATED,
                             headers={"WWW-Authenticate": "Bearer"})
     user, refused = check_token(session, credentials.credentials)
+    if user is None and refused == INVALID_TOKEN and worker_tokens.check(session, credentials.credentials):
+        raise HTTPException(status.HTTP_403_FORBIDDEN, WORKER_TOKEN_ON_USER_ENDPOINT)
     if user is None:  # unknown, expired, or its user disabled: the detail says which
         raise HTTPException(status.HTTP_401_UNAUTHORIZED, refused,
                             headers={"WWW-Authenticate": "Bearer"})
@@ -63,6 +71,24 @@ def get_current_user(session: SessionDep,
 
 
 CurrentUser = Annotated[User, Depends(get_current_user)]
+
+
+def get_current_worker(session: SessionDep,
+                       credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]) -> WorkerToken:
+    """The worker token of the request (the worker endpoints): 401 without a valid one, 403 for a
+    user's token (valid, but not for these endpoints)."""
+    if credentials is None or not credentials.credentials:
+        raise HTTPException(status.HTTP_401_UNAUTHORIZED, NOT_AUTHENTICATED, headers={"WWW-Authenticate": "Bearer"})
+    row = worker_tokens.check(session, credentials.credentials)
+    if row is None:
+        if check_token(session, credentials.credentials)[0] is not None:
+            raise HTTPException(status.HTTP_403_FORBIDDEN, USER_TOKEN_ON_WORKER_ENDPOINT)
+        raise HTTPException(status.HTTP_401_UNAUTHORIZED, INVALID_TOKEN, headers={"WWW-Authenticate": "Bearer"})
+    worker_tokens.touch(session, row)
+    return row
+
+
+CurrentWorker = Annotated[WorkerToken, Depends(get_current_worker)]
 
 
 def visible_job(session: Session, user: User, job_id: str) -> Job:

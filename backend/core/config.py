@@ -40,6 +40,9 @@ class Settings(BaseSettings):
         tasks.DEFAULT_HARD_LIMIT_GRACE_S, ge=0, description="hard limit = soft limit + this [s]",
         validation_alias=AliasChoices(tasks.HARD_LIMIT_GRACE_ENV, "hard_time_limit_grace_s"))
     max_body_bytes: int = Field(1_000_000, ge=1024, description="request body size limit [bytes]")
+    # A remote worker's checkpoint or result upload (contract.worker_api): streamed to disk, not held in
+    # memory, so the limit is the disk's: 16 GiB is a result of several million particles.
+    max_upload_bytes: int = Field(16 << 30, ge=1024, description="worker upload size limit [bytes]")
 
     # The dashboard's static files (served at / when the folder has an index.html).
     frontend_dir: Path = Field(Path(__file__).resolve().parents[2] / "frontend")
