@@ -17,6 +17,7 @@ HANDLERS = {
     "serve": "nacrelab.cmd_serve:main",
     "worker": "nacrelab.cmd_worker:main",
     "user": "nacrelab.cmd_user:main",
+    "worker-token": "nacrelab.cmd_worker_token:main",
     "submit": "nacrelab.cmd_submit:main",
     "verify": "nacrelab.cmd_verify:main",
     "jobs": "nacrelab.cmd_jobs:main",
@@ -81,10 +82,17 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--queues", default=None, help="comma-separated queues to consume")
     s.add_argument("--name", default=None, help="Celery node name (default: nacrelab-<pid>@<host>)")
     s.add_argument("--loglevel", default="INFO", help="Celery log level")
+    s.add_argument("--remote", action="store_true",
+                   help="no shared data directory: specs, checkpoints and results go through the API "
+                        "($NACRELAB_API_URL, $NACRELAB_WORKER_TOKEN; --data is then a scratch directory). "
+                        "Without it, remote mode is chosen when both variables are set")
 
     from nacrelab.cmd_user import add_parser as add_user_parser  # add, token, list, revoke, disable, enable
 
     add_user_parser(sub, _common)
+    from nacrelab.cmd_worker_token import add_parser as add_worker_token_parser
+
+    add_worker_token_parser(sub, _common)
     from nacrelab.cmd_verify import add_parser as add_verify_parser
 
     add_verify_parser(sub, _common)

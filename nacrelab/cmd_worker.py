@@ -21,6 +21,12 @@ in the environment here, before anything imports Numba, and the forked child inh
 `--threads`, else a `NUMBA_NUM_THREADS` already set (docker-compose sets it per container), else the
 available cores divided by `NACRELAB_WORKERS_PER_HOST`.
 
+Remote mode (`--remote`, or `NACRELAB_API_URL` and `NACRELAB_WORKER_TOKEN` both set): the worker
+shares no data directory with the API; it reads specs and writes checkpoints, results and outcomes
+through the API's worker endpoints (`worker.store.RemoteStore`), and its own data directory is a
+scratch directory (engine caches, the running job's files before upload). Redis is used as by any
+worker (broker, progress, heartbeats, locks, cancel flags).
+
 Stopping: SIGTERM is remapped to Celery's cold shutdown with a soft-shutdown wait (`REMAP_SIGTERM=
 SIGQUIT`, `worker_soft_shutdown_timeout`, default 10 s): a running job gets that long to finish,
 then it is stopped and its message goes back to the queue; the next worker resumes it from its
@@ -65,7 +71,25 @@ def configure_environment(args: argparse.Namespace) -> int:
     return threads
 
 
+def remote_mode(args: argparse.Namespace) -> str | None:
+    """The API URL of a remote worker, None for a worker of the shared data directory; ValueError for
+    a half-given configuration (one variable without the other, `--remote` without them)."""
+    from contract.worker_api import API_URL_ENV, WORKER_TOKEN_ENV
+    from worker.api_client import remote_settings
+
+    remote = remote_settings()
+    if getattr(args, "remote", False) and remote is None:
+        raise ValueError(f"--remote needs {API_URL_ENV} and {WORKER_TOKEN_ENV} in the environment "
+                         "(the token by environment or an env file, never on a command line)")
+    return None if remote is None else remote[0]
+
+
 def main(args: argparse.Namespace) -> int:
+    try:
+        api_url = remote_mode(args)
+    except ValueError as exc:
+        print(f"nacrelab worker: {exc}", file=__import__("sys").stderr)
+        return 2
     threads = configure_environment(args)
     # SIGTERM (docker compose stop, serve's Ctrl-C) = Celery's soft shutdown: wait
     # `worker_soft_shutdown_timeout` for the running job, then stop it and requeue its message, so the
@@ -78,11 +102,12 @@ def main(args: argparse.Namespace) -> int:
     from nacrelab.config import data_dir, redis_url
     from worker.celery_app import app
 
-    data_dir()  # create it
+    scratch = data_dir()  # create it
     queues = args.queues or QUEUE
     name = getattr(args, "name", None) or f"nacrelab-{os.getpid()}@{socket.gethostname()}"
-    print(f"nacrelab worker {name}: queues {queues}, {threads} Numba thread(s), broker {redact(redis_url())}",
-          flush=True)
+    mode = f"remote: API {redact(api_url)}, scratch {scratch}" if api_url else f"data directory {scratch}"
+    print(f"nacrelab worker {name}: queues {queues}, {threads} Numba thread(s), broker {redact(redis_url())}, "
+          f"{mode}", flush=True)
     argv = ["worker", "--pool=prefork", "--concurrency=1", f"--queues={queues}", f"--hostname={name}",
             f"--loglevel={getattr(args, 'loglevel', None) or 'INFO'}", "--prefetch-multiplier=1",
             "--without-gossip", "--without-mingle", "--without-heartbeat"]

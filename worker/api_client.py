@@ -9,6 +9,7 @@ retries with backoff), except where it says otherwise (a checkpoint upload is be
 from __future__ import annotations
 
 import hashlib
+import logging
 import os
 from pathlib import Path
 from typing import Any
@@ -57,6 +58,8 @@ class WorkerApi:
     """The worker endpoints of one API, with one worker token."""
 
     def __init__(self, base_url: str, token: str) -> None:
+        # httpx logs every request at INFO: a checkpoint upload per interval would fill the worker's log
+        logging.getLogger("httpx").setLevel(logging.WARNING)
         self.http = httpx.Client(base_url=base_url, headers={"Authorization": f"Bearer {token}"},
                                  timeout=httpx.Timeout(IO_TIMEOUT_S, connect=CONNECT_TIMEOUT_S))
 

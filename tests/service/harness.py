@@ -156,8 +156,10 @@ class Proc:
             return ""
 
 
-def start_worker(env: dict[str, str], log: Path, threads: int = 1, name: str = "w") -> Proc:
-    cmd = [PY, "-m", "nacrelab.cli", "worker", "--threads", str(threads), "--name", f"{name}-{time.time_ns()}@%h"]
+def start_worker(env: dict[str, str], log: Path, threads: int = 1, name: str = "w",
+                 args: tuple[str, ...] = ()) -> Proc:
+    cmd = [PY, "-m", "nacrelab.cli", "worker", "--threads", str(threads), "--name", f"{name}-{time.time_ns()}@%h",
+           *args]
     proc = Proc(f"worker {name}", cmd, env, log).start()
     wait_for(lambda: "ready." in proc.output() or not proc.alive(), 60, 0.2, "the worker to be ready")
     if not proc.alive():
