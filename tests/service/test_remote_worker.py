@@ -175,7 +175,7 @@ def test_remote_worker_killed_mid_job_resumes_on_another_from_the_uploaded_check
         first.kill9()
         assert (scratch_a / "jobs" / job_id / "checkpoint.h5").exists()  # written in the first worker's scratch
         with h5py.File(uploaded, "r") as f:
-            saved_steps = f["state"]["axial.curve.step"][()]
+            saved_steps = f["state"]["axial::curve.step"][()]
         assert len(saved_steps) > 0 and saved_steps[-1] > 0
         second = start_remote_worker(service, scratch_b)
         job = service.wait_job(http, job_id, 600)
