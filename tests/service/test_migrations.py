@@ -241,7 +241,9 @@ def test_fresh_registry_is_created_at_head_and_a_second_upgrade_does_nothing(
         with caplog.at_level(logging.INFO, logger="alembic"):
             db.migrate()
         assert revision_of(db.engine) == [migrations.head_revision()]
-        assert set(inspect(db.engine).get_table_names()) == migrations.BASELINE_TABLES | {"alembic_version"}
+        # the baseline's tables, the version table, and those of later revisions (0005: worker tokens)
+        assert set(inspect(db.engine).get_table_names()) == migrations.BASELINE_TABLES | {"alembic_version",
+                                                                                           "worker_tokens"}
         assert any("Running upgrade  -> 0001_baseline" in r.getMessage() for r in caplog.records)
         with db.session() as s:
             from backend.crud import create_user
