@@ -78,6 +78,27 @@ def append_trace(path: Path, report: Mapping[str, Any], t: float, attempt: int) 
         os.close(fd)
 
 
+def append_trace_lines(path: Path, lines: list[str]) -> int:
+    """Append trace lines made by `append_trace` elsewhere (a remote worker's, sent through the API):
+    each must be one JSON object with a direction `d` and a strain `e`; the others are dropped.
+    Appended in one write; returns how many were kept."""
+    kept = []
+    for line in lines:
+        try:
+            p = json.loads(line)
+        except (TypeError, ValueError):
+            continue
+        if isinstance(p, dict) and isinstance(p.get("d"), str) and _num(p.get("e")) is not None:
+            kept.append(json.dumps(p, allow_nan=False) + "\n")
+    if kept:
+        fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        try:
+            os.write(fd, "".join(kept).encode())
+        finally:
+            os.close(fd)
+    return len(kept)
+
+
 def read_trace(path: Path) -> dict[str, list[dict[str, Any]]]:
     """The trace by direction, in the order loaded: points {d, e, s, b, n, t, a} with strain not
     decreasing (a resumed attempt's points replace the earlier ones they cover again)."""

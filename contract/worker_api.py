@@ -17,6 +17,8 @@ worker would have written it:
     DELETE {PREFIX}/jobs/{id}/checkpoint   removes it
     PUT    {PREFIX}/jobs/{id}/result       the result file (HDF5 bytes, header SHA256_HEADER); only
                                            while the job has no outcome
+    POST   {PREFIX}/jobs/{id}/trace        {"lines": [...]}: progress trace lines to append
+                                           (`contract.progress`), at most TRACE_BATCH_LINES a request
 
 An upload whose bytes do not hash to its SHA256_HEADER is refused (400) and nothing stored changes.
 Only a worker token (`nacrelab worker-token add NAME`, sent as `Authorization: Bearer`) is accepted
@@ -40,6 +42,13 @@ WORKER_TOKEN_ENV = "NACRELAB_WORKER_TOKEN"
 #: An HDF5 file begins with this signature (at offset 0 for the files h5py writes): an upload that
 #: does not is refused before it can replace a good file.
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+
+#: A remote worker sends its trace (one line per progress report, about one a second) every
+#: TRACE_FLUSH_S seconds [s], at most TRACE_BATCH_LINES lines a request (a line is under 200 bytes, so
+#: a request stays far below the API's body limit).
+TRACE_FLUSH_S = 2.0
+TRACE_BATCH_LINES = 2000
 
 
 def job_path(job_id: str, what: str) -> str:

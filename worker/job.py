@@ -31,6 +31,7 @@ import socket
 import sys
 import time
 import uuid
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -129,12 +130,13 @@ class Progress:
 
     def __init__(self, r: Redis, job_id: str, token: str, attempt: int, cancelled: type[BaseException],
                  deadline: float | None = None, checkpoint: Any = None, spec: Any = None,
-                 trace: Path | None = None) -> None:
+                 trace: Path | None = None, trace_flush: Callable[[], None] | None = None) -> None:
         self.r, self.job_id, self.token, self.attempt = r, job_id, token, attempt
         # the honest estimate (contract.progress): its eta_s replaces the engine's extrapolation of a
         # fraction, which has no basis for a run to failure
         self.estimator = Estimator(spec or {})
         self.trace = trace
+        self.trace_flush = trace_flush  # sends the trace on (a remote worker's store), if set
         self.cancelled = cancelled
         self.deadline = deadline
         self.checkpoint = checkpoint
@@ -153,6 +155,8 @@ class Progress:
         if self.trace is not None:
             try:  # the curve so far, for the dashboard (best-effort: a full disk never fails the run)
                 append_trace(self.trace, info, t, self.attempt)
+                if self.trace_flush is not None:
+                    self.trace_flush()
             except OSError as exc:
                 log.warning("job %s: trace not appended (%s)", self.job_id, exc)
                 self.trace = None
@@ -345,7 +349,7 @@ def _run(job_id: str, spec: Any, store: Store, r: Redis, token: str, attempt: in
     ckpt = store.checkpoint(interval_s=cfg["checkpoint_interval_s"], spec_sha256=spec_sha256(spec),
                             code_key=provenance.code_key())
     progress = Progress(r, job_id, token, attempt, errors.Cancelled, deadline=deadline, checkpoint=ckpt,
-                        spec=spec, trace=store.trace)
+                        spec=spec, trace=store.trace, trace_flush=store.flush_trace)
     progress.publish({"status": "running", "step": 0, "fraction": 0.0, "broken_bonds": 0,
                       "strain": 0.0, "eta_s": None, "eta_unknown": UNKNOWN_STARTING, "direction": None})
     t0 = time.monotonic()
@@ -388,6 +392,7 @@ def _run(job_id: str, spec: Any, store: Store, r: Redis, token: str, attempt: in
             # re-check the file against it)
             recorded["result_sha256"] = store.publish_result()
             status, error, summary = SUCCEEDED, None, jsonable(result.summary)  # with timings.io
+    store.flush_trace(force=True)  # the last points of the live curve, before the outcome
     numba = sys.modules.get("numba")
     outcome = finish(job_id, status, summary=summary, error=error, attempt=attempt, r=r, store=store, **recorded,
                      resumed=ckpt.loaded, checkpoints_saved=ckpt.saves,

@@ -18,7 +18,10 @@
 from __future__ import annotations
 
 import logging
+import os
 import shutil
+import time
+import uuid
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -26,6 +29,7 @@ from typing import Any
 from contract.config import data_dir
 from contract.integrity import file_sha256
 from contract.jobfiles import JobFiles, bump_deliveries, read_deliveries, read_outcome, read_spec, write_outcome
+from contract.worker_api import TRACE_BATCH_LINES, TRACE_FLUSH_S
 from worker.api_client import ApiError, WorkerApi, remote_settings
 from worker.checkpoint import HDF5Checkpoint
 
@@ -77,6 +81,9 @@ class LocalStore:
         """Remove the result: another outcome than `succeeded` stands (a result is kept only beside one)."""
         self.files.result.unlink(missing_ok=True)
 
+    def flush_trace(self, force: bool = False) -> None:
+        """Nothing to send: the trace is written in place."""
+
     def cleanup(self) -> None:
         """After the outcome: nothing (the data directory is the API's)."""
 
@@ -126,10 +133,16 @@ class RemoteStore:
         self.job_id = job_id
         self.api = api
         self.files = JobFiles.of(scratch or data_dir(), job_id)  # scratch paths only
+        # this delivery's lines only (the API has the earlier ones): a file of this process and store
+        self._trace = self.files.dir / f"trace.{os.getpid()}.{uuid.uuid4().hex[:8]}.jsonl"
+        self._trace_offset = 0
+        self._trace_sent_at = 0.0
 
     @property
     def trace(self) -> Path | None:
-        return None  # the live curve of a remote job is its Redis progress only (see docs/operations.md)
+        """The trace is appended in scratch, then sent (`flush_trace`)."""
+        self.files.dir.mkdir(parents=True, exist_ok=True)
+        return self._trace
 
     @property
     def result(self) -> Path:
@@ -166,6 +179,32 @@ class RemoteStore:
 
     def drop_result(self) -> None:
         self.files.result.unlink(missing_ok=True)  # the API drops its copy itself
+
+    def flush_trace(self, force: bool = False) -> None:
+        """Send the trace lines appended since the last send (at most every TRACE_FLUSH_S unless
+        `force`). Best-effort, like the trace itself: a failed send is logged and its lines go with
+        the next one."""
+        now = time.monotonic()
+        if not force and now - self._trace_sent_at < TRACE_FLUSH_S:
+            return
+        self._trace_sent_at = now
+        try:
+            with open(self._trace, "rb") as f:
+                f.seek(self._trace_offset)
+                data = f.read()
+        except FileNotFoundError:
+            return
+        end = data.rfind(b"\n") + 1  # whole lines only
+        lines = data[:end].decode("utf-8", "replace").splitlines()
+        sent = 0
+        try:
+            for i in range(0, len(lines), TRACE_BATCH_LINES):
+                batch = lines[i:i + TRACE_BATCH_LINES]
+                self.api.post_json(self.job_id, "trace", {"lines": batch})
+                sent += sum(len(x.encode()) + 1 for x in batch)
+        except ApiError as exc:
+            log.warning("job %s: trace not sent (%s); the next send tries again", self.job_id, exc)
+        self._trace_offset += sent
 
     def cleanup(self) -> None:
         """The job is final on the API: its scratch files are garbage."""

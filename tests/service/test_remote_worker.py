@@ -6,7 +6,7 @@ endpoints with a worker token, and Redis as any worker does.
 - a remote worker is killed (`kill -9`, its whole process group) after it uploaded a checkpoint; the
   reaper requeues the job and a second remote worker, which has never seen the first one's files,
   resumes it from the uploaded checkpoint; the result is the uninterrupted run's, served by the API
-  with the SHA-256 the API verified on upload;
+  with the SHA-256 the API verified on upload; both workers' progress traces reach the API;
 - credentials: a user token is refused on the worker endpoints (403), a worker token on the user
   endpoints (403), a revoked worker token everywhere (401);
 - a corrupt upload (bytes that do not hash to their header) is refused with a clear error, and the
@@ -189,6 +189,11 @@ def test_remote_worker_killed_mid_job_resumes_on_another_from_the_uploaded_check
     assert outcome["resumed"] is True and outcome["summary"]["resumed_from_checkpoint"] is True
     assert outcome["result_sha256"] == job["sha256"]
     assert not uploaded.exists()  # discarded once the outcome was final
+    # the live curve (trace) that both workers sent: the first one's points before its checkpoint, then
+    # the second one's (a point is sent before the checkpoint of the same chunk is saved)
+    trace = [json.loads(line) for line in (service.data / "jobs" / job_id / "trace.jsonl").read_text().splitlines()]
+    attempts = {p["a"] for p in trace}
+    assert 1 in attempts and max(attempts) >= 2, trace[:3]
     assert not (scratch_b / "jobs" / job_id).exists() and not (scratch_b / "results" / f"{job_id}.h5").exists()
     got = curves_of(service.data / "results" / f"{job_id}.h5")
     # the resumed curve continues the checkpoint's: its first points are the saved ones

@@ -21,8 +21,9 @@ from backend.models import Job
 from backend.uploads import UploadRefused, receive_verified
 from contract.integrity import file_sha256
 from contract.jobfiles import JobFiles, bump_deliveries, read_outcome, read_spec, write_outcome
+from contract.progress import append_trace_lines
 from contract.states import SUCCEEDED, TERMINAL
-from contract.worker_api import PREFIX, SHA256_HEADER
+from contract.worker_api import PREFIX, SHA256_HEADER, TRACE_BATCH_LINES
 
 assert PREFIX == f"{API_PREFIX}/worker"  # the contract's path is the one this router serves
 
@@ -105,6 +106,16 @@ def post_outcome(session: SessionDep, settings: SettingsDep, worker: CurrentWork
 def count_delivery(session: SessionDep, settings: SettingsDep, worker: CurrentWorker, job_id: JobId
                    ) -> dict[str, int]:
     return {"deliveries": bump_deliveries(_files(session, settings, job_id).deliveries)}
+
+
+@router.post("/jobs/{job_id}/trace", operation_id="worker_append_trace",
+             summary="Append progress trace lines (worker token)")
+def append_trace(session: SessionDep, settings: SettingsDep, worker: CurrentWorker, job_id: JobId,
+                 lines: Annotated[list[str], Body(embed=True, max_length=TRACE_BATCH_LINES)]) -> dict[str, int]:
+    """The live curve of a remote worker's job (`GET /jobs/{id}/live` reads the same trace file)."""
+    files = _files(session, settings, job_id)
+    files.dir.mkdir(parents=True, exist_ok=True)
+    return {"appended": append_trace_lines(files.trace, lines)}
 
 
 @router.get("/jobs/{job_id}/checkpoint", response_class=FileResponse, operation_id="worker_get_checkpoint",
