@@ -178,6 +178,10 @@ def main(args: argparse.Namespace) -> int:
     data = data_dir(getattr(args, "data", None))
     url = redis_url(getattr(args, "redis_url", None))
     env = dict(os.environ, NACRELAB_DATA_DIR=str(data), REDIS_URL=url, PYTHONUNBUFFERED="1")
+    from contract.worker_api import API_URL_ENV, WORKER_TOKEN_ENV
+
+    for var in (API_URL_ENV, WORKER_TOKEN_ENV):  # serve's workers share its data directory, never remote
+        env.pop(var, None)
     from engine import _numba_env
 
     if not _numba_env.USER_CACHE_DIR:  # the children's compile cache follows --data
