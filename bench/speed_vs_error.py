@@ -600,6 +600,7 @@ def fig8_table(data: dict[str, Any]) -> str:
     ref = rows[-1]
     from engine.static_solve import AMG_ABOVE
 
+    solver_name = {"direct": "SuperLU", "amg": "AMG-CG", "cg": "CG"}
     lines = ["| n | particles | bonds | steps | solver | wall [s] | E_x/E_t | E_y/E_t | E_x vs largest | "
              "E_y vs largest | E_x vs FE | E_x vs Eq 24 | E_y vs Eq 27 |", "|" + "---|" * 13]
     for r in rows:
@@ -608,7 +609,8 @@ def fig8_table(data: dict[str, Any]) -> str:
         fe = cell_moduli(20.0, 0.25, 0.75, 1.0, 0.2, 0.1, 0.2, gap_width=gap, elements_per_t=16).E_x
         et = 1e11
         an = r["analytic"]
-        solver = "SuperLU" if r["particles"] < AMG_ABOVE else "AMG-CG"
+        # the solver the row ran (its summary), else the size rule of the rows cached before the key
+        solver = solver_name.get(r.get("static_solver") or ("direct" if r["particles"] < AMG_ABOVE else "amg"))
         lines.append(f"| {n} | {r['particles']} | {r['bonds']} | 0 (static) | {solver} | {r['wall_s']:.1f} | "
                      f"{r['E_x'] / et:.4f} | "
                      f"{r['E_y'] / et:.4f} | {'ref' if r is ref else _pct(_rel(r['E_x'], ref['E_x']))} | "

@@ -153,6 +153,19 @@ def bond_stiffness_matrix(x_i: np.ndarray, x_j: np.ndarray, r_i: float, r_j: flo
 #: 40,000 direct 292 s, AMG 39 s (C equal to 2e-15). At E_i/E_t = 1e-3 AMG needs ~140 iterations
 #: (13,000: 53 s against 15.6 s direct), so the switch sits where direct's fill starts to dominate.
 AMG_ABOVE = 25000
+#: The same switch for a network whose softest bond is at least `STIFF_CONTRAST` of its stiffest
+#: (~30 AMG iterations): examples/alumina.json at 20,000 particles, three columns, one thread on a
+#: busy machine, AMG 21-63 s against SuperLU's factorisation alone 55-98 s (three runs); the
+#: 10,000-particle cell of bench/time_to_solution.py's `nacre` case 41 s against 76 s.
+AMG_ABOVE_STIFF = 10000
+STIFF_CONTRAST = 0.05
+
+
+def auto_solver(n: int, sigma_n: np.ndarray) -> str:
+    """`solver="auto"`'s choice for n particles and bond stiffnesses σ_N [Pa]: 'direct' or 'amg'."""
+    s = np.asarray(sigma_n, float)
+    stiff = s.size > 0 and s.min() >= STIFF_CONTRAST * s.max()
+    return "direct" if n < (AMG_ABOVE_STIFF if stiff else AMG_ABOVE) else "amg"
 AMG_MAX_ITERATIONS = 3000
 
 
@@ -254,7 +267,7 @@ class BondNetwork:
         self._l, self._k, self._B, self._D = l, k, B, D
         self.volume = float(np.prod(box))
         vol = self.volume / self._r0**3
-        Kb = np.einsum("bki,bkl,blj->bij", B, D, B)  # (nb, 18, 18) = Bᵀ D B
+        Kb = np.matmul(B.transpose(0, 2, 1), np.matmul(D, B))  # (nb, 18, 18) = Bᵀ D B
         # Global dof map: 0..5 macroscopic strain, then 6 per particle (w, θ).
         idx = np.empty((nb, 18), np.int64)
         idx[:, 0:6] = np.arange(6)
@@ -273,7 +286,7 @@ class BondNetwork:
         self._free = free
         Kqq = K[free][:, free].tocsc()
         if self.solver == "auto":
-            self.solver = "direct" if n < AMG_ABOVE else "amg"
+            self.solver = auto_solver(n, s_n)
         if self.solver == "amg":
             self._near_null = rigid_body_modes(pos / self._r0)[free - 6]
         if self.solver == "cg":

@@ -104,7 +104,8 @@ def static_moduli(sd: Mapping[str, Any], scene: Any, sn: np.ndarray, st: np.ndar
 
     # the axial and transverse unit strains (columns xx, yy) are all Eqs 22-23 need (bulk and any
     # free lateral boundary: zz too); the sparse direct solve is ~3x faster than block-Jacobi CG
-    # on the long, soft-interface RVE cells, AMG-CG faster from 25,000 particles (AMG_ABOVE)
+    # on the long, soft-interface RVE cells, AMG-CG faster from 25,000 particles (AMG_ABOVE; from
+    # 10,000 where the softest bond is within 20x of the stiffest, AMG_ABOVE_STIFF)
     is_bulk = sd["geometry"]["type"] == "bulk"
     columns = (0, 1) if kernel_lateral(sd) == "fixed" and not is_bulk else (0, 1, 2)
     net = BondNetwork(scene.position, scene.radius, scene.box, scene.pairs, sn, st, columns=columns,

@@ -11,7 +11,10 @@ import numpy as np
 import pytest
 
 from engine.static_solve import (
+    AMG_ABOVE,
+    AMG_ABOVE_STIFF,
     BondNetwork,
+    auto_solver,
     bond_stiffness_matrix,
     elastic_response,
     first_break_stress,
@@ -219,7 +222,7 @@ def test_cg_equals_direct(packing) -> None:
 
 @pytest.mark.parametrize("contrast", [1.0, 1e-3])
 def test_amg_equals_direct(packing, contrast: float) -> None:
-    """AMG-preconditioned CG (the static route from 25,000 particles) gives the direct solve's C,
+    """AMG-preconditioned CG (the static route from 10,000 or 25,000 particles) gives the direct solve's C,
     also with a 1e-3 stiffness contrast between two halves of the packing (the soft-interface case,
     where the iteration count grows ~5x). Tolerance: CG to relative residual 1e-10 leaves an error
     quadratic in it in the condensed C; 1e-8 of the largest entry is loose."""
@@ -230,6 +233,18 @@ def test_amg_equals_direct(packing, contrast: float) -> None:
     c_amg = elastic_response(*args, solver="amg", columns=(0, 1, 2))
     c_lu = elastic_response(*args, solver="direct", columns=(0, 1, 2))
     assert np.allclose(c_amg[:3], c_lu[:3], rtol=0, atol=1e-8 * np.abs(c_lu[:3]).max())
+
+
+def test_auto_solver_switches_to_amg_earlier_on_a_stiff_network() -> None:
+    """`solver="auto"`: SuperLU below the size where AMG-CG is faster, which is smaller when every bond
+    is within STIFF_CONTRAST of the stiffest (few AMG iterations) than at a soft-interface contrast."""
+    stiff = np.array([1.0, 0.1]) * SIGMA_N  # E_i/E_t = 0.1: the nacre-like cells
+    soft = np.array([1.0, 1e-3]) * SIGMA_N  # E_i/E_t = 1e-3: ~140 AMG iterations
+    assert auto_solver(AMG_ABOVE_STIFF - 1, stiff) == "direct"
+    assert auto_solver(AMG_ABOVE_STIFF, stiff) == "amg"
+    assert auto_solver(AMG_ABOVE_STIFF, soft) == "direct"
+    assert auto_solver(AMG_ABOVE - 1, soft) == "direct"
+    assert auto_solver(AMG_ABOVE, soft) == "amg"
 
 
 def test_rve_moduli_of_homogeneous_sample_are_plane_strain(network: BondNetwork) -> None:
