@@ -2,10 +2,10 @@
 // numbers side by side, from GET /api/v1/compare (Python builds the figure and picks one unit a row);
 // the spec fields that differ are listed. The address holds the ids: a link reopens the comparison.
 
-import { api } from "./api.js";
-import { FIELD_BY_PATH, fmtNum } from "./fields.js";
-import { badge, fill, h } from "./dom.js";
-import { draw, downloadPng } from "./plots.js";
+import { api } from "../api.js";
+import { FIELD_BY_PATH, fmtNum } from "../fields.js";
+import { badge, fill, h } from "../dom.js";
+import { draw, downloadPng } from "../plots.js";
 
 // the table's columns: summary key, heading (the unit comes from the API's `units`)
 const COLUMNS = [["E_x", "E_x"], ["E_y", "E_y"], ["sigma_init", "Σ_init"], ["sigma_max", "Σ_max"],
