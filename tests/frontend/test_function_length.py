@@ -25,6 +25,8 @@ _REGEX_KEYWORDS = {"return", "typeof", "case", "do", "else", "in", "of", "void",
 _NAMED_FUNCTION = re.compile(r"\bfunction\b\s*\*?\s*([A-Za-z_$][\w$]*)\s*\(")
 _NAMED_ARROW = re.compile(r"\b(?:const|let|var)\s+([A-Za-z_$][\w$]*)\s*=\s*(?:async\s*)?"
                           r"(\(|[A-Za-z_$][\w$]*\s*=>)")
+_ARROW = re.compile(r"\s*=>\s*")
+_SPACE = re.compile(r"\s*")
 
 
 def blank(src: str) -> str:
@@ -136,7 +138,7 @@ def functions(src: str) -> list[tuple[str, int, int]]:
         if text[i] == "(":
             i = _match(text, i, "(", ")") + 1
         if m.re is _NAMED_ARROW:
-            arrow = re.compile(r"\s*=>\s*").match(text, i) if m.group(2) == "(" else re.compile(r"\s*").match(text, m.end())
+            arrow = _ARROW.match(text, i) if m.group(2) == "(" else _SPACE.match(text, m.end())
             if not arrow:
                 continue  # `const x = (a + b) * c`: not a function
             i = arrow.end()
