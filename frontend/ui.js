@@ -1,5 +1,5 @@
-// Pieces shared by the pages: job states, the owner's name, the page's poller, the error panel and
-// the plot card. Pages import them; this module imports no page.
+// Pieces shared by the pages: job states, the owner's name, a study's counts, the page's poller, the
+// error panel and the plot card. Pages import them; this module imports no page.
 
 import { ApiError } from "./api.js";
 import { downloadPng } from "./plots.js";
@@ -30,6 +30,14 @@ export function poller(fn, ms = POLL_MS) {
   };
   tick();
   return () => { stopped = true; clearTimeout(timer); };
+}
+
+/** A study's job counts: total, finished (any terminal state), and by state. */
+export function studyCounts(s) {
+  const counts = s.counts || {};
+  const total = Object.values(counts).reduce((x, y) => x + y, 0) || (s.jobs || []).length;
+  const done = ["succeeded", "failed", "cancelled"].reduce((x, k) => x + (counts[k] || 0), 0);
+  return { total, done, counts };
 }
 
 export function errorPanel(err) {

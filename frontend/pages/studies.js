@@ -4,7 +4,7 @@ import { api } from "../api.js";
 import { badge, clear, fmtTime, h } from "../dom.js";
 import { FIELD_BY_PATH } from "../fields.js";
 import { progressBar } from "../progress.js";
-import { ownerOf, poller } from "../ui.js";
+import { ownerOf, poller, studyCounts } from "../ui.js";
 
 export function pageStudies(app) {
   const tbody = h("tbody", { id: "studies-body" });
@@ -39,11 +39,4 @@ export function pageStudies(app) {
     }
     return true;
   }, 3000);
-}
-
-export function studyCounts(s) {
-  const counts = s.counts || {};
-  const total = Object.values(counts).reduce((x, y) => x + y, 0) || (s.jobs || []).length;
-  const done = ["succeeded", "failed", "cancelled"].reduce((x, k) => x + (counts[k] || 0), 0);
-  return { total, done, counts };
 }

@@ -7,8 +7,7 @@ import { FIELD_BY_PATH, fmtNum } from "../fields.js";
 import { draw, load } from "../plots.js";
 import { progressBar } from "../progress.js";
 import { plotNames } from "../schema.js";
-import { errorPanel, ownerOf, plotCard, poller } from "../ui.js";
-import { studyCounts } from "./studies.js";
+import { errorPanel, ownerOf, plotCard, poller, studyCounts } from "../ui.js";
 import { Y_CHOICES, Y_SKIP, numericKeys, paramLabel, paramValue, regimeMapFigure } from "./study_plots.js";
 
 // Plot names of the API's study plot endpoint (backend/plots.py: STUDY_PLOTS).
