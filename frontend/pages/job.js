@@ -1,14 +1,15 @@
 // The job page (#/jobs/<id>): status and progress, the curves (live while it runs, the result's
 // after), the summary, analytic and cost panels, downloads, the broken-bond map and the deformed cell.
 
-import { api, download } from "../api.js";
+import { api } from "../api.js";
 import { cellView } from "../cell.js";
-import { badge, fill, fmtTime, h } from "../dom.js";
-import { downloadPng, draw, load } from "../plots.js";
+import { fill, h } from "../dom.js";
+import { draw, load } from "../plots.js";
 import { liveText, progressBar } from "../progress.js";
 import { queueLine } from "../queue.js";
 import { hasPath } from "../schema.js";
 import { TERMINAL, errorPanel, ownerOf, plotCard, poller } from "../ui.js";
+import { downloadButtons, jobHead } from "./job_bar.js";
 import { analyticPanel, costPanel, summaryPanel } from "./job_panels.js";
 
 // Plot names of the API's plot endpoints (backend/plots.py: JOB_PLOTS).
@@ -72,36 +73,10 @@ export function pageJob(app, id) {
     const key = JSON.stringify([job.name, job.status, ownerOf(job), job.created, job.cancel_requested]);
     if (key === headKey) return;
     headKey = key;
-    fill(head, h("h1", { class: "grow" }, job.name || id, " ", badge(job.status)),
-      h("span", { class: "small muted", text: `owner ${ownerOf(job)} · created ${fmtTime(job.created)}` }),
-      h("a", { class: "button secondary small", href: `#/submit?from=${enc}`, text: "Edit and resubmit" }),
-      TERMINAL.has(job.status) ? null : h("button", { type: "button", class: "danger small", id: "cancel-job",
-        text: job.cancel_requested ? "Cancelling…" : "Cancel", disabled: Boolean(job.cancel_requested),
-        onclick: async (e) => {
-          const btn = e.currentTarget;
-          btn.disabled = true;
-          try { await api(`jobs/${enc}`, { method: "DELETE" }); } catch (err) { btn.disabled = false; alert(err.message); }
-        } }));
+    fill(head, ...jobHead(job, id));
   }
 
-  function renderDownloads() {
-    const done = job.status === "succeeded";
-    const btn = (label, idd, fn, enabled = done) => h("button", { type: "button", class: "secondary small", id: idd,
-      disabled: !enabled, onclick: async (e) => {
-        e.target.disabled = true;
-        try { await fn(); } catch (err) { alert(`Download failed: ${err.message}`); } finally { e.target.disabled = false; }
-      }, text: label });
-    fill(downloads, 
-      btn("HDF5 result", "dl-h5", () => download(`jobs/${enc}/result.h5`, `${id}.h5`)),
-      btn("Curves (CSV)", "dl-csv", () => download(`jobs/${enc}/curves.csv`, `${id}-curves.csv`)),
-      btn("Summary (JSON)", "dl-json", () => download(`jobs/${enc}/summary.json`, `${id}-summary.json`)),
-      // one particle state (docs/results.md): the peak for ParaView, the end for LAMMPS / OVITO
-      btn("Particles at Σ_max (VTU)", "dl-vtu", () => download(`jobs/${enc}/export.vtu?state=peak`, `${id}-peak.vtu`)),
-      btn("Final state (LAMMPS)", "dl-lammps",
-        () => download(`jobs/${enc}/export.data?state=final`, `${id}-final.data`)),
-      btn("Stress–strain (PNG)", "dl-png", async () => downloadPng(stress.div, `${id}-stress-strain`),
-        stress.div.dataset.state === "ready"));
-  }
+  const renderDownloads = () => fill(downloads, ...downloadButtons(job, id, stress.div));
 
   function renderProgress() {
     fill(progressBox, progressBar(job));

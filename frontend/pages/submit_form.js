@@ -5,6 +5,37 @@
 import { clear, h } from "../dom.js";
 import { FIELDS, fmtNum, getPath, rangeText, setPath, specForApi, toDisplay, toSI } from "../fields.js";
 
+/** The input of field `f` (element id `id`) showing `v`, the spec's value in SI. */
+function fieldInput(f, id, v) {
+  if (f.kind === "select") {
+    const input = h("select", { id, name: f.path }, f.options.map(([val, text]) => h("option", { value: val, text })));
+    input.value = v ?? f.def;
+    return input;
+  }
+  if (f.kind === "directions") {
+    const set = new Set(v || []);
+    return h("div", { class: "checks", id }, ["axial", "transverse"].map((d) => h("label", {},
+      h("input", { type: "checkbox", name: `${f.path}.${d}`, value: d, checked: set.has(d) }), ` ${d}`)));
+  }
+  if (f.kind === "triple") return h("input", { id, name: f.path, type: "text", value: (v || f.def).join(", ") });
+  if (f.kind === "text") return h("input", { id, name: f.path, type: "text", value: v ?? "" });
+  return h("input", { id, name: f.path, type: "text", inputmode: "decimal", value: toDisplay(f, v),
+    placeholder: f.placeholder || "" });
+}
+
+/** The value of field `f` as typed in `input`, for the spec (SI); what cannot be read is sent as typed. */
+function fieldValue(f, input) {
+  if (f.kind === "directions") return [...input.querySelectorAll("input:checked")].map((x) => x.value);
+  if (f.kind === "select" || f.kind === "text") return input.value;
+  if (f.kind === "triple") {
+    const vals = input.value.split(/[\s,;]+/).filter(Boolean).map(Number);
+    return vals.every(Number.isFinite) ? vals : input.value;
+  }
+  const t = input.value.trim();
+  if (t === "") return f.nullable ? null : undefined;
+  return Number.isFinite(Number(t)) ? toSI(f, t) : t; // let the API say what is wrong with it
+}
+
 /**
  * The form of `store.draft.spec`. `onChange` runs after a field's value changed (the study builder
  * re-renders); `errorsBox` holds the API's messages that name no field.
@@ -16,22 +47,7 @@ export function specForm(store, { onChange, errorsBox }) {
   function fieldRow(f) {
     const id = `f-${f.path.replace(/\./g, "-")}`;
     const v = getPath(store.draft.spec, f.path);
-    let input;
-    if (f.kind === "select") {
-      input = h("select", { id, name: f.path }, f.options.map(([val, text]) => h("option", { value: val, text })));
-      input.value = v ?? f.def;
-    } else if (f.kind === "directions") {
-      const set = new Set(v || []);
-      input = h("div", { class: "checks", id }, ["axial", "transverse"].map((d) => h("label", {},
-        h("input", { type: "checkbox", name: `${f.path}.${d}`, value: d, checked: set.has(d) }), ` ${d}`)));
-    } else if (f.kind === "triple") {
-      input = h("input", { id, name: f.path, type: "text", value: (v || f.def).join(", ") });
-    } else if (f.kind === "text") {
-      input = h("input", { id, name: f.path, type: "text", value: v ?? "" });
-    } else {
-      input = h("input", { id, name: f.path, type: "text", inputmode: "decimal", value: toDisplay(f, v),
-        placeholder: f.placeholder || "" });
-    }
+    const input = fieldInput(f, id, v);
     const error = h("small", { class: "error", id: `${id}-error`, role: "alert" });
     error.hidden = true;
     const row = h("div", { class: "field", dataset: { path: f.path } },
@@ -96,21 +112,7 @@ export function specForm(store, { onChange, errorsBox }) {
 
   function readForm() {
     const spec = store.draft.spec;
-    for (const [path, { input, f }] of Object.entries(inputs)) {
-      if (f.kind === "directions") {
-        setPath(spec, path, [...input.querySelectorAll("input:checked")].map((x) => x.value));
-      } else if (f.kind === "select" || f.kind === "text") {
-        setPath(spec, path, input.value);
-      } else if (f.kind === "triple") {
-        const vals = input.value.split(/[\s,;]+/).filter(Boolean).map(Number);
-        setPath(spec, path, vals.every(Number.isFinite) ? vals : input.value);
-      } else {
-        const t = input.value.trim();
-        if (t === "") setPath(spec, path, f.nullable ? null : undefined);
-        else if (Number.isFinite(Number(t))) setPath(spec, path, toSI(f, t));
-        else setPath(spec, path, t); // let the API say what is wrong with it
-      }
-    }
+    for (const [path, { input, f }] of Object.entries(inputs)) setPath(spec, path, fieldValue(f, input));
   }
 
   /** The spec to send: only the fields of the chosen geometry, empty fields left to the defaults. */
