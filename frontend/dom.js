@@ -1,4 +1,4 @@
-// Tiny DOM and formatting helpers shared by the dashboard's pages (app.js and the view modules).
+// Tiny DOM and formatting helpers shared by the dashboard's modules (the pages, the views, app.js).
 
 export function h(tag, attrs = {}, ...children) {
   const el = document.createElement(tag);
