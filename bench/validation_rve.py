@@ -793,11 +793,13 @@ def _predicted(r: dict[str, Any]) -> bool:
     return PREDICTOR_TAG in (r.get("contact") or "")
 
 
-def predictor_table(rows: list[dict[str, Any]], select: Callable[[dict[str, Any]], bool] | None = None) -> str:
+def predictor_table(rows: list[dict[str, Any]], select: Callable[[dict[str, Any]], bool] | None = None,
+                    seq_rows: list[dict[str, Any]] | None = None) -> str:
     """Issue 23's old-and-new table: each row run with the static predictor (the default route to
     failure) beside the row of the same spec on the paper's loading (the explicit route without the
     predictor): steps, wall time, Σ_init, Σ_max, W, regime. `select`: which rows (default: the alumina
-    cell, ρ = 14, φ = 0.9)."""
+    cell, ρ = 14, φ = 0.9); `seq_rows`: sequential-linear initiation runs (`initiation_rows`), the
+    quasi-static Σ_init of the same cell, packing and seed where one was run."""
     if select is None:
         def select(r: dict[str, Any]) -> bool:
             return r["rho"] == 14.0 and r["phi"] == 0.9
@@ -815,7 +817,10 @@ def predictor_table(rows: list[dict[str, Any]], select: Callable[[dict[str, Any]
     old = {key(r, r.get("contact") or ""): r for r in rows if select(r) and not _predicted(r)}
     lines = ["| case | n | seed | boundary | explicit: steps | wall [s] | Σ_init/Σ_t | Σ_max/Σ_t | W/(Σ_t²/E_t) | "
              "regime | predicted: steps | wall [s] | Σ_init/Σ_t | Σ_max/Σ_t | W/(Σ_t²/E_t) | regime | "
-             "steps new/old | Σ_init new/old | Σ_max new/old | W new/old |", "|" + "---|" * 20]
+             "steps new/old | Σ_init new/old | Σ_max new/old | W new/old | Σ_init seq.-lin. | "
+             "explicit vs seq.-lin. | predicted vs seq.-lin. |", "|" + "---|" * 23]
+    seq = {(s["rho0"], s["Ei"], s["seed"], s["n_req"], s["layers"]): s for s in (seq_rows or [])
+           if s["max_breaks"] <= INITIATION_EVENTS_MAX and s["init"] is not None}
     for r in sorted(new, key=lambda r: (r["rho"], r["Ei"], r["rho0"], r["Si_abs_paper"], r["som"], r["n_req"],
                                         r["seed"])):
         label = ", ".join(p for p in (r.get("contact") or "").split(", ") if p != PREDICTOR_TAG)
@@ -829,8 +834,20 @@ def predictor_table(rows: list[dict[str, Any]], select: Callable[[dict[str, Any]
         lines.append(f"| {case} | {r['n_req']} | {r['seed']} | {_boundary(r)} | "
                      f"{o['steps']:,} | {o['wall']:.0f} | {init(o)} | {o['max']:.3f} | {o['W']:.4g} | {o['regime']} | "
                      f"{r['steps']:,} | {r['wall']:.0f} | {init(r)} | {r['max']:.3f} | {r['W']:.4g} | {r['regime']} | "
-                     f"{r['steps'] / o['steps']:.2f} | {i_rel} | {_pct(_rel(r['max'], o['max']))} | {w_rel} |")
+                     f"{r['steps'] / o['steps']:.2f} | {i_rel} | {_pct(_rel(r['max'], o['max']))} | {w_rel} | "
+                     + _seq_cells(seq.get((r["rho0"], r["Ei"], r["seed"], r["n_req"], r["layers"])), o, r))
     return "\n".join(lines) + "\n"
+
+
+def _seq_cells(s: dict[str, Any] | None, old: dict[str, Any], new: dict[str, Any]) -> str:
+    """The sequential-linear Σ_init of a row's cell and the two routes' errors against it."""
+    if s is None:
+        return "– | – | – |"
+
+    def err(r: dict[str, Any]) -> str:
+        return "–" if r["init"] is None else _pct(_rel(r["init"], s["init"]))
+
+    return f"{s['init']:.3f} | {err(old)} | {err(new)} |"
 
 
 def _fracture_cell(r: dict[str, Any]) -> bool:
@@ -1124,7 +1141,7 @@ def fracture_section(cache: Cache, fr: list[dict[str, Any]], a: argparse.Namespa
         "Σ_init's reference is the sequential-linear route's (d′) table, Σ_max's and W's the explicit route "
         "at a tight tolerance where it was run (docs/benchmarks.md):",
         "",
-        predictor_table(fr, _fracture_cell),
+        predictor_table(fr, _fracture_cell, initiation_rows(cache)),
         "The (c) fracture convergence cells (ρ = 20, k = 0.25, E_i/E_t = 0.1) on the new default "
         "(`--parts fracture_convergence --predictor static`):",
         "",
