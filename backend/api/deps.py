@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Annotated, Any
 
 import redis
@@ -15,6 +16,7 @@ from backend import worker_tokens
 from backend.accounts import touch_last_used
 from backend.core.config import Settings
 from backend.crud import INVALID_TOKEN, check_token
+from backend.integrity import DamagedResult, served_result
 from backend.models import Job, Study, User, WorkerToken
 from backend.state import AppState
 from contract.worker_api import PREFIX as WORKER_PREFIX
@@ -109,3 +111,18 @@ def visible_study(session: Session, user: User, study_id: str) -> Study:
 def owned(stmt: Select[Any], user: User, column: InstrumentedAttribute[int]) -> Select[Any]:
     """Restrict a select to the user's rows unless the user is an admin."""
     return stmt if user.is_admin else stmt.where(column == user.id)
+
+
+def served_result_or_409(settings: Settings, job: Job) -> Path | None:
+    """`backend.integrity.served_result`, a damaged result answered as a 409 whose `detail` names the
+    job, the recorded and actual hash prefixes and what to do (DamagedResult.as_json).
+
+    409 Conflict rather than 422: the request is well-formed and names a job that exists (422 in this
+    API means "your input is invalid": a client would fix its request), while the conflict is between
+    the server's stored file and its own record of it: repeating the request cannot succeed until the
+    state is resolved (restore the file, or purge and re-run), which is what 409 says. Not a 5xx: the
+    server works and has diagnosed the fault; not a 404: the job does have a (damaged) result."""
+    try:
+        return served_result(settings, job)
+    except DamagedResult as exc:
+        raise HTTPException(status.HTTP_409_CONFLICT, exc.as_json()) from None

@@ -12,7 +12,8 @@ _ERRORS: dict[int, tuple[type, str]] = {
     400: (Message, "bad request"),
     401: (Message, "no token or a wrong one (Not authenticated, Invalid token, Token expired, User disabled)"),
     404: (Message, "no such job or study visible to you, or no result (yet)"),
-    409: (Message, "conflict: the job had already ended, or a concurrent identical submission (retry)"),
+    409: (Message, "conflict: the job had already ended, a concurrent identical submission (retry), or its "
+               "stored result is damaged (detail: job_id, status, hash prefixes, action)"),
     413: (InputErrors, "request body above the size limit"),
     422: (InputErrors, "invalid input: each item names the field, the value and the allowed range"),
     429: (Message, "too many unfinished jobs for this user"),

@@ -11,7 +11,15 @@ from fastapi.responses import FileResponse
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from backend.api.deps import CurrentUser, RedisDep, SessionDep, SettingsDep, owned, visible_job
+from backend.api.deps import (
+    CurrentUser,
+    RedisDep,
+    SessionDep,
+    SettingsDep,
+    owned,
+    served_result_or_409,
+    visible_job,
+)
 from backend.api.responses import content, errors
 from backend.compression import json_response
 from backend.core.config import API_PREFIX, Settings
@@ -40,6 +48,7 @@ router = APIRouter(prefix="/jobs", tags=["jobs"])
 SPEC_BODY = {"requestBody": {"required": True, "description": "a spec (DESIGN.md; SI units)",
                              "content": {"application/json": {"schema": {"$ref": "#/components/schemas/Spec"}}}}}
 ERRORS = errors(401, 404, 422)  # a route with a path parameter: 422 for a bad one
+RESULT_ERRORS = errors(401, 404, 409, 422)  # a route that serves the result file: 409 if it is damaged
 INPUT_ERRORS = errors(422, 413)
 RESULT_NOT_AVAILABLE = "Result not available"
 JobId = Annotated[str, Path(max_length=64, description="job id (32 hex digits)")]
@@ -122,13 +131,16 @@ def _result_path(session: Session, settings: Settings, r: redis.Redis, user: Use
                  ) -> tuple[Job, PathLib]:
     job = visible_job(session, user, job_id)
     sync_job(session, settings, r, job)
-    path = settings.files(job.id).result  # built from the registry's id, never from the request
     if job.purged is not None:
         when = f"{aware(job.purged):%Y-%m-%d %H:%M} UTC"
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"{RESULT_NOT_AVAILABLE} (purged {when})")
-    if job.status != SUCCEEDED or not path.is_file():
+    # the path is built from the registry's id, never from the request; checked against the recorded
+    # SHA-256 before anything opens it (backend.integrity.served_result: hashed once per change)
+    path = served_result_or_409(settings, job) if job.status == SUCCEEDED else None
+    if path is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"{RESULT_NOT_AVAILABLE} (job {job.status})")
     return job, path
+
 
 
 @router.delete("/{job_id}/result", response_model=JobPublic, operation_id="purge_result",
@@ -147,7 +159,7 @@ def purge(session: SessionDep, settings: SettingsDep, r: RedisDep, user: Current
 
 
 @router.get("/{job_id}/result.h5", response_class=FileResponse, operation_id="get_result",
-            responses={**content("application/x-hdf5", "the HDF5 result file", binary=True), **ERRORS},
+            responses={**content("application/x-hdf5", "the HDF5 result file", binary=True), **RESULT_ERRORS},
             summary="The HDF5 result file")
 def download_result(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
                     job_id: JobId) -> FileResponse:
@@ -156,7 +168,7 @@ def download_result(session: SessionDep, settings: SettingsDep, r: RedisDep, use
 
 
 @router.get("/{job_id}/curves.csv", response_class=Response, operation_id="get_curves",
-            responses={**content("text/csv", "the curves as CSV"), **ERRORS},
+            responses={**content("text/csv", "the curves as CSV"), **RESULT_ERRORS},
             summary="Stress-strain and broken-bond curves as CSV")
 def download_curves(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
                     job_id: JobId) -> Response:
@@ -199,7 +211,7 @@ def _export(session: Session, settings: Settings, r: redis.Redis, user: User, jo
 
 
 @router.get("/{job_id}/export.vtu", response_class=Response, operation_id="export_vtu",
-            responses={**content(EXPORT_MEDIA["vtu"], "the particles and bonds as VTU (XML)"), **ERRORS},
+            responses={**content(EXPORT_MEDIA["vtu"], "the particles and bonds as VTU (XML)"), **RESULT_ERRORS},
             summary="One particle state as VTU (ParaView)")
 def export_vtu(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser, job_id: JobId,
                direction: ExportDirection = None, state: ExportState = "final") -> Response:
@@ -210,7 +222,7 @@ def export_vtu(session: SessionDep, settings: SettingsDep, r: RedisDep, user: Cu
 
 
 @router.get("/{job_id}/export.data", response_class=Response, operation_id="export_lammps",
-            responses={**content(EXPORT_MEDIA["data"], "a LAMMPS data file"), **ERRORS},
+            responses={**content(EXPORT_MEDIA["data"], "a LAMMPS data file"), **RESULT_ERRORS},
             summary="One particle state as a LAMMPS data file")
 def export_lammps(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser, job_id: JobId,
                   direction: ExportDirection = None, state: ExportState = "final") -> Response:
@@ -225,7 +237,8 @@ StateName = Annotated[Literal[PARTICLE_STATES], Path(  # type: ignore[valid-type
 
 
 @router.get("/{job_id}/states/{direction}/{state}", operation_id="get_particle_state",
-            responses={200: {"model": ParticleStateData, "description": "the particles at that state"}, **ERRORS},
+            responses={200: {"model": ParticleStateData, "description": "the particles at that state"},
+                       **RESULT_ERRORS},
             summary="One particle state as JSON columns (the deformed-cell view)")
 def particle_state_json(request: Request, session: SessionDep, settings: SettingsDep, r: RedisDep,
                         user: CurrentUser, job_id: JobId, direction: StateDirection, state: StateName) -> Response:
@@ -247,7 +260,7 @@ def particle_state_json(request: Request, session: SessionDep, settings: Setting
 
 
 @router.get("/{job_id}/summary.json", response_model=ResultSummary, response_model_exclude_unset=True,
-            operation_id="get_summary", responses=ERRORS, summary="The result summary as JSON")
+            operation_id="get_summary", responses=RESULT_ERRORS, summary="The result summary as JSON")
 def download_summary(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
                      job_id: JobId) -> dict[str, Any]:
     job, path = _result_path(session, settings, r, user, job_id)
@@ -255,7 +268,7 @@ def download_summary(session: SessionDep, settings: SettingsDep, r: RedisDep, us
 
 
 @router.get("/{job_id}/plots/{name}", operation_id="get_job_plot",
-            responses={200: {"model": PlotlyFigure, "description": "the figure"}, **ERRORS},
+            responses={200: {"model": PlotlyFigure, "description": "the figure"}, **RESULT_ERRORS},
             summary="A plotly figure (JSON) of the result")
 def job_plot(request: Request, session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
              job_id: JobId, name: PlotName) -> Response:

@@ -6,7 +6,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Path, Query
 
-from backend.api.deps import CurrentUser, RedisDep, SessionDep, SettingsDep, visible_job
+from backend.api.deps import CurrentUser, RedisDep, SessionDep, SettingsDep, served_result_or_409, visible_job
 from backend.api.responses import errors
 from backend.compare import MAX_JOBS, compare_figure, differing_fields, key_numbers, table_units
 from backend.errors import input_error
@@ -45,7 +45,8 @@ def job_live(session: SessionDep, settings: SettingsDep, r: RedisDep, user: Curr
             "plots": live_figures(trace, init)}
 
 
-@router.get("/compare", response_model=JobsComparison, operation_id="compare_jobs", responses=errors(401, 404, 422),
+@router.get("/compare", response_model=JobsComparison, operation_id="compare_jobs",
+            responses=errors(401, 404, 409, 422),
             summary="Finished jobs side by side")
 def compare(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser,
             ids: Annotated[str, Query(max_length=2000, description="comma-separated job ids, 2 to 12")]
@@ -64,8 +65,10 @@ def compare(session: SessionDep, settings: SettingsDep, r: RedisDep, user: Curre
         job = visible_job(session, user, job_id)
         sync_job(session, settings, r, job)
         jobs.append(job)
-    with_result = [(f"{job.name or 'job'} · {job.id[:6]}", settings.files(job.id).result) for job in jobs
-                   if job.status == SUCCEEDED and settings.files(job.id).result.is_file()]
+    # each result checked against its recorded SHA-256 before it is read: a damaged one answers 409
+    paths = [(job, served_result_or_409(settings, job)) for job in jobs
+             if job.status == SUCCEEDED and job.purged is None]
+    with_result = [(f"{job.name or 'job'} · {job.id[:6]}", path) for job, path in paths if path is not None]
     return {
         "jobs": [{"id": j.id, "name": j.name, "status": j.status, "numbers": key_numbers(j.summary)} for j in jobs],
         "units": table_units([j.summary for j in jobs]),
