@@ -7,7 +7,9 @@ const KEY = "nacrelab.token";
 export class ApiError extends Error {
   constructor(status, detail) {
     super(typeof detail === "string" ? detail : Array.isArray(detail)
-      ? detail.map((d) => d.msg || d.message || JSON.stringify(d)).join("; ") : `HTTP ${status}`);
+      ? detail.map((d) => d.msg || d.message || JSON.stringify(d)).join("; ")
+      : detail && typeof detail.message === "string" ? `${detail.message} ${detail.action || ""}`.trim()  // 409 damaged result
+        : `HTTP ${status}`);
     this.status = status;
     this.detail = detail;
   }

@@ -178,6 +178,8 @@ def _detail_text(detail: Any) -> str:
         return detail
     if isinstance(detail, list):
         return "; ".join(str(_field_error(d)) for d in detail)
+    if isinstance(detail, Mapping) and isinstance(detail.get("message"), str):  # e.g. a damaged result's 409
+        return " ".join(str(detail[k]) for k in ("message", "action") if detail.get(k))
     return json.dumps(detail, default=str)
 
 

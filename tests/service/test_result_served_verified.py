@@ -220,3 +220,18 @@ def test_a_purged_result_is_still_a_404(api_sqlite: Api) -> None:
     assert api.req("DELETE", f"/jobs/{job_id}/result").status_code == 200
     r = api.req("GET", f"/jobs/{job_id}/result.h5")
     assert r.status_code == 404 and json.loads(r.text)["detail"].startswith("Result not available (purged")
+
+
+def test_the_python_client_says_what_is_wrong_and_what_to_do(api_sqlite: Api) -> None:
+    from nacrelab.client import APIError, Client
+
+    api = api_sqlite
+    job_id, path = finished(api, seed=1)
+    rewrite(path, flipped(path.read_bytes()))
+    transport = api.client._transport  # the TestClient's: the same app, no socket
+    with Client("http://testserver", api.tokens["alice"], transport=transport) as c:
+        with pytest.raises(APIError) as err:
+            c.request("GET", f"/jobs/{job_id}/curves.csv")
+    assert err.value.status_code == 409 and err.value.detail["job_id"] == job_id
+    text = str(err.value)
+    assert text.startswith(f"409: The stored result of job {job_id} is damaged") and "Restore" in text
