@@ -162,17 +162,20 @@ def _hash_cached(path: Path) -> str:
             return hit[1]
         gate = _inflight.setdefault((key, stamp), threading.Lock())
     with gate:
-        with _lock:
-            hit = _cache.get(key)
-            if hit is not None and hit[0] == stamp:  # another thread hashed it while this one waited
-                return hit[1]
-        digest = file_sha256(path)
-        after = _stamp(os.stat(path))
-        with _lock:
-            hash_count += 1
-            if after == stamp:  # not changed while it was read: the digest belongs to that stamp
-                _cache[key] = (stamp, digest)
-            _inflight.pop((key, stamp), None)
+        try:
+            with _lock:
+                hit = _cache.get(key)
+                if hit is not None and hit[0] == stamp:  # another thread hashed it while this one waited
+                    return hit[1]
+            digest = file_sha256(path)
+            after = _stamp(os.stat(path))
+            with _lock:
+                hash_count += 1
+                if after == stamp:  # not changed while it was read: the digest belongs to that stamp
+                    _cache[key] = (stamp, digest)
+        finally:  # also when the file vanished mid-read (FileNotFoundError: the caller's MISSING)
+            with _lock:
+                _inflight.pop((key, stamp), None)
     return digest
 
 
