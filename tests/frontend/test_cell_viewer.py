@@ -11,6 +11,8 @@ Screenshots go to the temporary folder of test_dashboard.shots_dir (never docs/s
 
 from __future__ import annotations
 
+import json
+import sqlite3
 import statistics
 import time
 import warnings
@@ -21,6 +23,7 @@ from big_cell import write_big_result
 from playwright.sync_api import Page, expect
 from test_dashboard import JOB_TIMEOUT_MS, LAPTOP, PHONE, assert_clean, auth, login, shots_dir
 
+from contract.integrity import file_sha256
 from contract.jobfiles import JobFiles
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(400)]
@@ -82,8 +85,9 @@ def pct(values: list[float], q: float) -> float:
 
 @pytest.fixture(scope="module")
 def big_job(service) -> str:
-    """A finished tiny job whose result file now holds 80,000 particles; its id. (Its record keeps the
-    SHA-256 of the tiny result: /verify would report the swap; nothing here reads it.)"""
+    """A finished tiny job whose result file now holds 80,000 particles; its id. The swapped file's
+    SHA-256 is recorded where the worker records it (outcome.json and the registry row), as an
+    operator restoring a result would: the API verifies a result against it before serving."""
     r = httpx.post(f"{service.base}/api/v1/jobs", json=TINY, headers=auth(service), timeout=30)
     assert r.status_code == 202, r.text
     job_id = r.json()["id"]
@@ -97,7 +101,15 @@ def big_job(service) -> str:
         time.sleep(0.3)
     assert s == "succeeded", s
     assert service.data is not None, "needs the test's own service (its data directory)"
-    write_big_result(JobFiles.of(service.data, job_id).result, N)
+    files = JobFiles.of(service.data, job_id)
+    write_big_result(files.result, N)
+    digest = file_sha256(files.result)
+    outcome = json.loads(files.outcome.read_text())
+    files.outcome.write_text(json.dumps({**outcome, "result_sha256": digest}))
+    # the service runs without DATABASE_URL: its registry is the data directory's SQLite file
+    # (contract.config.database_url)
+    with sqlite3.connect(service.data / "registry.sqlite") as db:
+        assert db.execute("UPDATE jobs SET result_sha256 = ? WHERE id = ?", (digest, job_id)).rowcount == 1
     return job_id
 
 
