@@ -1055,19 +1055,24 @@ def _fig15_panel(x0: float, y0: float, al: list[dict[str, Any]], group: tuple[fl
                   "Σ_i/Σ_t (log)", "Σ_max/Σ_t", s2, logx=True)
 
 
+def _bulk_line(bulk: dict[str, Any] | None) -> str:
+    """The calibration check's line: the bulk sample's plane-strain moduli against E_t/(1 − ν²)."""
+    if bulk is None:
+        return "_not run_"
+    pe = bulk["E_x"] / (E_T / (1 - NU**2))
+    return (f"bulk sample (box 10:1:1, {bulk['particles']} particles, seed 101, not a calibration seed; "
+            f"table measured at n = {bulk['tablet_calibration']['table_n']}): plane-strain modulus "
+            f"E_x = {bulk['E_x'] / E_T:.4f} E_t, E_y = {bulk['E_y'] / E_T:.4f} E_t against "
+            f"E_t/(1 − ν²) = {1 / (1 - NU**2):.4f} E_t: ratio {pe:.4f} ({_pct(pe - 1)})")
+
+
 def render(cache: Cache, a: argparse.Namespace, bulk: dict[str, Any] | None, notes: str = "") -> str:
     el_md, el_rows = elastic_table(cache)
     (ROOT / "docs" / "validation_elastic.svg").write_text(elastic_svg(el_rows), encoding="utf-8")
     fr = fracture_rows(cache)
     initiation_runs = [r for r in initiation_rows(cache) if r["max_breaks"] <= INITIATION_EVENTS_MAX]
     (ROOT / "docs" / "validation_fracture.svg").write_text(fracture_svg(fr, initiation_runs), encoding="utf-8")
-    bulk_md = "_not run_"
-    if bulk is not None:
-        pe = bulk["E_x"] / (E_T / (1 - NU**2))
-        bulk_md = (f"bulk sample (box 10:1:1, {bulk['particles']} particles, seed 101, not a calibration seed; "
-                   f"table measured at n = {bulk['tablet_calibration']['table_n']}): plane-strain modulus "
-                   f"E_x = {bulk['E_x'] / E_T:.4f} E_t, E_y = {bulk['E_y'] / E_T:.4f} E_t against "
-                   f"E_t/(1 − ν²) = {1 / (1 - NU**2):.4f} E_t: ratio {pe:.4f} ({_pct(pe - 1)})")
+    bulk_md = _bulk_line(bulk)
     parts = [
         "# Validation of the brick-and-mortar RVE (issue 5)",
         "",
