@@ -54,7 +54,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cases", default="alumina:20000,nacre:10000,soft:10000", help="case:particles,...")
     a = ap.parse_args(argv)
     print(f"Machine: {platform.processor() or platform.machine()}\n")
-    print("| case | particles | bonds | SuperLU [s] | AMG-CG [s] | SuperLU / AMG | max |ΔC| / max |C| | auto picks |")
+    print("| case | particles | bonds | SuperLU [s] | AMG-CG [s] | SuperLU / AMG | max abs(ΔC) / max abs(C) | "
+          "auto picks |")
     print("|---|---|---|---|---|---|---|---|")
     for item in a.cases.split(","):
         case, n = item.split(":")

@@ -267,7 +267,13 @@ class Solver(_Model):
                                          doc="Bound on the normalised kinetic energy Ẽ of Eq 8. 1e-6 is within "
                                              "2 % of 1e-7 (the paper's value) on E_x, E_y, Σ_init and Σ_max of "
                                              "the alumina RVE at 5x fewer steps (docs/benchmarks.md, speed "
-                                             "against error).")
+                                             "against error; the explicit route without the predictor). On "
+                                             "the default route to failure (the static predictor) it biases "
+                                             "the 4,000-particle nacre-like cell's Σ_max by +7.5 ± 3.8 % and "
+                                             "Σ_init by +3.6 ± 0.7 % against 1e-7, with the dissipated energy "
+                                             "and friction work unresolved in the seed scatter (6 seeds); 1e-7 "
+                                             "costs 5.6x the steps there (docs/benchmarks.md, the tolerance's "
+                                             "bias). Set 1e-7 where Σ_max within 3 % matters more than time.")
     time_step_factor: float = _f(config.DT_SAFETY, 0.01, 0.95,
                                  doc="Time step as a fraction of the stability limit 2/ω_max "
                                      "(translations and rotations).")
