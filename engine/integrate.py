@@ -1,23 +1,18 @@
 """Velocity-Verlet with rotations over the bonded packing: the fused, compiled step loop.
 
-`run_steps` advances many steps in one compiled call. Each step calls one compiled stage after the
-other (the prange loops over fixed chunks are the kernel's own, so that the serial clone shares them):
+`run_steps` advances many steps in one compiled call. Each step:
 
-1. quasi-static control (Eq 8, `_strain_increments`): the axial strain increment of the step from
-   the previous step's normalised kinetic energy (hold while it exceeds the tolerance), lateral
-   strain increments (fixed, or the stress servo `_lateral_servo` for lateral = free_3d /
-   free_plane / shear); the affine remap of the cell (`_deform_cell`);
-2. first half kick, the predictor's move, drift, affine displacement into the deformed cell,
-   rotation increments (`_move_chunk`, prange over fixed particle chunks; `_book_first_pass`);
-3. bond pass (`_bond_chunk`, prange over fixed bond chunks): beam law (Eqs 3-6), Rankine check
-   (Eq 7, flag only), Love stress (Eq 9), stored energy and max |N| R*, each summed per chunk
-   (`_sum_bond_chunks`);
-4. break pass (`_break_chunk`): flagged bonds become broken (each bond writes only its own row);
-5. contacts (`_contact_forces`, serial, only once a bond broke or unbonded pairs can touch); the
-   stress and the cell's work (`_book_stress`);
+1. quasi-static control (Eq 8): the axial strain increment of the step from the previous step's
+   normalised kinetic energy (hold while it exceeds the tolerance), lateral strain increments
+   (fixed, or a stress servo for lateral = free_3d / free_plane / shear);
+2. first half kick, drift, affine displacement into the deformed cell, rotation increments
+   (prange over fixed particle chunks);
+3. bond pass (prange over fixed bond chunks): beam law (Eqs 3-6), Rankine check (Eq 7, flag only),
+   Love stress (Eq 9), stored energy and max |N| R*, each summed per chunk;
+4. break pass: flagged bonds become broken (each bond writes only its own row);
+5. contacts (serial, only once a bond broke or unbonded pairs can touch);
 6. gather through the CSR adjacency, local non-viscous damping, second half kick, kinetic energy
-   (`_kick_chunk`, prange over particle chunks; `_book_second_pass`), and the step's outcome
-   (`_step_outcome`).
+   (prange over particle chunks).
 
 Every reduction is a per-chunk partial (fixed chunk sizes from `engine.config`) summed over chunks in
 index order: results are bit-identical for any thread count. No prange iteration writes to memory
@@ -68,615 +63,11 @@ NB_PART = 15
 # predictor work 5
 NP_PART = 6
 
-#: internal: `_step_outcome`'s "go on with the next step"
-_CONTINUE = -1
-
 
 @numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL, inline="always")
 def _sgn(a):
     # branchless: velocity signs are random, a branch would be mispredicted half the time
     return (a > 0.0) * 1.0 - (a < 0.0) * 1.0
-
-
-# ----------------------------------------------------------------------------------------------
-# 1. control (Eq 8) and the lateral servo
-
-
-@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL)
-def _servo_axes(axis, lat_mode):
-    """Per-axis lateral servo flags (3,) int64 of `ictrl[I_LATERAL]`: every axis but the loaded one
-    (free_3d, shear), or only the in-plane lateral one (free_plane: y for x loading, x for y
-    loading; z keeps eps_zz exactly, the plane strain of Sec. 3.1)."""
-    servo = np.zeros(3, np.int64)
-    for a in range(3):
-        if lat_mode != LAT_FIXED and a != axis and (lat_mode != LAT_FREE_PLANE or a + axis == 1):
-            servo[a] = 1
-    return servo
-
-
-@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL)
-def _strain_increments(deps, eps, stress, obs, ctrl, ictrl, servo):
-    """The strain increments deps (3,) of this step: Eq 8's quasi-static criterion on the previous
-    step's normalised kinetic energy E_kin/(n max|N| R*) (hold the axial loading while it exceeds the
-    tolerance, adapt the increment) and the lateral stress servo (`_lateral_servo`)."""
-    deps[:] = 0.0
-    if ictrl[I_LOADING] == 0:
-        return
-    axis = ictrl[I_AXIS]
-    ke = obs[O_KE_NORM]
-    if ke > ctrl[C_TOL]:
-        ictrl[I_HELD] += 1  # hold the loading while a burst decays
-        # the increment is cut once per hold, on entering it (the previous step loaded): a cut per
-        # held step would leave the loading at STRAIN_STEP_MIN after every hold and crawl back at
-        # RATE_INCREASE per step (81 % of the steps of a 20,000-particle alumina run were at the
-        # minimum increment)
-        if ictrl[I_ADAPT] != 0 and obs[O_DEPS0 + axis] > 0.0:
-            ctrl[C_RATE] = max(ctrl[C_RATE] * ctrl[C_DEC], ctrl[C_RATE_MIN])
-    else:
-        step = ctrl[C_RATE]
-        room = ctrl[C_MAX_STRAIN] - eps[axis]
-        if step > room:
-            step = room
-        if step < 0.0:
-            step = 0.0
-        deps[axis] = step
-        if ictrl[I_ADAPT] != 0 and ke < 0.1 * ctrl[C_TOL]:
-            ctrl[C_RATE] = min(ctrl[C_RATE] * ctrl[C_INC], ctrl[C_RATE_MAX])
-    if ictrl[I_LATERAL] != LAT_FIXED:
-        _lateral_servo(deps, eps, stress, ctrl, servo, axis, ictrl[I_LATERAL])
-
-
-@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL)
-def _lateral_servo(deps, eps, stress, ctrl, servo, axis, lat_mode):
-    """Lateral strain increments of the servoed axes (Sec. 2.3's free lateral faces, and the
-    calibration's pure shear of Sec. 2.5): a feed-forward on the lateral/axial strain ratio reached
-    so far (the Poisson contraction) plus a proportional correction of the residual lateral stress,
-    capped at C_LAT_MAX per step."""
-    lm = ctrl[C_LAT_MAX]
-    partner = (axis + 1) % 3
-    for a in range(3):
-        if servo[a] != 0:
-            ff = 0.0
-            if eps[axis] > 0.0:
-                ff = eps[a] / eps[axis] * deps[axis]
-            # target lateral stress: 0 (free), or -Sigma_axial on the partner axis (pure shear:
-            # Sigma = diag(tau, -tau, 0) is an xy shear tau on the 45-degree planes)
-            target = 0.0
-            if lat_mode == LAT_SHEAR and a == partner:
-                target = -stress[4 * axis]
-            d = ff - ctrl[C_LAT_GAIN] * (stress[4 * a] - target) / ctrl[C_LAT_MOD]
-            if d > lm:
-                d = lm
-            if d < -lm:
-                d = -lm
-            deps[a] = d
-
-
-@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL)
-def _deform_cell(deps, eps, box0, box, stress, obs, scale, nbox, vir_old):
-    """The affine remap of the step (Sec. 2.3: strain imposed through the periodic cell): per-axis
-    position scale (1 + eps + deps)/(1 + eps), the new box box0 (1 + eps + deps), and the virial
-    Sigma_aa V before the move (for the trapezoid of the cell's external work)."""
-    for a in range(3):
-        scale[a] = (1.0 + eps[a] + deps[a]) / (1.0 + eps[a])
-        nbox[a] = box0[a] * (1.0 + eps[a] + deps[a])
-        vir_old[a] = stress[4 * a] * box[0] * box[1] * box[2]
-    obs[O_DEPS0] = deps[0]
-    obs[O_DEPS1] = deps[1]
-    obs[O_DEPS2] = deps[2]
-
-
-# ----------------------------------------------------------------------------------------------
-# 2. first half kick, predictor, drift, affine move, rotation increments
-
-
-@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL, inline="always")
-def _half_kick(p, v, w, F, T, Fd, Td, Fext, Text, im, ii, dmp, wex):
-    """Velocity-Verlet half kick of particle p (v += dt/(2m) F, w += dt/(2I) T); returns the running
-    sums of the damping and external power terms F.(v_old + v_new) (the trapezoid of Sec. 2.3's
-    energy ledger)."""
-    for a in range(3):
-        va = v[p, a]
-        vb = va + im * F[p, a]
-        v[p, a] = vb
-        dmp += Fd[p, a] * (va + vb)
-        wex += Fext[p, a] * (va + vb)
-        wa = w[p, a]
-        wb = wa + ii * T[p, a]
-        w[p, a] = wb
-        dmp += Td[p, a] * (wa + wb)
-        wex += Text[p, a] * (wa + wb)
-    return dmp, wex
-
-
-@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL, inline="always")
-def _predictor_move(p, chi, deps, dq, F, T, Fd, Td, Fext, Text, wpr):
-    """The quasi-static predictor's move of particle p (`engine.predictor`): the linear fluctuation
-    chi of this step's strain increment, dq = sum_a chi_a deps_a, moved kinematically (velocities
-    untouched) and kept in dq for the gather pass; returns the running sum of its work with the
-    internal forces before the move (the first half of a trapezoid)."""
-    for k in range(6):
-        dq[p, k] = chi[0, p, k] * deps[0] + chi[1, p, k] * deps[1] + chi[2, p, k] * deps[2]
-    for k in range(3):
-        wpr -= (F[p, k] - Fd[p, k] - Fext[p, k]) * dq[p, k]
-    for k in range(3):
-        wpr -= (T[p, k] - Td[p, k] - Text[p, k]) * dq[p, 3 + k]
-    return wpr
-
-
-@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL, inline="always")
-def _wrap(xn, b, ib):
-    """Coordinate xn wrapped into [0, b) (b: box length [m], ib = 1/b)."""
-    xn -= b * math.floor(xn * ib)
-    if xn >= b:
-        xn -= b
-    return xn
-
-
-@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL)
-def _move_chunk(c, dt, x, v, w, fixed, F, T, Fd, Td, Fext, Text, rot, drot, chi, dq, kick_v, kick_w, deps,
-                scale, nbox, cref, contacts, predict, ppart):
-    """Particle chunk c of the first pass: first half kick, drift x += v dt, the predictor's move,
-    the affine remap into the deformed cell (positions scaled, wrapped) and the rotation increments
-    with their Rodrigues coefficients (Sec. 2.3, objectivity of Sec. 2.2). Writes the chunk's damping,
-    external-work, max squared displacement since the contact list and predictor-work partials."""
-    n = x.shape[0]
-    bx = nbox[0]
-    by = nbox[1]
-    bz = nbox[2]
-    ibx = 1.0 / bx
-    iby = 1.0 / by
-    ibz = 1.0 / bz
-    dmp = 0.0
-    wex = 0.0
-    dmax = 0.0
-    wpr = 0.0
-    for p in range(c * PARTICLE_CHUNK, min(n, (c + 1) * PARTICLE_CHUNK)):
-        if fixed[p] != 0:
-            drot[p, 0] = 0.0
-            drot[p, 1] = 0.0
-            drot[p, 2] = 0.0
-            drot[p, 3] = 1.0
-            drot[p, 4] = 0.5
-            xn0 = x[p, 0] * scale[0]
-            xn1 = x[p, 1] * scale[1]
-            xn2 = x[p, 2] * scale[2]
-        else:
-            dmp, wex = _half_kick(p, v, w, F, T, Fd, Td, Fext, Text, kick_v[p], kick_w[p], dmp, wex)
-            xn0 = x[p, 0] + v[p, 0] * dt
-            xn1 = x[p, 1] + v[p, 1] * dt
-            xn2 = x[p, 2] + v[p, 2] * dt
-            px = w[p, 0] * dt
-            py = w[p, 1] * dt
-            pz = w[p, 2] * dt
-            if predict:
-                wpr = _predictor_move(p, chi, deps, dq, F, T, Fd, Td, Fext, Text, wpr)
-                xn0 += dq[p, 0]
-                xn1 += dq[p, 1]
-                xn2 += dq[p, 2]
-                px += dq[p, 3]
-                py += dq[p, 4]
-                pz += dq[p, 5]
-            xn0 *= scale[0]
-            xn1 *= scale[1]
-            xn2 *= scale[2]
-            c1, c2 = rotation_coefficients(px, py, pz)
-            drot[p, 0] = px
-            drot[p, 1] = py
-            drot[p, 2] = pz
-            drot[p, 3] = c1
-            drot[p, 4] = c2
-            rot[p, 0] += px
-            rot[p, 1] += py
-            rot[p, 2] += pz
-        xn0 = _wrap(xn0, bx, ibx)
-        xn1 = _wrap(xn1, by, iby)
-        xn2 = _wrap(xn2, bz, ibz)
-        x[p, 0] = xn0
-        x[p, 1] = xn1
-        x[p, 2] = xn2
-        if contacts != 0:
-            # displacement since the contact list was built (minimum image in the deformed cell)
-            d0 = xn0 * ibx - cref[p, 0]
-            d1 = xn1 * iby - cref[p, 1]
-            d2 = xn2 * ibz - cref[p, 2]
-            d0 = (d0 - math.floor(d0 + 0.5)) * bx
-            d1 = (d1 - math.floor(d1 + 0.5)) * by
-            d2 = (d2 - math.floor(d2 + 0.5)) * bz
-            dd = d0 * d0 + d1 * d1 + d2 * d2
-            if dd > dmax:
-                dmax = dd
-    ppart[c, 2] = dmp
-    ppart[c, 3] = wex
-    ppart[c, 4] = dmax
-    ppart[c, 5] = wpr
-
-
-@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL)
-def _book_first_pass(ppart, npc, q, acc, obs):
-    """Sum the first pass's particle-chunk partials in chunk order into the energy ledger (damping and
-    external work of the first half kick, the predictor's work before its move) and obs[O_DISP]
-    (max displacement since the contact list)."""
-    dmp = 0.0
-    wex = 0.0
-    dmax = 0.0
-    wpr = 0.0
-    for c in range(npc):
-        dmp += ppart[c, 2]
-        wex += ppart[c, 3]
-        dmax = max(dmax, ppart[c, 4])
-        wpr += ppart[c, 5]
-    acc[A_DAMP] -= q * dmp
-    acc[A_WFORCE] += q * wex
-    acc[A_WPRED] += 0.5 * wpr
-    obs[O_DISP] = math.sqrt(dmax)
-
-
-# ----------------------------------------------------------------------------------------------
-# 3. bond pass and 4. breaks
-
-
-@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL)
-def _bond_chunk(c, x, pairs, params, history, load, broken, flag, drot, mu, moment, normal_ref, nbox, bpart):
-    """Bond chunk c: the beam law of every bond (Eqs 3-6, intact; the broken-bond contact law of
-    Sec. 2.2 with Coulomb friction, broken) on the minimum-image branch vector, the Rankine flag of
-    intact bonds (Eq 7), and the chunk's partials: Love stress sum F_i l_j (Eq 9), stored and
-    friction energy, max |N| R* (Eq 8's normalisation), flag count and the first non-finite bond."""
-    nb = pairs.shape[0]
-    bx = nbox[0]
-    by = nbox[1]
-    bz = nbox[2]
-    ibx = 1.0 / bx
-    iby = 1.0 / by
-    ibz = 1.0 / bz
-    s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = s8 = 0.0
-    est = 0.0
-    efr = 0.0
-    mnr = 0.0
-    nfl = 0
-    bad = -1
-    for b in range(c * BOND_CHUNK, min(nb, (c + 1) * BOND_CHUNK)):
-        i = pairs[b, 0]
-        j = pairs[b, 1]
-        lx, ly, lz = min_image_inv(x[j, 0] - x[i, 0], x[j, 1] - x[i, 1], x[j, 2] - x[i, 2], bx, by, bz,
-                                   ibx, iby, ibz)
-        N, T2, e, fr = beam_bond(b, lx, ly, lz, drot, i, j, params, history, load, broken[b], mu, moment,
-                                 normal_ref)
-        f0 = load[b, 0]
-        f1 = load[b, 1]
-        f2 = load[b, 2]
-        # Eq 9: Sigma_ij V = sum F_i l_j (F: force on i, l = x_j - x_i)
-        s0 += f0 * lx
-        s1 += f0 * ly
-        s2 += f0 * lz
-        s3 += f1 * lx
-        s4 += f1 * ly
-        s5 += f1 * lz
-        s6 += f2 * lx
-        s7 += f2 * ly
-        s8 += f2 * lz
-        est += e
-        efr += fr
-        nr = abs(N) * params[b, P_RSTAR]
-        if nr > mnr:
-            mnr = nr
-        if broken[b] == 0:
-            # Eq 7 in force units, (N + sqrt(N^2 + 4 T^2))/2 >= B = sigma_Rc 4 pi R*^2, is
-            # equivalent to T^2 >= B (B - N) (no square root)
-            bf = params[b, P_BREAK]
-            if T2 >= bf * (bf - N):
-                flag[b] = 1
-                nfl += 1
-    if not math.isfinite(est + s0 + s4 + s8 + s1 + s2 + s3 + s5 + s6 + s7):
-        bad = _first_nonfinite(c, load)
-    bpart[c, 0] = s0
-    bpart[c, 1] = s1
-    bpart[c, 2] = s2
-    bpart[c, 3] = s3
-    bpart[c, 4] = s4
-    bpart[c, 5] = s5
-    bpart[c, 6] = s6
-    bpart[c, 7] = s7
-    bpart[c, 8] = s8
-    bpart[c, 9] = est
-    bpart[c, 10] = efr
-    bpart[c, 11] = mnr
-    bpart[c, 12] = nfl
-    bpart[c, 13] = bad
-
-
-@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL)
-def _first_nonfinite(c, load):
-    """The first bond of chunk c with a non-finite force or moment (the chunk's first bond if the
-    non-finite sum came from an energy alone)."""
-    nb = load.shape[0]
-    for b in range(c * BOND_CHUNK, min(nb, (c + 1) * BOND_CHUNK)):
-        chk = 0.0
-        for k in range(9):
-            chk += load[b, k]
-        if not math.isfinite(chk):
-            return b
-    return c * BOND_CHUNK
-
-
-@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL)
-def _sum_bond_chunks(bpart, nbc, sig):
-    """Sum the bond-chunk partials in chunk order: the Love stress times V (Eq 9) into sig (9,);
-    returns (stored energy, friction energy, max |N| R*, bonds flagged by Eq 7, first bad bond or -1)."""
-    sig[:] = 0.0
-    est = 0.0
-    efr = 0.0
-    mnr = 0.0
-    nfl = 0
-    bad = -1
-    for c in range(nbc):
-        for k in range(9):
-            sig[k] += bpart[c, k]
-        est += bpart[c, 9]
-        efr += bpart[c, 10]
-        mnr = max(mnr, bpart[c, 11])
-        nfl += int(bpart[c, 12])
-        if bad < 0 and bpart[c, 13] >= 0:
-            bad = int(bpart[c, 13])
-    return est, efr, mnr, nfl, bad
-
-
-@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL)
-def _break_chunk(c, flag, broken, bat, ea, params, history, mu, moment, normal_ref, bend_reset, bpart):
-    """Bond chunk c of the break pass: the bonds flagged by Eq 7 become broken (each writes only its
-    own row), with the strain at breakage and the released energy of `_release` as the chunk partial."""
-    nb = flag.shape[0]
-    r_ = 0.0
-    if bpart[c, 12] > 0:
-        for b in range(c * BOND_CHUNK, min(nb, (c + 1) * BOND_CHUNK)):
-            if flag[b] != 0:
-                flag[b] = 0
-                broken[b] = 1
-                bat[b] = ea
-                r_ += _release(b, params, history, mu, moment, normal_ref, bend_reset)
-    bpart[c, 14] = r_
-
-
-@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL)
-def _sum_release(bpart, nbc):
-    """The energy released by this step's breaks [J]: the break pass's partials in chunk order."""
-    rel = 0.0
-    for c in range(nbc):
-        if bpart[c, 12] > 0:
-            rel += bpart[c, 14]
-    return rel
-
-
-# ----------------------------------------------------------------------------------------------
-# 5. contacts, stress and cell work
-
-
-@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL)
-def _contact_forces(x, drot, cpairs, cparams, chistory, cload, fc, tc, mu, moment, normal_ref, nbox, sig, est,
-                    efr, mnr):
-    """Contacts between never-bonded particles (serial, fixed order): the broken-bond law of Sec. 2.2
-    (compression only, Coulomb-capped tangential force) accumulated into fc, tc, their Love stress
-    (Eq 9) into sig; returns the running (stored energy, friction energy, max |N| R*)."""
-    bx = nbox[0]
-    by = nbox[1]
-    bz = nbox[2]
-    ibx = 1.0 / bx
-    iby = 1.0 / by
-    ibz = 1.0 / bz
-    for k in range(cpairs.shape[0]):
-        i = cpairs[k, 0]
-        j = cpairs[k, 1]
-        lx, ly, lz = min_image_inv(x[j, 0] - x[i, 0], x[j, 1] - x[i, 1], x[j, 2] - x[i, 2], bx, by, bz,
-                                   ibx, iby, ibz)
-        N, T2, e, fr = beam_bond(k, lx, ly, lz, drot, i, j, cparams, chistory, cload, 1, mu, moment, normal_ref)
-        if N != 0.0:
-            for a in range(3):
-                fc[i, a] += cload[k, a]
-                fc[j, a] -= cload[k, a]
-                tc[i, a] += cload[k, 3 + a]
-                tc[j, a] += cload[k, 6 + a]
-            sig[0] += cload[k, 0] * lx
-            sig[1] += cload[k, 0] * ly
-            sig[2] += cload[k, 0] * lz
-            sig[3] += cload[k, 1] * lx
-            sig[4] += cload[k, 1] * ly
-            sig[5] += cload[k, 1] * lz
-            sig[6] += cload[k, 2] * lx
-            sig[7] += cload[k, 2] * ly
-            sig[8] += cload[k, 2] * lz
-            est += e
-            efr += fr
-            nr = abs(N) * cparams[k, P_RSTAR]
-            if nr > mnr:
-                mnr = nr
-    return est, efr, mnr
-
-
-@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL)
-def _book_stress(sig, vol, deps, eps, vir_old, est, efr, acc, stress):
-    """The Love stress Sigma = sig / V (Eq 9), the stored and friction energies, and the external work
-    of the cell: the trapezoid of the virial before and after the affine move, per strained axis."""
-    acc[A_STORED] = est
-    acc[A_FRIC] += efr
-    wc = 0.0
-    for a in range(3):
-        if deps[a] != 0.0:
-            wc += 0.5 * (vir_old[a] + sig[4 * a]) * deps[a] / (1.0 + eps[a] - deps[a])
-    acc[A_WCELL] += wc
-    for k in range(9):
-        stress[k] = sig[k] / vol
-
-
-# ----------------------------------------------------------------------------------------------
-# 6. gather, local damping, second half kick, kinetic energy
-
-
-@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL, inline="always")
-def _gather(p, indptr, adj, load, Fext, Text):
-    """Total force and moment on particle p (external plus its bonds' rows of `load` through the CSR
-    adjacency: code 2b for the bond's i side, 2b + 1 for its j side)."""
-    f0 = Fext[p, 0]
-    f1 = Fext[p, 1]
-    f2 = Fext[p, 2]
-    t0 = Text[p, 0]
-    t1 = Text[p, 1]
-    t2 = Text[p, 2]
-    for e in range(indptr[p], indptr[p + 1]):
-        code = adj[e]
-        b = code >> 1
-        if code & 1 == 0:
-            f0 += load[b, 0]
-            f1 += load[b, 1]
-            f2 += load[b, 2]
-            t0 += load[b, 3]
-            t1 += load[b, 4]
-            t2 += load[b, 5]
-        else:
-            f0 -= load[b, 0]
-            f1 -= load[b, 1]
-            f2 -= load[b, 2]
-            t0 += load[b, 6]
-            t1 += load[b, 7]
-            t2 += load[b, 8]
-    return f0, f1, f2, t0, t1, t2
-
-
-@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL, inline="always")
-def _damp(p, f0, f1, f2, t0, t1, t2, alpha, v, w, F, T, Fd, Td):
-    """Local non-viscous damping of particle p (Sec. 2.3): -alpha |F| sign(v) per component, stored
-    in Fd, Td and added to the total force and moment F, T."""
-    d0 = -alpha * abs(f0) * _sgn(v[p, 0])
-    d1 = -alpha * abs(f1) * _sgn(v[p, 1])
-    d2 = -alpha * abs(f2) * _sgn(v[p, 2])
-    e0 = -alpha * abs(t0) * _sgn(w[p, 0])
-    e1 = -alpha * abs(t1) * _sgn(w[p, 1])
-    e2 = -alpha * abs(t2) * _sgn(w[p, 2])
-    Fd[p, 0] = d0
-    Fd[p, 1] = d1
-    Fd[p, 2] = d2
-    Td[p, 0] = e0
-    Td[p, 1] = e1
-    Td[p, 2] = e2
-    F[p, 0] = f0 + d0
-    F[p, 1] = f1 + d1
-    F[p, 2] = f2 + d2
-    T[p, 0] = t0 + e0
-    T[p, 1] = t1 + e1
-    T[p, 2] = t2 + e2
-
-
-@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL)
-def _kick_chunk(c, v, w, m, inertia, fixed, F, T, Fd, Td, Fext, Text, fc, tc, indptr, adj, load, dq, kick_v,
-                kick_w, alpha, contacts, predict, ppart):
-    """Particle chunk c of the second pass: gather the bond and contact loads, the predictor's work
-    after its move, local damping, the second Velocity-Verlet half kick (Sec. 2.3); writes the
-    chunk's translational and rotational kinetic energy (2 E_kin, Eq 8), damping, external-work and
-    predictor-work partials. Fixed particles keep their total load and zero velocities."""
-    n = v.shape[0]
-    kt_ = 0.0
-    kr_ = 0.0
-    dmp = 0.0
-    wex = 0.0
-    wpr = 0.0
-    for p in range(c * PARTICLE_CHUNK, min(n, (c + 1) * PARTICLE_CHUNK)):
-        f0, f1, f2, t0, t1, t2 = _gather(p, indptr, adj, load, Fext, Text)
-        if contacts != 0:
-            f0 += fc[p, 0]
-            f1 += fc[p, 1]
-            f2 += fc[p, 2]
-            t0 += tc[p, 0]
-            t1 += tc[p, 1]
-            t2 += tc[p, 2]
-            for a in range(3):
-                fc[p, a] = 0.0
-                tc[p, a] = 0.0
-        if fixed[p] != 0:
-            F[p, 0] = f0
-            F[p, 1] = f1
-            F[p, 2] = f2
-            T[p, 0] = t0
-            T[p, 1] = t1
-            T[p, 2] = t2
-            for a in range(3):
-                Fd[p, a] = 0.0
-                Td[p, a] = 0.0
-                v[p, a] = 0.0
-                w[p, a] = 0.0
-            continue
-        if predict:
-            # the predictor's work, second half: internal forces after the move
-            wpr -= ((f0 - Fext[p, 0]) * dq[p, 0] + (f1 - Fext[p, 1]) * dq[p, 1] + (f2 - Fext[p, 2]) * dq[p, 2]
-                    + (t0 - Text[p, 0]) * dq[p, 3] + (t1 - Text[p, 1]) * dq[p, 4]
-                    + (t2 - Text[p, 2]) * dq[p, 5])
-        _damp(p, f0, f1, f2, t0, t1, t2, alpha, v, w, F, T, Fd, Td)
-        dmp, wex = _half_kick(p, v, w, F, T, Fd, Td, Fext, Text, kick_v[p], kick_w[p], dmp, wex)
-        for a in range(3):
-            kt_ += m[p] * v[p, a] * v[p, a]
-            kr_ += inertia[p] * w[p, a] * w[p, a]
-    ppart[c, 0] = kt_
-    ppart[c, 1] = kr_
-    ppart[c, 2] = dmp
-    ppart[c, 3] = wex
-    ppart[c, 5] = wpr
-
-
-@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL)
-def _book_second_pass(ppart, npc, q, acc):
-    """Sum the second pass's particle-chunk partials in chunk order into the energy ledger (kinetic
-    energies, damping and external work of the second half kick, the predictor's work after its move);
-    returns the kinetic energy E_kin [J] of Eq 8."""
-    kt_ = 0.0
-    kr_ = 0.0
-    dmp = 0.0
-    wex = 0.0
-    wpr = 0.0
-    for c in range(npc):
-        kt_ += ppart[c, 0]
-        kr_ += ppart[c, 1]
-        dmp += ppart[c, 2]
-        wex += ppart[c, 3]
-        wpr += ppart[c, 5]
-    acc[A_WPRED] += 0.5 * wpr
-    acc[A_KT] = 0.5 * kt_
-    acc[A_KR] = 0.5 * kr_
-    acc[A_DAMP] -= q * dmp
-    acc[A_WFORCE] += q * wex
-    return acc[A_KT] + acc[A_KR]
-
-
-@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL)
-def _step_outcome(n, ke, mnr, nfl, rmax, eps, cref_eps, stress, ctrl, ictrl, acc, obs):
-    """End of a step: Eq 8's normalised kinetic energy E_kin/(n max |N| R*) into obs, the peak of the
-    axial stress (the finishing rule), then the step's return code: RUNAWAY, FIRST_BREAK, REBUILD
-    (a pair's gap closes by at most 2 max|u| + |d eps| (2 R_max + skin)), MAX_STRAIN, or _CONTINUE."""
-    axis = ictrl[I_AXIS]
-    obs[O_MAXNR] = mnr
-    obs[O_KE_NORM] = ke / (n * mnr) if mnr > 0.0 else 0.0
-    ictrl[I_STEP] += 1
-    sa = stress[4 * axis]
-    if sa > ctrl[C_PEAK]:
-        ctrl[C_PEAK] = sa
-        ctrl[C_PEAK_STRAIN] = eps[axis]
-    bound = ctrl[C_RUNAWAY] * (abs(ctrl[C_E0]) + abs(acc[A_WCELL]) + abs(acc[A_WFORCE]) + acc[A_STORED]) + 1e-300
-    if not math.isfinite(ke) or ke > bound:
-        # the bond with the largest force magnitude is reported as the offender
-        obs[O_BAD] = -1.0
-        return RUNAWAY
-    if nfl > 0 and ictrl[I_CONTACTS] == 0:
-        return FIRST_BREAK
-    if ictrl[I_CONTACTS] != 0:
-        strain_move = 0.0
-        for a in range(3):
-            strain_move = max(strain_move, abs(eps[a] - cref_eps[a]))
-        if 2.0 * obs[O_DISP] + strain_move * (2.0 * rmax + ctrl[C_SKIN]) > 0.9 * ctrl[C_SKIN]:
-            return REBUILD
-    if ictrl[I_LOADING] != 0 and eps[axis] >= ctrl[C_MAX_STRAIN]:
-        return MAX_STRAIN
-    return _CONTINUE
-
-
-# ----------------------------------------------------------------------------------------------
-# the kernel
 
 
 @numba.njit(cache=True, parallel=True, fastmath=FASTMATH, error_model=ERROR_MODEL)
@@ -689,8 +80,7 @@ def run_steps(nsteps, dt,
     """Advance up to `nsteps` steps of size dt [s]; all arrays are updated in place.
 
     Returns (code, steps done in this call). See the module docstring for the codes and
-    `engine.simulation.Simulation` for the meaning of each array. Each stage is a function of its
-    own; the prange loops over fixed chunks stay here (the serial clone shares this code).
+    `engine.simulation.Simulation` for the meaning of each array.
     """
     n = x.shape[0]
     nb = pairs.shape[0]
@@ -703,6 +93,7 @@ def run_steps(nsteps, dt,
     nbox = np.empty(3)
     vir_old = np.empty(3)
     sig = np.zeros(9)
+    axis = ictrl[I_AXIS]
     mu = ctrl[C_MU]
     moment = int(ctrl[C_MOMENT])
     normal_ref = int(ctrl[C_NORMAL_REF])
@@ -719,25 +110,265 @@ def run_steps(nsteps, dt,
     for p in range(n):
         kick_v[p] = h / m[p]
         kick_w[p] = h / inertia[p]
-    servo = _servo_axes(ictrl[I_AXIS], ictrl[I_LATERAL])
+    # per-axis lateral servo flags: every axis but the loaded one (free_3d, shear), or only the
+    # in-plane lateral one (free_plane: y for x loading, x for y loading; z keeps eps_zz exactly)
+    lat_mode = ictrl[I_LATERAL]
+    servo = np.zeros(3, np.int64)
+    for a in range(3):
+        if lat_mode != LAT_FIXED and a != axis and (lat_mode != LAT_FREE_PLANE or a + axis == 1):
+            servo[a] = 1
     for s in range(nsteps):
-        # 1. control: strain increments of this step (Eq 8 criterion from the previous step), cell
-        _strain_increments(deps, eps, stress, obs, ctrl, ictrl, servo)
-        _deform_cell(deps, eps, box0, box, stress, obs, scale, nbox, vir_old)
+        # 1. control: strain increments of this step (Eq 8 criterion from the previous step)
+        deps[:] = 0.0
+        if ictrl[I_LOADING] != 0:
+            ke = obs[O_KE_NORM]
+            if ke > ctrl[C_TOL]:
+                ictrl[I_HELD] += 1  # hold the loading while a burst decays
+                # the increment is cut once per hold, on entering it (the previous step loaded): a
+                # cut per held step would leave the loading at STRAIN_STEP_MIN after every hold and
+                # crawl back at RATE_INCREASE per step (81 % of the steps of a 20,000-particle
+                # alumina run were at the minimum increment)
+                if ictrl[I_ADAPT] != 0 and obs[O_DEPS0 + axis] > 0.0:
+                    ctrl[C_RATE] = max(ctrl[C_RATE] * ctrl[C_DEC], ctrl[C_RATE_MIN])
+            else:
+                step = ctrl[C_RATE]
+                room = ctrl[C_MAX_STRAIN] - eps[axis]
+                if step > room:
+                    step = room
+                if step < 0.0:
+                    step = 0.0
+                deps[axis] = step
+                if ictrl[I_ADAPT] != 0 and ke < 0.1 * ctrl[C_TOL]:
+                    ctrl[C_RATE] = min(ctrl[C_RATE] * ctrl[C_INC], ctrl[C_RATE_MAX])
+            if lat_mode != LAT_FIXED:
+                lm = ctrl[C_LAT_MAX]
+                partner = (axis + 1) % 3
+                for a in range(3):
+                    if servo[a] != 0:
+                        # feed-forward: follow the lateral/axial strain ratio reached so far (the
+                        # Poisson contraction), so that the servo only corrects the residual stress
+                        ff = 0.0
+                        if eps[axis] > 0.0:
+                            ff = eps[a] / eps[axis] * deps[axis]
+                        # target lateral stress: 0 (free), or -Sigma_axial on the partner axis (pure
+                        # shear: Sigma = diag(tau, -tau, 0) is an xy shear tau on the 45-degree planes)
+                        target = 0.0
+                        if lat_mode == LAT_SHEAR and a == partner:
+                            target = -stress[4 * axis]
+                        d = ff - ctrl[C_LAT_GAIN] * (stress[4 * a] - target) / ctrl[C_LAT_MOD]
+                        if d > lm:
+                            d = lm
+                        if d < -lm:
+                            d = -lm
+                        deps[a] = d
+        for a in range(3):
+            scale[a] = (1.0 + eps[a] + deps[a]) / (1.0 + eps[a])
+            nbox[a] = box0[a] * (1.0 + eps[a] + deps[a])
+            vir_old[a] = stress[4 * a] * box[0] * box[1] * box[2]
+        obs[O_DEPS0] = deps[0]
+        obs[O_DEPS1] = deps[1]
+        obs[O_DEPS2] = deps[2]
+        bx = nbox[0]
+        by = nbox[1]
+        bz = nbox[2]
+        ibx = 1.0 / bx
+        iby = 1.0 / by
+        ibz = 1.0 / bz
+        sx_ = scale[0]
+        sy_ = scale[1]
+        sz_ = scale[2]
         contacts = ictrl[I_CONTACTS]
         predict = ictrl[I_PREDICT] != 0 and (deps[0] != 0.0 or deps[1] != 0.0 or deps[2] != 0.0)
         # 2. first half kick, drift, affine move, rotation increments
         for c in numba.prange(npc):
-            _move_chunk(c, dt, x, v, w, fixed, F, T, Fd, Td, Fext, Text, rot, drot, chi, dq, kick_v, kick_w, deps,
-                        scale, nbox, cref, contacts, predict, ppart)
-        _book_first_pass(ppart, npc, q, acc, obs)
+            dmp = 0.0
+            wex = 0.0
+            dmax = 0.0
+            wpr = 0.0
+            for p in range(c * PARTICLE_CHUNK, min(n, (c + 1) * PARTICLE_CHUNK)):
+                if fixed[p] != 0:
+                    drot[p, 0] = 0.0
+                    drot[p, 1] = 0.0
+                    drot[p, 2] = 0.0
+                    drot[p, 3] = 1.0
+                    drot[p, 4] = 0.5
+                    xn0 = x[p, 0] * sx_
+                    xn1 = x[p, 1] * sy_
+                    xn2 = x[p, 2] * sz_
+                else:
+                    im = kick_v[p]
+                    ii = kick_w[p]
+                    for a in range(3):
+                        va = v[p, a]
+                        vb = va + im * F[p, a]
+                        v[p, a] = vb
+                        dmp += Fd[p, a] * (va + vb)
+                        wex += Fext[p, a] * (va + vb)
+                        wa = w[p, a]
+                        wb = wa + ii * T[p, a]
+                        w[p, a] = wb
+                        dmp += Td[p, a] * (wa + wb)
+                        wex += Text[p, a] * (wa + wb)
+                    xn0 = x[p, 0] + v[p, 0] * dt
+                    xn1 = x[p, 1] + v[p, 1] * dt
+                    xn2 = x[p, 2] + v[p, 2] * dt
+                    px = w[p, 0] * dt
+                    py = w[p, 1] * dt
+                    pz = w[p, 2] * dt
+                    if predict:
+                        # the quasi-static predictor: the linear fluctuation of this step's strain
+                        # increment (chi per unit strain), moved kinematically, velocities untouched;
+                        # its work is booked with the internal forces before and after the move (the
+                        # move is kept in dq for the second half, in the gather pass)
+                        for k in range(6):
+                            dq[p, k] = chi[0, p, k] * deps[0] + chi[1, p, k] * deps[1] + chi[2, p, k] * deps[2]
+                        for k in range(3):
+                            wpr -= (F[p, k] - Fd[p, k] - Fext[p, k]) * dq[p, k]
+                        for k in range(3):
+                            wpr -= (T[p, k] - Td[p, k] - Text[p, k]) * dq[p, 3 + k]
+                        xn0 += dq[p, 0]
+                        xn1 += dq[p, 1]
+                        xn2 += dq[p, 2]
+                        px += dq[p, 3]
+                        py += dq[p, 4]
+                        pz += dq[p, 5]
+                    xn0 *= sx_
+                    xn1 *= sy_
+                    xn2 *= sz_
+                    c1, c2 = rotation_coefficients(px, py, pz)
+                    drot[p, 0] = px
+                    drot[p, 1] = py
+                    drot[p, 2] = pz
+                    drot[p, 3] = c1
+                    drot[p, 4] = c2
+                    rot[p, 0] += px
+                    rot[p, 1] += py
+                    rot[p, 2] += pz
+                xn0 -= bx * math.floor(xn0 * ibx)
+                xn1 -= by * math.floor(xn1 * iby)
+                xn2 -= bz * math.floor(xn2 * ibz)
+                if xn0 >= bx:
+                    xn0 -= bx
+                if xn1 >= by:
+                    xn1 -= by
+                if xn2 >= bz:
+                    xn2 -= bz
+                x[p, 0] = xn0
+                x[p, 1] = xn1
+                x[p, 2] = xn2
+                if contacts != 0:
+                    d0 = xn0 * ibx - cref[p, 0]
+                    d1 = xn1 * iby - cref[p, 1]
+                    d2 = xn2 * ibz - cref[p, 2]
+                    d0 = (d0 - math.floor(d0 + 0.5)) * bx
+                    d1 = (d1 - math.floor(d1 + 0.5)) * by
+                    d2 = (d2 - math.floor(d2 + 0.5)) * bz
+                    dd = d0 * d0 + d1 * d1 + d2 * d2
+                    if dd > dmax:
+                        dmax = dd
+            ppart[c, 2] = dmp
+            ppart[c, 3] = wex
+            ppart[c, 4] = dmax
+            ppart[c, 5] = wpr
+        dmp = 0.0
+        wex = 0.0
+        dmax = 0.0
+        wpr = 0.0
+        for c in range(npc):
+            dmp += ppart[c, 2]
+            wex += ppart[c, 3]
+            dmax = max(dmax, ppart[c, 4])
+            wpr += ppart[c, 5]
+        acc[A_DAMP] -= q * dmp
+        acc[A_WFORCE] += q * wex
+        acc[A_WPRED] += 0.5 * wpr
+        obs[O_DISP] = math.sqrt(dmax)
+        box[0] = bx
+        box[1] = by
+        box[2] = bz
         for a in range(3):
-            box[a] = nbox[a]
             eps[a] += deps[a]
         # 3. bond pass: forces, moments, Rankine flag, chunk partials
         for c in numba.prange(nbc):
-            _bond_chunk(c, x, pairs, params, history, load, broken, flag, drot, mu, moment, normal_ref, nbox, bpart)
-        est, efr, mnr, nfl, bad = _sum_bond_chunks(bpart, nbc, sig)
+            s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = s8 = 0.0
+            est = 0.0
+            efr = 0.0
+            mnr = 0.0
+            nfl = 0
+            bad = -1
+            for b in range(c * BOND_CHUNK, min(nb, (c + 1) * BOND_CHUNK)):
+                i = pairs[b, 0]
+                j = pairs[b, 1]
+                lx, ly, lz = min_image_inv(x[j, 0] - x[i, 0], x[j, 1] - x[i, 1], x[j, 2] - x[i, 2], bx, by, bz,
+                                           ibx, iby, ibz)
+                N, T2, e, fr = beam_bond(b, lx, ly, lz, drot, i, j, params, history, load, broken[b], mu, moment,
+                                         normal_ref)
+                f0 = load[b, 0]
+                f1 = load[b, 1]
+                f2 = load[b, 2]
+                # Eq 9: Sigma_ij V = sum F_i l_j (F: force on i, l = x_j - x_i)
+                s0 += f0 * lx
+                s1 += f0 * ly
+                s2 += f0 * lz
+                s3 += f1 * lx
+                s4 += f1 * ly
+                s5 += f1 * lz
+                s6 += f2 * lx
+                s7 += f2 * ly
+                s8 += f2 * lz
+                est += e
+                efr += fr
+                nr = abs(N) * params[b, P_RSTAR]
+                if nr > mnr:
+                    mnr = nr
+                if broken[b] == 0:
+                    # Eq 7 in force units, (N + sqrt(N^2 + 4 T^2))/2 >= B = sigma_Rc 4 pi R*^2, is
+                    # equivalent to T^2 >= B (B - N) (no square root)
+                    bf = params[b, P_BREAK]
+                    if T2 >= bf * (bf - N):
+                        flag[b] = 1
+                        nfl += 1
+            if not math.isfinite(est + s0 + s4 + s8 + s1 + s2 + s3 + s5 + s6 + s7):
+                # a non-finite force or energy in this chunk: find the first offending bond
+                for b in range(c * BOND_CHUNK, min(nb, (c + 1) * BOND_CHUNK)):
+                    chk = 0.0
+                    for k in range(9):
+                        chk += load[b, k]
+                    if not math.isfinite(chk):
+                        bad = b
+                        break
+                if bad < 0:
+                    bad = c * BOND_CHUNK
+            bpart[c, 0] = s0
+            bpart[c, 1] = s1
+            bpart[c, 2] = s2
+            bpart[c, 3] = s3
+            bpart[c, 4] = s4
+            bpart[c, 5] = s5
+            bpart[c, 6] = s6
+            bpart[c, 7] = s7
+            bpart[c, 8] = s8
+            bpart[c, 9] = est
+            bpart[c, 10] = efr
+            bpart[c, 11] = mnr
+            bpart[c, 12] = nfl
+            bpart[c, 13] = bad
+        vol = bx * by * bz
+        sig[:] = 0.0
+        est = 0.0
+        efr = 0.0
+        mnr = 0.0
+        nfl = 0
+        bad = -1
+        for c in range(nbc):
+            for k in range(9):
+                sig[k] += bpart[c, k]
+            est += bpart[c, 9]
+            efr += bpart[c, 10]
+            mnr = max(mnr, bpart[c, 11])
+            nfl += int(bpart[c, 12])
+            if bad < 0 and bpart[c, 13] >= 0:
+                bad = int(bpart[c, 13])
         if bad >= 0:
             obs[O_BAD] = bad
             ictrl[I_STEP] += 1
@@ -745,25 +376,203 @@ def run_steps(nsteps, dt,
         # 4. apply the flagged breaks (second pass; each bond writes its own row)
         rel = 0.0
         if nfl > 0:
-            ea = eps[ictrl[I_AXIS]]
+            ea = eps[axis]
             for c in numba.prange(nbc):
-                _break_chunk(c, flag, broken, bat, ea, params, history, mu, moment, normal_ref, bend_reset, bpart)
-            rel = _sum_release(bpart, nbc)
+                r_ = 0.0
+                if bpart[c, 12] > 0:
+                    for b in range(c * BOND_CHUNK, min(nb, (c + 1) * BOND_CHUNK)):
+                        if flag[b] != 0:
+                            flag[b] = 0
+                            broken[b] = 1
+                            bat[b] = ea
+                            r_ += _release(b, params, history, mu, moment, normal_ref, bend_reset)
+                bpart[c, 14] = r_
+            for c in range(nbc):
+                if bpart[c, 12] > 0:
+                    rel += bpart[c, 14]
             ictrl[I_NBROKEN] += nfl
         acc[A_BREAK] += rel
-        # 5. contacts between never-bonded particles (serial, fixed order), stress, cell work
+        # 5. contacts between never-bonded particles (serial, fixed order)
         if contacts != 0:
-            est, efr, mnr = _contact_forces(x, drot, cpairs, cparams, chistory, cload, fc, tc, mu, moment,
-                                            normal_ref, nbox, sig, est, efr, mnr)
-        _book_stress(sig, nbox[0] * nbox[1] * nbox[2], deps, eps, vir_old, est, efr, acc, stress)
+            for k in range(cpairs.shape[0]):
+                i = cpairs[k, 0]
+                j = cpairs[k, 1]
+                lx, ly, lz = min_image_inv(x[j, 0] - x[i, 0], x[j, 1] - x[i, 1], x[j, 2] - x[i, 2], bx, by, bz,
+                                           ibx, iby, ibz)
+                N, T2, e, fr = beam_bond(k, lx, ly, lz, drot, i, j, cparams, chistory, cload, 1, mu, moment, normal_ref)
+                if N != 0.0:
+                    for a in range(3):
+                        fc[i, a] += cload[k, a]
+                        fc[j, a] -= cload[k, a]
+                        tc[i, a] += cload[k, 3 + a]
+                        tc[j, a] += cload[k, 6 + a]
+                    sig[0] += cload[k, 0] * lx
+                    sig[1] += cload[k, 0] * ly
+                    sig[2] += cload[k, 0] * lz
+                    sig[3] += cload[k, 1] * lx
+                    sig[4] += cload[k, 1] * ly
+                    sig[5] += cload[k, 1] * lz
+                    sig[6] += cload[k, 2] * lx
+                    sig[7] += cload[k, 2] * ly
+                    sig[8] += cload[k, 2] * lz
+                    est += e
+                    efr += fr
+                    nr = abs(N) * cparams[k, P_RSTAR]
+                    if nr > mnr:
+                        mnr = nr
+        acc[A_STORED] = est
+        acc[A_FRIC] += efr
+        # external work of the cell (trapezoid of the virial before and after the affine move)
+        wc = 0.0
+        for a in range(3):
+            if deps[a] != 0.0:
+                wc += 0.5 * (vir_old[a] + sig[4 * a]) * deps[a] / (1.0 + eps[a] - deps[a])
+        acc[A_WCELL] += wc
+        for k in range(9):
+            stress[k] = sig[k] / vol
         # 6. gather, damping, second half kick, kinetic energy
         for c in numba.prange(npc):
-            _kick_chunk(c, v, w, m, inertia, fixed, F, T, Fd, Td, Fext, Text, fc, tc, indptr, adj, load, dq,
-                        kick_v, kick_w, alpha, contacts, predict, ppart)
-        ke = _book_second_pass(ppart, npc, q, acc)
-        code = _step_outcome(n, ke, mnr, nfl, rmax, eps, cref_eps, stress, ctrl, ictrl, acc, obs)
-        if code != _CONTINUE:
-            return code, s + 1
+            kt_ = 0.0
+            kr_ = 0.0
+            dmp = 0.0
+            wex = 0.0
+            wpr = 0.0
+            for p in range(c * PARTICLE_CHUNK, min(n, (c + 1) * PARTICLE_CHUNK)):
+                f0 = Fext[p, 0]
+                f1 = Fext[p, 1]
+                f2 = Fext[p, 2]
+                t0 = Text[p, 0]
+                t1 = Text[p, 1]
+                t2 = Text[p, 2]
+                for e in range(indptr[p], indptr[p + 1]):
+                    code = adj[e]
+                    b = code >> 1
+                    if code & 1 == 0:
+                        f0 += load[b, 0]
+                        f1 += load[b, 1]
+                        f2 += load[b, 2]
+                        t0 += load[b, 3]
+                        t1 += load[b, 4]
+                        t2 += load[b, 5]
+                    else:
+                        f0 -= load[b, 0]
+                        f1 -= load[b, 1]
+                        f2 -= load[b, 2]
+                        t0 += load[b, 6]
+                        t1 += load[b, 7]
+                        t2 += load[b, 8]
+                if contacts != 0:
+                    f0 += fc[p, 0]
+                    f1 += fc[p, 1]
+                    f2 += fc[p, 2]
+                    t0 += tc[p, 0]
+                    t1 += tc[p, 1]
+                    t2 += tc[p, 2]
+                    fc[p, 0] = 0.0
+                    fc[p, 1] = 0.0
+                    fc[p, 2] = 0.0
+                    tc[p, 0] = 0.0
+                    tc[p, 1] = 0.0
+                    tc[p, 2] = 0.0
+                if fixed[p] != 0:
+                    F[p, 0] = f0
+                    F[p, 1] = f1
+                    F[p, 2] = f2
+                    T[p, 0] = t0
+                    T[p, 1] = t1
+                    T[p, 2] = t2
+                    for a in range(3):
+                        Fd[p, a] = 0.0
+                        Td[p, a] = 0.0
+                        v[p, a] = 0.0
+                        w[p, a] = 0.0
+                    continue
+                if predict:
+                    # the predictor's work, second half: internal forces after the move
+                    wpr -= ((f0 - Fext[p, 0]) * dq[p, 0] + (f1 - Fext[p, 1]) * dq[p, 1] + (f2 - Fext[p, 2]) * dq[p, 2]
+                            + (t0 - Text[p, 0]) * dq[p, 3] + (t1 - Text[p, 1]) * dq[p, 4]
+                            + (t2 - Text[p, 2]) * dq[p, 5])
+                # local non-viscous damping: -alpha |F| sign(v) per component
+                d0 = -alpha * abs(f0) * _sgn(v[p, 0])
+                d1 = -alpha * abs(f1) * _sgn(v[p, 1])
+                d2 = -alpha * abs(f2) * _sgn(v[p, 2])
+                e0 = -alpha * abs(t0) * _sgn(w[p, 0])
+                e1 = -alpha * abs(t1) * _sgn(w[p, 1])
+                e2 = -alpha * abs(t2) * _sgn(w[p, 2])
+                Fd[p, 0] = d0
+                Fd[p, 1] = d1
+                Fd[p, 2] = d2
+                Td[p, 0] = e0
+                Td[p, 1] = e1
+                Td[p, 2] = e2
+                F[p, 0] = f0 + d0
+                F[p, 1] = f1 + d1
+                F[p, 2] = f2 + d2
+                T[p, 0] = t0 + e0
+                T[p, 1] = t1 + e1
+                T[p, 2] = t2 + e2
+                im = kick_v[p]
+                ii = kick_w[p]
+                for a in range(3):
+                    va = v[p, a]
+                    vb = va + im * F[p, a]
+                    v[p, a] = vb
+                    dmp += Fd[p, a] * (va + vb)
+                    wex += Fext[p, a] * (va + vb)
+                    wa = w[p, a]
+                    wb = wa + ii * T[p, a]
+                    w[p, a] = wb
+                    dmp += Td[p, a] * (wa + wb)
+                    wex += Text[p, a] * (wa + wb)
+                    kt_ += m[p] * vb * vb
+                    kr_ += inertia[p] * wb * wb
+            ppart[c, 0] = kt_
+            ppart[c, 1] = kr_
+            ppart[c, 2] = dmp
+            ppart[c, 3] = wex
+            ppart[c, 5] = wpr
+        kt_ = 0.0
+        kr_ = 0.0
+        dmp = 0.0
+        wex = 0.0
+        wpr = 0.0
+        for c in range(npc):
+            kt_ += ppart[c, 0]
+            kr_ += ppart[c, 1]
+            dmp += ppart[c, 2]
+            wex += ppart[c, 3]
+            wpr += ppart[c, 5]
+        acc[A_WPRED] += 0.5 * wpr
+        acc[A_KT] = 0.5 * kt_
+        acc[A_KR] = 0.5 * kr_
+        acc[A_DAMP] -= q * dmp
+        acc[A_WFORCE] += q * wex
+        ke = acc[A_KT] + acc[A_KR]
+        # Eq 8: normalised kinetic energy E_kin/(n max |N| R*)
+        obs[O_MAXNR] = mnr
+        obs[O_KE_NORM] = ke / (n * mnr) if mnr > 0.0 else 0.0
+        ictrl[I_STEP] += 1
+        # track the peak of the axial stress for the finishing rule
+        sa = stress[4 * axis]
+        if sa > ctrl[C_PEAK]:
+            ctrl[C_PEAK] = sa
+            ctrl[C_PEAK_STRAIN] = eps[axis]
+        bound = ctrl[C_RUNAWAY] * (abs(ctrl[C_E0]) + abs(acc[A_WCELL]) + abs(acc[A_WFORCE]) + acc[A_STORED]) + 1e-300
+        if not math.isfinite(ke) or ke > bound:
+            # the bond with the largest force magnitude is reported as the offender
+            obs[O_BAD] = -1.0
+            return RUNAWAY, s + 1
+        if nfl > 0 and ictrl[I_CONTACTS] == 0:
+            return FIRST_BREAK, s + 1
+        if contacts != 0:
+            strain_move = 0.0
+            for a in range(3):
+                strain_move = max(strain_move, abs(eps[a] - cref_eps[a]))
+            # a pair's gap closes by at most 2 max|u| + |d eps| (2 R_max + skin)
+            if 2.0 * obs[O_DISP] + strain_move * (2.0 * rmax + ctrl[C_SKIN]) > 0.9 * ctrl[C_SKIN]:
+                return REBUILD, s + 1
+        if ictrl[I_LOADING] != 0 and eps[axis] >= ctrl[C_MAX_STRAIN]:
+            return MAX_STRAIN, s + 1
     return DONE, nsteps
 
 
