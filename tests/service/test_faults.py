@@ -28,13 +28,6 @@ ACCEPTED: list[str] = []
 
 
 @pytest.fixture(scope="module")
-def redis_server(tmp_path_factory: pytest.TempPathFactory):
-    server = RedisServer(tmp_path_factory.mktemp("redis")).start()
-    yield server
-    server.stop()
-
-
-@pytest.fixture(scope="module")
 def service(tmp_path_factory: pytest.TempPathFactory, redis_server: RedisServer):
     # a few more deliveries than the default 3: the validation variant kills the same job three times
     svc = Service(tmp_path_factory.mktemp("faults"), redis_server.url, NACRELAB_MAX_ATTEMPTS="6")

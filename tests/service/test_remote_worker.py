@@ -41,13 +41,6 @@ def worker_token(env: dict[str, str], *args: str) -> str:
 
 
 @pytest.fixture(scope="module")
-def redis_server(tmp_path_factory: pytest.TempPathFactory):
-    server = RedisServer(tmp_path_factory.mktemp("redis")).start()
-    yield server
-    server.stop()
-
-
-@pytest.fixture(scope="module")
 def service(tmp_path_factory: pytest.TempPathFactory, redis_server: RedisServer):
     """The API alone on its data directory (no worker shares it), a user and a worker token."""
     svc = Service(tmp_path_factory.mktemp("api"), redis_server.url)
