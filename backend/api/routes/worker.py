@@ -13,6 +13,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, HTTPException, Path, Request, status
 from fastapi.responses import FileResponse
+from sqlalchemy.orm import Session
 
 from backend.api.deps import JOB_NOT_FOUND, CurrentWorker, SessionDep, SettingsDep
 from backend.core.config import API_PREFIX, Settings
@@ -131,9 +132,7 @@ def get_checkpoint(session: SessionDep, settings: SettingsDep, worker: CurrentWo
             summary="Replace the job's checkpoint (worker token; verified by SHA-256)")
 async def put_checkpoint(request: Request, session: SessionDep, settings: SettingsDep, worker: CurrentWorker,
                          job_id: JobId) -> dict[str, Any]:
-    files = _files(session, settings, job_id)
-    _unfinished(files, job_id, "checkpoint")
-    return await _receive(request, files.checkpoint, "checkpoint", settings)
+    return await _store_upload(request, session, settings, job_id, "checkpoint")
 
 
 @router.delete("/jobs/{job_id}/checkpoint", operation_id="worker_delete_checkpoint",
@@ -150,14 +149,23 @@ def delete_checkpoint(session: SessionDep, settings: SettingsDep, worker: Curren
             summary="Store the job's result file (worker token; verified by SHA-256)")
 async def put_result(request: Request, session: SessionDep, settings: SettingsDep, worker: CurrentWorker,
                      job_id: JobId) -> dict[str, Any]:
+    return await _store_upload(request, session, settings, job_id, "result")
+
+
+#: What a worker may upload: the name in the path and in the answer, and the file of `JobFiles` it replaces.
+UPLOADS = ("checkpoint", "result")
+
+
+async def _store_upload(request: Request, session: Session, settings: Settings, job_id: str,
+                        what: str) -> dict[str, Any]:
+    """Store the request's body as the job's `what` (an UPLOADS name): 404 for a job not in the
+    registry, 409 once the job has an outcome (nothing stored is replaced), the refusals of
+    `backend.uploads.receive_verified` (hash mismatch, not HDF5, too large) with their own status."""
+    assert what in UPLOADS, what
     files = _files(session, settings, job_id)
-    _unfinished(files, job_id, "result")
-    return await _receive(request, files.result, "result", settings)
-
-
-async def _receive(request: Request, target: Any, what: str, settings: Settings) -> dict[str, Any]:
+    _unfinished(files, job_id, what)
     try:
-        sha = await receive_verified(request, target, what, settings.max_upload_bytes)
+        sha = await receive_verified(request, getattr(files, what), what, settings.max_upload_bytes)
     except UploadRefused as exc:
         raise HTTPException(exc.status, str(exc)) from None
     return {"stored": what, "sha256": sha}
