@@ -7,19 +7,18 @@ Creating users and checking tokens is `backend.crud`; nothing here ever returns 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from datetime import datetime, timedelta
+from datetime import datetime
 
-from sqlalchemy import delete, or_, select, update
+from sqlalchemy import delete, select
 from sqlalchemy.orm import Session
-from sqlalchemy.orm.attributes import set_committed_value
 
 from backend.crud import issue_token
 from backend.models import Token, User
 from backend.timeutil import aware, now
+from backend.tokens import LAST_USED_RESOLUTION_S, touch_last_used
 
-#: `last_used` is written at most once per this many seconds per user: a busy dashboard polling every
-#: second costs one UPDATE a minute, not one per request, and a minute is enough to tell who is active.
-LAST_USED_RESOLUTION_S = 60.0
+__all__ = ["LAST_USED_RESOLUTION_S", "touch_last_used"]  # re-exported: their home is backend.tokens
+
 #: The label of `nacrelab serve`'s login token (one per admin: each start replaces the previous one).
 SERVE_LABEL = "serve"
 
@@ -102,21 +101,3 @@ def replace_serve_token(session: Session, name: str) -> str:
         session.flush()
     session.execute(delete(Token).where(Token.user_id == user.id, Token.label == SERVE_LABEL))
     return issue_token(session, user, label=SERVE_LABEL)  # commits the delete with it
-
-
-def touch_last_used(session: Session, user: User) -> bool:
-    """Record an authenticated request of `user`, at most once per LAST_USED_RESOLUTION_S (committed);
-    whether it wrote. The in-memory value decides without a query; the UPDATE's own condition keeps
-    concurrent API processes from writing it twice in the same minute."""
-    t = now()
-    window = timedelta(seconds=LAST_USED_RESOLUTION_S)
-    last = aware(user.last_used)
-    if last is not None and t - last < window:
-        return False
-    res = session.execute(update(User).where(User.id == user.id, or_(User.last_used.is_(None),
-                                                                       User.last_used < t - window))
-                          .values(last_used=t).execution_options(synchronize_session=False))
-    session.commit()
-    if res.rowcount:  # the loaded row agrees with the table, and no later flush writes it again
-        set_committed_value(user, "last_used", t)
-    return bool(res.rowcount)

@@ -6,9 +6,6 @@ A token is accepted while it has not expired (`Token.expires`) and its user is n
 
 from __future__ import annotations
 
-import hashlib
-import hmac
-import secrets
 from datetime import datetime, timedelta
 
 from sqlalchemy import select
@@ -16,6 +13,9 @@ from sqlalchemy.orm import Session
 
 from backend.models import Token, User
 from backend.timeutil import aware, now
+from backend.tokens import hash_token, lookup, new_token
+
+__all__ = ["hash_token"]  # re-exported: its home is backend.tokens
 
 TOKEN_PREFIX = "nl_"
 #: The allowed range of a token's lifetime in days (`--expires-days`): one day to ten years.
@@ -31,10 +31,6 @@ class UserExists(ValueError):
     pass
 
 
-def hash_token(token: str) -> str:
-    return hashlib.sha256(token.encode("utf-8", "surrogatepass")).hexdigest()
-
-
 def expiry(expires_days: int | None, start: datetime | None = None) -> datetime | None:
     """The instant a token of `expires_days` days expires (None: never); ValueError outside
     EXPIRES_DAYS_RANGE, naming the value and the range (the caller names the field)."""
@@ -48,7 +44,7 @@ def expiry(expires_days: int | None, start: datetime | None = None) -> datetime 
 
 def issue_token(session: Session, user: User, expires_days: int | None = None, label: str | None = None) -> str:
     """A new token for `user` (committed); the caller shows it once, only its digest is kept."""
-    token = TOKEN_PREFIX + secrets.token_urlsafe(32)
+    token = new_token(TOKEN_PREFIX)
     session.add(Token(user_id=user.id, token_hash=hash_token(token), expires=expiry(expires_days), label=label))
     session.commit()
     return token
@@ -77,9 +73,8 @@ def ensure_user_token(session: Session, name: str, admin: bool = False) -> str:
 def check_token(session: Session, token: str) -> tuple[User | None, str]:
     """The user owning `token` and "" if it is accepted, else None and why (INVALID_TOKEN,
     EXPIRED_TOKEN, DISABLED_USER). The lookup is by digest; the final comparison is constant-time."""
-    digest = hash_token(token)
-    row = session.scalar(select(Token).where(Token.token_hash == digest))
-    if row is None or not hmac.compare_digest(row.token_hash, digest):
+    row = lookup(session, Token, token)
+    if row is None:
         return None, INVALID_TOKEN
     if row.expires is not None and aware(row.expires) <= now():
         return None, EXPIRED_TOKEN

@@ -43,7 +43,7 @@ class User(Base):
     # No token of a disabled user is accepted until the user is enabled again (`nacrelab user disable`).
     # server_default: the rows of a registry from before revision 0002 are enabled users.
     disabled: Mapped[bool] = mapped_column(Boolean, default=False, server_default=false())
-    # The last authenticated request, to the minute (backend.accounts.LAST_USED_RESOLUTION_S).
+    # The last authenticated request, to the minute (backend.tokens.LAST_USED_RESOLUTION_S).
     last_used: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), default=None)
 
     tokens: Mapped[list[Token]] = relationship(back_populates="user", cascade="all, delete-orphan")

@@ -7,19 +7,16 @@ user token it is random, shown once and stored as its SHA-256 digest only; revok
 
 from __future__ import annotations
 
-import hmac
 import re
-import secrets
 from dataclasses import dataclass
-from datetime import datetime, timedelta
+from datetime import datetime
 
-from sqlalchemy import delete, or_, select, update
+from sqlalchemy import delete, select
 from sqlalchemy.orm import Session
 
-from backend.accounts import LAST_USED_RESOLUTION_S
-from backend.crud import hash_token
+from backend import tokens
 from backend.models import WorkerToken
-from backend.timeutil import aware, now
+from backend.timeutil import aware
 from contract.worker_api import TOKEN_PREFIX
 
 #: A worker token's name: what `worker-token list` shows and `revoke` takes (a host, a cluster).
@@ -54,8 +51,8 @@ def add(session: Session, name: str) -> str:
     check_name(name)
     if session.scalar(select(WorkerToken).where(WorkerToken.name == name)) is not None:
         raise WorkerTokenExists(f"worker token {name!r} already exists (revoke it first to replace it)")
-    token = TOKEN_PREFIX + secrets.token_urlsafe(32)
-    session.add(WorkerToken(name=name, token_hash=hash_token(token)))
+    token = tokens.new_token(TOKEN_PREFIX)
+    session.add(WorkerToken(name=name, token_hash=tokens.hash_token(token)))
     session.commit()
     return token
 
@@ -74,22 +71,10 @@ def list_tokens(session: Session) -> list[WorkerTokenInfo]:
 
 
 def check(session: Session, token: str) -> WorkerToken | None:
-    """The worker token row of `token`, or None. Lookup by digest, final comparison constant-time."""
-    digest = hash_token(token)
-    row = session.scalar(select(WorkerToken).where(WorkerToken.token_hash == digest))
-    if row is None or not hmac.compare_digest(row.token_hash, digest):
-        return None
-    return row
+    """The worker token row of `token`, or None (`backend.tokens.lookup`: by digest, constant-time)."""
+    return tokens.lookup(session, WorkerToken, token)
 
 
 def touch(session: Session, row: WorkerToken) -> None:
     """Record a request made with `row`, at most once per LAST_USED_RESOLUTION_S (as for users)."""
-    t = now()
-    window = timedelta(seconds=LAST_USED_RESOLUTION_S)
-    last = aware(row.last_used)
-    if last is not None and t - last < window:
-        return
-    session.execute(update(WorkerToken).where(WorkerToken.id == row.id, or_(WorkerToken.last_used.is_(None),
-                                                                            WorkerToken.last_used < t - window))
-                    .values(last_used=t).execution_options(synchronize_session=False))
-    session.commit()
+    tokens.touch_last_used(session, row)
