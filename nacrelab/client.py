@@ -16,24 +16,24 @@ Units are SI throughout, as in the spec and the summary (DESIGN.md): Pa for stre
 energies, m for lengths, s for times; strains are dimensionless.
 
 Light by design: it imports httpx and the standard library (and `contract.states`, standard library
-only); pandas is imported by `curves()` and `table()` and tqdm by
+only, and `contract.http_retry`, httpx only); pandas is imported by `curves()` and `table()` and tqdm by
 `wait(progress=True)`, never Numba or the engine. pandas and tqdm are plain dependencies of the
 package (it already needs numpy, so an extra would not make an install lighter). A study's table is
 built by the API (`contract.table`, one definition for `table.csv`, `table.json` and `Study.table()`).
 
 Errors: a refused spec raises `SpecRejected` (a `ValueError`) whose text names, for each error, the
 field, the value and the allowed range; other bad input `InputRejected`; a wrong token
-`AuthenticationError`; an unknown id `NotFound`. Connection errors and 5xx answers are retried with
-exponential backoff (`retries` more tries, the delay doubling from `backoff_s` up to `backoff_max_s`),
-then raise `ConnectionFailed` (a `ConnectionError`) or `ServerError`; a 4xx answer is never retried.
-Submitting is safe to retry: the API answers an identical spec of yours with the same job.
+`AuthenticationError`; an unknown id `NotFound`. Connection errors, 5xx answers and a 429 with
+`Retry-After` are retried with exponential backoff (`retries` more tries, the delay doubling from
+`backoff_s` up to `backoff_max_s`; `contract.http_retry`, the policy the remote worker's client
+shares), then raise `ConnectionFailed` (a `ConnectionError`) or `ServerError`; any other 4xx answer is
+never retried. Submitting is safe to retry: the API answers an identical spec of yours with the same job.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import random
 import sys
 import time
 from collections.abc import Callable, Iterator, Mapping
@@ -43,6 +43,7 @@ from typing import TYPE_CHECKING, Any
 
 import httpx
 
+from contract import http_retry
 from contract.states import SUCCEEDED, TERMINAL
 
 if TYPE_CHECKING:
@@ -165,22 +166,13 @@ class SpecRejected(InputRejected):
     what = "the spec was refused"
 
 
-def _detail(response: httpx.Response) -> Any:
-    try:
-        body = response.json()
-    except ValueError:
-        return response.text.strip() or response.reason_phrase
-    return body.get("detail", body) if isinstance(body, dict) else body
+_detail = http_retry.detail
 
 
 def _detail_text(detail: Any) -> str:
-    if isinstance(detail, str):
-        return detail
-    if isinstance(detail, list):
+    if isinstance(detail, list):  # a 422's field errors, each naming its field, value and range
         return "; ".join(str(_field_error(d)) for d in detail)
-    if isinstance(detail, Mapping) and isinstance(detail.get("message"), str):  # e.g. a damaged result's 409
-        return " ".join(str(detail[k]) for k in ("message", "action") if detail.get(k))
-    return json.dumps(detail, default=str)
+    return http_retry.detail_text(detail)
 
 
 def _field_error(d: Any) -> FieldError:
@@ -224,6 +216,7 @@ class Client:
             raise ValueError("retries, backoff_s and backoff_max_s must be >= 0")
         self.url = root
         self.retries, self.backoff_s, self.backoff_max_s = int(retries), float(backoff_s), float(backoff_max_s)
+        self.policy = http_retry.Backoff(self.retries, self.backoff_s, self.backoff_max_s)
         headers = {"Authorization": f"Bearer {token}"} if token else {}
         self._http = httpx.Client(base_url=root + API_PREFIX, headers=headers, timeout=timeout_s,
                                   transport=transport)
@@ -247,35 +240,14 @@ class Client:
         self._http.close()
 
     # -- transport ---------------------------------------------------------------------------------
-    def _delay(self, attempt: int, response: httpx.Response | None) -> float:
-        delay = min(self.backoff_max_s, self.backoff_s * 2.0 ** attempt)
-        retry_after = response.headers.get("Retry-After") if response is not None else None
-        if retry_after is not None:
-            try:
-                return min(self.backoff_max_s, max(0.0, float(retry_after)))
-            except ValueError:
-                pass
-        return random.uniform(delay / 2, delay)
-
     def _send(self, method: str, path: str, *, stream: bool = False, **kwargs: Any) -> httpx.Response:
-        """One request with retries: transport errors and 5xx are retried, anything else is final."""
-        attempts = 0
-        while True:
-            attempts += 1
-            request = self._http.build_request(method, path, **kwargs)
-            try:
-                response = self._http.send(request, stream=stream)
-            except httpx.TransportError as exc:
-                if attempts > self.retries or isinstance(exc, httpx.UnsupportedProtocol):
-                    raise ConnectionFailed(self.base_url, attempts, exc) from exc
-                time.sleep(self._delay(attempts - 1, None))
-                continue
-            except httpx.HTTPError as exc:  # no usable HTTP answer (too many redirects, bad encoding)
-                raise ConnectionFailed(self.base_url, attempts, exc) from exc
-            if response.status_code < 500 or attempts > self.retries:
-                return response
-            response.close()
-            time.sleep(self._delay(attempts - 1, response))
+        """One request with retries (`contract.http_retry.send`: transport errors, 5xx, 429 with
+        Retry-After); every request of this API is safe to repeat (a submission is deduplicated)."""
+        try:
+            return http_retry.send(self._http, lambda: self._http.build_request(method, path, **kwargs),
+                                   self.policy, stream=stream)[0]
+        except http_retry.Unreachable as exc:
+            raise ConnectionFailed(self.base_url, exc.attempts, exc.reason) from exc.reason
 
     def request(self, method: str, path: str, *, stream: bool = False, spec: bool = False,
                 **kwargs: Any) -> httpx.Response:
@@ -539,7 +511,7 @@ class Job(_Remote):
             except httpx.TransportError as exc:
                 if attempts > client.retries:
                     raise ConnectionFailed(client.base_url, attempts, exc) from exc
-                time.sleep(client._delay(attempts - 1, None))
+                time.sleep(client.policy.delay(attempts - 1))
             finally:
                 response.close()
                 tmp.unlink(missing_ok=True)
