@@ -3,13 +3,27 @@ CLI (`nacrelab submit`) so that both read the same fields."""
 
 from __future__ import annotations
 
+import logging
+from collections.abc import Mapping
 from datetime import datetime
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, SerializerFunctionWrapHandler, model_serializer
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    PrivateAttr,
+    SerializerFunctionWrapHandler,
+    ValidationError,
+    ValidatorFunctionWrapHandler,
+    model_serializer,
+    model_validator,
+)
 
 from backend.models import Job
 from backend.timeutil import aware
+
+log = logging.getLogger(__name__)
 
 
 class JobLinks(BaseModel):
@@ -27,8 +41,8 @@ class JobPublic(BaseModel):
     name: str
     status: str = Field(description="queued, running, succeeded, failed or cancelled")
     owner: str
-    progress: dict[str, Any] | None = Field(
-        None, description="last progress: status, step, strain, stress, broken_bonds, fraction, eta_s, ...")
+    progress: JobProgress | None = Field(
+        None, description="last progress: status, step, strain, stress [Pa], broken_bonds, fraction, eta_s [s], ...")
     summary: ResultSummary | None = Field(None, description="the DESIGN.md result summary once succeeded (SI units)")
     error: str | None = None
     attempts: int = Field(description="deliveries to a worker so far")
@@ -237,6 +251,65 @@ class ResultSummary(OpenModel):
     wall_time_s: float | None = Field(None, description="[s]")
 
 
+class JobProgress(OpenModel):
+    """A job's last progress report, as its worker writes it (`worker.job.Progress`: the engine's
+    report plus the estimate of `contract.progress.Estimator`; `contract.redis_schema`'s progress
+    hash) and the registry keeps it once the job ends (`backend.sync.final_progress`). Every key is
+    optional: a queued job has none, a job still building its sample has no direction yet, and more
+    keys than those listed may be present. Answered exactly as written (the same keys and numbers;
+    a value of another type than listed, from an older worker, passes through as it is)."""
+
+    status: str | None = Field(None, description="the job's state at this report: queued, running, "
+                                                 "succeeded, failed or cancelled")
+    attempt: int | None = Field(None, description="the delivery this report is from (1: the first)")
+    updated: float | None = Field(None, description="when the worker wrote it [s, Unix time]")
+    error: str | None = Field(None, description="why the job failed, or was sent back to the queue")
+    direction: str | None = Field(None, description="the loading direction running: axial or transverse "
+                                                    "(null while the sample is built)")
+    direction_index: int | None = Field(None, description="which direction of `directions` it is (0-based)")
+    directions: int | None = Field(None, description="how many directions the spec loads")
+    step: int | None = Field(None, description="steps (explicit route) or solves (static route) in this direction")
+    strain: float | None = Field(None, description="imposed strain along the direction [1]")
+    stress: float | None = Field(None, description="the cell's stress along the direction [Pa], tension positive")
+    peak_stress: float | None = Field(None, description="the largest `stress` in this direction so far [Pa]")
+    broken_bonds: int | None = Field(None, description="bonds broken so far [count]")
+    fraction: float | None = Field(None, description="the engine's fraction done [0-1] (1 once succeeded; a "
+                                                     "guess for a run loading to failure)")
+    strain_fraction: float | None = Field(None, description="fraction done by strain [0-1], all directions "
+                                                            "(runs with loading.max_strain only)")
+    strain_rate: float | None = Field(None, description="imposed strain per wall-clock second over the last "
+                                                        "seconds [1/s]")
+    eta_s: float | None = Field(None, description="time left [s] where there is a basis for it (0 once "
+                                                  "succeeded), else null and `eta_unknown` says why")
+    eta_basis: str | None = Field(None, description="what `eta_s` rests on")
+    eta_unknown: str | None = Field(None, description="why there is no `eta_s`")
+
+    _given: dict[str, Any] | None = PrivateAttr(None)
+
+    @model_validator(mode="wrap")
+    @classmethod
+    def _keep_as_given(cls, data: Any, handler: ValidatorFunctionWrapHandler) -> JobProgress:
+        try:
+            model = handler(data)
+        except ValidationError as exc:
+            if not isinstance(data, Mapping):
+                raise
+            # a report is the worker's, not the client's input: one odd value never costs the record
+            log.warning("progress report with unexpected values kept as written: %s",
+                        "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors()))
+            model = cls.model_construct(**data)
+        if isinstance(data, Mapping):
+            model._given = dict(data)
+        return model
+
+    @model_serializer(mode="wrap")
+    def _given_keys_only(self, handler: SerializerFunctionWrapHandler):  # noqa: ANN202 (the schema stays the model's)
+        if self._given is not None:  # exactly what the worker wrote (no 2.0 turned into 2, nor 0 into 0.0)
+            return self._given
+        out = handler(self)
+        return {k: v for k, v in out.items() if k not in type(self).model_fields or k in self.model_fields_set}
+
+
 class AnalyticValues(BaseModel):
     """The analytic model values for a spec (PHYSICS.md's consistent forms; `<name>_printed`: the
     paper's printed form). Moduli and stresses in Pa; null where a model does not apply."""
@@ -264,7 +337,7 @@ class JobLive(BaseModel):
 
     id: str
     status: str
-    progress: dict[str, Any] | None = Field(
+    progress: JobProgress | None = Field(
         description="the last report: direction k of n, strain, stress [Pa] and its peak, broken bonds, "
                     "eta_s [s] where it has a basis (else eta_unknown says why)")
     points: int = Field(description="progress reports so far")

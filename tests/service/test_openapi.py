@@ -173,3 +173,52 @@ def test_typed_open_models_pass_every_key_through_unchanged() -> None:
     assert json.loads(record.model_dump_json())["summary"] == summary
     values = {"E_x_barthelat": 2.1e11, "E_y_bertoldi": None, "E_x_barthelat_printed": 2.0e11}
     assert AnalyticValues.model_validate(values).model_dump(mode="json", exclude_unset=True) == values
+
+
+def test_a_jobs_progress_is_typed(doc: dict[str, Any]) -> None:
+    """Issue 19: `progress` in a job's record (and its live view) is a schema with documented,
+    typed fields and units, not a free object."""
+    schemas = doc["components"]["schemas"]
+    for name in ("JobPublic", "JobDetail", "JobSubmitted", "JobLive"):
+        assert {"$ref": "#/components/schemas/JobProgress"} in schemas[name]["properties"]["progress"]["anyOf"], name
+    props = schemas["JobProgress"]["properties"]
+    expected = {"status": "string", "attempt": "integer", "updated": "number", "direction": "string",
+                "direction_index": "integer", "directions": "integer", "step": "integer", "strain": "number",
+                "stress": "number", "peak_stress": "number", "broken_bonds": "integer", "fraction": "number",
+                "strain_fraction": "number", "strain_rate": "number", "eta_s": "number", "eta_basis": "string",
+                "eta_unknown": "string", "error": "string"}
+    assert {k: [t["type"] for t in props[k]["anyOf"] if t["type"] != "null"] for k in expected} \
+        == {k: [t] for k, t in expected.items()}
+    assert all(props[k].get("description") for k in props), [k for k in props if not props[k].get("description")]
+    for key, unit in (("stress", "[Pa]"), ("peak_stress", "[Pa]"), ("eta_s", "[s]"), ("strain", "[1]"),
+                      ("fraction", "[0-1]"), ("strain_rate", "[1/s]"), ("updated", "Unix")):
+        assert unit in props[key]["description"], key
+
+
+def test_the_typed_progress_answers_what_the_worker_wrote() -> None:
+    """The record's `progress` is the worker's report unchanged: extra keys kept, absent ones not added,
+    numbers as written (2.0 stays 2.0), and a value of an unexpected type passes through (no 500)."""
+    from backend.schemas import JobLive, JobProgress, JobPublic
+
+    links = {"self": "/j", "result": "/r", "curves": "/c", "summary": "/s", "plots": {}}
+    base = {"id": "a" * 32, "name": "n", "status": "running", "owner": "alice", "attempts": 1,
+            "created": "2026-12-18T12:00:00Z", "wall_time_limit_s": 60.0, "particles": 500, "spec_hash": "h",
+            "engine_version": "0.1.0", "links": links}
+    reports = [
+        {"status": "running", "step": 120, "strain": 0.0012, "stress": 2.5e8, "broken_bonds": 3, "fraction": 0.4,
+         "direction": "axial", "direction_index": 0, "directions": 2, "peak_stress": 2.6e8, "strain_rate": 1e-4,
+         "eta_s": None, "eta_basis": None, "eta_unknown": "measuring the strain rate", "strain_fraction": None,
+         "attempt": 1, "updated": 1.8e9, "route": "explicit"},
+        {"status": "succeeded", "fraction": 1, "eta_s": 0, "step": 2.0},
+        {"status": "running", "strain": "n/a"},  # e.g. a field the progress hash could not parse
+        {},
+    ]
+    for report in reports:
+        assert JobProgress.model_validate(report).model_dump(mode="json") == report
+        record = JobPublic.model_validate({**base, "progress": report})
+        assert isinstance(record.progress, JobProgress)
+        assert json.loads(record.model_dump_json())["progress"] == report
+        assert json.dumps(record.model_dump(mode="json")["progress"]) == json.dumps(report)
+        live = JobLive(id="a" * 32, status="running", progress=report, points=0, directions=[], plots={})
+        assert json.loads(live.model_dump_json())["progress"] == report
+    assert JobProgress.model_validate(reports[0]).stress == 2.5e8

@@ -104,6 +104,7 @@ def test_a_generated_client_has_short_method_names_and_runs_a_small_job(
     assert all(len(m.split(".")[1]) <= 30 for m in modules), sorted(modules)
     # the summary's model carries the units of the schema into the generated docstrings
     assert "[Pa]" in (package / "models" / "result_summary.py").read_text()
+    assert "[Pa]" in (package / "models" / "job_progress.py").read_text()  # and the progress's (issue 19)
 
     spec = bulk_spec(300, seed=71, name="generated client")
     env = {k: v for k, v in os.environ.items() if k not in ("VIRTUAL_ENV", "PYTHONHOME")}
@@ -124,6 +125,8 @@ def test_a_generated_client_has_short_method_names_and_runs_a_small_job(
     assert {"broken_bonds", "code_version", "spec_hash", "analytic"} <= set(s["extra_keys"]), s
     assert s["as_dict_sigma_max"] == s["sigma_max"]
     assert out["job_summary_type"] == "ResultSummary" and out["job_summary_sigma_max"] == s["sigma_max"], out
+    assert (out["job_progress_type"], out["job_progress_status"], out["job_progress_fraction"]) \
+        == ("JobProgress", "succeeded", 1.0), out
     # the same numbers as the API's own JSON
     with service.client("alice") as http:
         plain = http.get(f"/jobs/{out['job_id']}/summary.json").json()

@@ -43,7 +43,11 @@ def main(base: str, token: str, spec_json: str, timeout_s: float) -> dict[str, o
     out: dict[str, object] = {"job_id": submitted.id, "statuses": statuses, "error": job.error,
                               "created_type": type(job.created).__name__,
                               "job_summary_type": type(job.summary).__name__,  # the record's summary, typed too
-                              "job_summary_sigma_max": getattr(job.summary, "sigma_max", None)}
+                              "job_summary_sigma_max": getattr(job.summary, "sigma_max", None),
+                              # the record's progress, typed (issue 19): its fields are attributes
+                              "job_progress_type": type(job.progress).__name__,
+                              "job_progress_fraction": getattr(job.progress, "fraction", None),
+                              "job_progress_status": getattr(job.progress, "status", None)}
     if isinstance(summary, ResultSummary):
         out["summary"] = {
             "type": type(summary).__name__,
