@@ -70,7 +70,7 @@ class Token(Base):
 class WorkerToken(Base):
     """A worker's credential (`nacrelab worker-token add NAME`): accepted on the worker endpoints
     (`contract.worker_api.PREFIX`) only, as a user token is accepted everywhere but there. Stored as its
-    SHA-256 hex digest only; revoking deletes the row."""
+    SHA-256 hex digest only; revoking deletes the row, disabling keeps it (and its name) until enabled."""
 
     __tablename__ = "worker_tokens"
 
@@ -80,6 +80,10 @@ class WorkerToken(Base):
     created: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     # the last request made with it, to the minute (as users.last_used)
     last_used: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), default=None)
+    # Not accepted from this instant on (None: never expires; every token made before revision 0006).
+    expires: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), default=None)
+    # Not accepted until enabled again (`nacrelab worker-token disable | enable NAME`).
+    disabled: Mapped[bool] = mapped_column(Boolean, default=False, server_default=false())
 
 
 class Job(Base):

@@ -77,8 +77,9 @@ CurrentUser = Annotated[User, Depends(get_current_user)]
 
 def get_current_worker(session: SessionDep,
                        credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]) -> WorkerToken:
-    """The worker token of the request (the worker endpoints): 401 without a valid one, 403 for a
-    user's token (valid, but not for these endpoints)."""
+    """The worker token of the request (the worker endpoints): 401 without a valid one (unknown,
+    expired or disabled: the detail says which), 403 for a user's token (valid, but not for these
+    endpoints)."""
     if credentials is None or not credentials.credentials:
         raise HTTPException(status.HTTP_401_UNAUTHORIZED, NOT_AUTHENTICATED, headers={"WWW-Authenticate": "Bearer"})
     row = worker_tokens.check(session, credentials.credentials)
@@ -86,6 +87,9 @@ def get_current_worker(session: SessionDep,
         if check_token(session, credentials.credentials)[0] is not None:
             raise HTTPException(status.HTTP_403_FORBIDDEN, USER_TOKEN_ON_WORKER_ENDPOINT)
         raise HTTPException(status.HTTP_401_UNAUTHORIZED, INVALID_TOKEN, headers={"WWW-Authenticate": "Bearer"})
+    refused = worker_tokens.refusal(row)
+    if refused is not None:  # expired or disabled: the detail names the token, why, and what to do
+        raise HTTPException(status.HTTP_401_UNAUTHORIZED, refused, headers={"WWW-Authenticate": "Bearer"})
     worker_tokens.touch(session, row)
     return row
 

@@ -452,3 +452,50 @@ def test_a_sqlite_table_copy_in_a_migration_keeps_the_rows_that_reference_it(tmp
         assert rows(engine) == before and len(before["tokens"]) == 4
     finally:
         engine.dispose()
+
+
+def test_0006_keeps_every_worker_token_of_0005_valid(tmp_path: Path, db_url: str | None) -> None:
+    """Revision 0006 (worker_tokens.expires, worker_tokens.disabled) on a registry at 0005 holding
+    worker tokens: every row stays, none expires, none is disabled, each is still accepted on the
+    worker endpoints' check; head is the models; down to 0005 again with the same rows."""
+    from alembic import command
+
+    from backend import worker_tokens
+
+    settings = make_settings(tmp_path, db_url)
+    engine = make_engine(settings)
+    try:
+        migrations.upgrade(engine, "0005_worker_tokens")
+        write_previous_release_registry(settings)
+        tokens = {name: f"nlw_{name}-secret" for name in ("cluster-a", "node-17")}
+        with engine.begin() as c:  # as 0005's `worker-token add` wrote them
+            for name, token in tokens.items():
+                c.execute(text("INSERT INTO worker_tokens (name, token_hash, created, last_used) "
+                               "VALUES (:n, :h, :c, NULL)"),
+                          {"n": name, "h": hashlib.sha256(token.encode()).hexdigest(), "c": T0})
+        with engine.connect() as c:
+            before = [tuple(r) for r in c.execute(text("SELECT id, name, token_hash, created, last_used "
+                                                       "FROM worker_tokens ORDER BY id"))]
+        old_rows = rows(engine)
+        migrations.upgrade(engine, "0006_worker_token_state")
+        assert revision_of(engine) == ["0006_worker_token_state"] and rows(engine) == old_rows
+        with engine.connect() as c:
+            assert [tuple(r) for r in c.execute(text("SELECT id, name, token_hash, created, last_used "
+                                                     "FROM worker_tokens ORDER BY id"))] == before
+            assert [tuple(r) for r in c.execute(text("SELECT expires, disabled FROM worker_tokens"))] \
+                == [(None, False)] * 2
+        migrations.upgrade(engine)
+        assert schema_diff(engine, Base.metadata) == []
+        with Session(engine) as s:
+            for name, token in tokens.items():
+                row = worker_tokens.check(s, token)
+                assert row is not None and row.name == name and worker_tokens.refusal(row) is None
+            assert [(t.name, t.state, t.expires) for t in worker_tokens.list_tokens(s)] == \
+                [("cluster-a", "enabled", None), ("node-17", "enabled", None)]
+        with migrations.migration_transaction(engine) as conn:
+            command.downgrade(migrations.alembic_config(conn), "0005_worker_tokens")
+        assert revision_of(engine) == ["0005_worker_tokens"] and rows(engine) == old_rows
+        assert {col["name"] for col in inspect(engine).get_columns("worker_tokens")} == \
+            {"id", "name", "token_hash", "created", "last_used"}
+    finally:
+        engine.dispose()
