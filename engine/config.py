@@ -55,6 +55,13 @@ CONTACT_SKIN = 0.2
 #: Quasi-static controller (Eq 8): normalised kinetic energy tolerance, the strain increment per
 #: step limits, and the multiplicative adaptation factors.
 KE_TOLERANCE = 1e-6
+#: The default route's Eq 8 tolerance while the loaded stress is near its running peak (initiation and
+#: the peak decide Σ_init and Σ_max) and the loaded-stress fraction of the running peak below which
+#: the post-peak tail takes KE_TOLERANCE (engine.loading.LoadingRun; docs/benchmarks.md, the
+#: tolerance schedule): the paper's 1e-7 where the strengths are read, the cheaper one where the
+#: crack runs on.
+PEAK_KE_TOLERANCE = 1e-7
+TAIL_STRESS_FRACTION = 0.8
 STRAIN_STEP_MAX = 2e-6
 STRAIN_STEP_MIN = 1e-9
 RATE_INCREASE = 1.02

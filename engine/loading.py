@@ -10,7 +10,10 @@ complete (after the peak, the axial stress falls below `finish_fraction` of the 
 crack has arrested (after the peak, no bond broke while the imposed strain grew by
 `arrest_strain_fraction` times the strain at the peak: the broken-bond count has capped, as for
 regime 1's frictional residual stress in Sec. 5; None switches this rule off), or when max_strain
-is reached. State, controller and
+is reached. With `peak_ke_tolerance` set, the Eq 8 tolerance follows a schedule, switched at each
+curve record: `peak_ke_tolerance` until `init_broken_bonds` bonds have broken (Σ_init's N) and while
+the loaded stress is at least `tail_stress_fraction` of its running peak (where Σ_init and Σ_max are
+read), `ke_tolerance` in the post-peak tail below it. State, controller and
 curves export to a dict (`get_state`) from which `from_state` resumes bit-identically.
 """
 
@@ -62,7 +65,9 @@ class LoadingRun:
 
     Parameters: direction ("x", "y", "z"; "axial" = x, "transverse" = y), lateral ("fixed",
     "free_3d" (alias "free"), "free_plane" (x or y only), "shear"), max_strain (engineering strain
-    cap; None: failure complete or SAFE_MAX_STRAIN), ke_tolerance (Eq 8 tolerance),
+    cap; None: failure complete or SAFE_MAX_STRAIN), ke_tolerance (Eq 8 tolerance; with
+    peak_ke_tolerance set, the post-peak tail's), peak_ke_tolerance (None: ke_tolerance throughout),
+    tail_stress_fraction and init_broken_bonds (the schedule of the module docstring),
     strain_step_max / strain_step_min / strain_step_initial (strain increment per step),
     finish_fraction, record_every (steps between curve points), progress (callable receiving a
     dict: strain, stress [Pa], broken, fraction, step), progress_every_s, lateral_gain (the lateral
@@ -76,7 +81,10 @@ class LoadingRun:
                  record_every: int = 50, progress: Callable[[dict], None] | None = None,
                  progress_every_s: float = 1.0, lateral_gain: float | None = None,
                  adaptive: bool = True,
-                 arrest_strain_fraction: float | None = config.ARREST_STRAIN_FRACTION) -> None:
+                 arrest_strain_fraction: float | None = config.ARREST_STRAIN_FRACTION,
+                 peak_ke_tolerance: float | None = None,
+                 tail_stress_fraction: float = config.TAIL_STRESS_FRACTION,
+                 init_broken_bonds: int = config.INIT_BROKEN_BONDS) -> None:
         self.sim = sim
         self.direction = direction
         self.lateral = lateral
@@ -87,6 +95,16 @@ class LoadingRun:
         configure(sim, direction, lateral, self._cap, ke_tolerance, strain_step_max, strain_step_min,
                   strain_step_initial, lateral_gain, adaptive)
         self.axis = AXES[direction]
+        self.ke_tolerance = float(ke_tolerance)
+        self.peak_ke_tolerance = None if peak_ke_tolerance is None else float(peak_ke_tolerance)
+        if self.peak_ke_tolerance is not None and not (np.isfinite(self.peak_ke_tolerance)
+                                                       and self.peak_ke_tolerance > 0):
+            raise ValueError(f"peak_ke_tolerance: must be > 0, got {peak_ke_tolerance}")
+        if not (0.0 < tail_stress_fraction <= 1.0):
+            raise ValueError(f"tail_stress_fraction: must be in (0, 1], got {tail_stress_fraction}")
+        self.tail_stress_fraction = float(tail_stress_fraction)
+        self.init_broken_bonds = int(init_broken_bonds)
+        self._schedule_tolerance()
         self.finish_fraction = float(finish_fraction)
         self.arrest_strain_fraction = None if arrest_strain_fraction is None else float(arrest_strain_fraction)
         self._last_broken = 0  # broken-bond count at the last record where it grew
@@ -124,6 +142,7 @@ class LoadingRun:
             if self.steps % self.record_every == 0 or code == K.MAX_STRAIN:
                 self._record()
                 self._check_finished(code)
+                self._schedule_tolerance()
             self._maybe_progress()
         self.wall_s += time.perf_counter() - t0
         if self.finished:
@@ -135,6 +154,16 @@ class LoadingRun:
         between records), so that every run that took a step has at least one curve point."""
         if self.sim.step_count > 0 and (not self._curve["step"] or self._curve["step"][-1] != self.sim.step_count):
             self._record()
+
+    def _schedule_tolerance(self) -> None:
+        """Set the kernel's Eq 8 tolerance for the steps up to the next record (module docstring)."""
+        if self.peak_ke_tolerance is None:
+            return
+        sim = self.sim
+        peak = sim.ctrl[K.C_PEAK]
+        near_peak = (sim.broken_count < max(self.init_broken_bonds, 1) or not peak > 0
+                     or sim.stress_tensor[4 * self.axis] >= self.tail_stress_fraction * peak)
+        sim.ctrl[K.C_TOL] = self.peak_ke_tolerance if near_peak else self.ke_tolerance
 
     def _check_finished(self, code: int) -> None:
         sim = self.sim
@@ -243,7 +272,10 @@ class LoadingRun:
                    "run.progress_every_s": self.progress_every_s,
                    "run.arrest_strain_fraction": np.nan if self.arrest_strain_fraction is None
                    else self.arrest_strain_fraction, "run.last_broken": self._last_broken,
-                   "run.last_break_strain": self._last_break_strain})
+                   "run.last_break_strain": self._last_break_strain, "run.ke_tolerance": self.ke_tolerance,
+                   "run.peak_ke_tolerance": np.nan if self.peak_ke_tolerance is None else self.peak_ke_tolerance,
+                   "run.tail_stress_fraction": self.tail_stress_fraction,
+                   "run.init_broken_bonds": self.init_broken_bonds})
         for k, v in self.curve.items():
             st[f"curve.{k}"] = v
         return st
@@ -270,6 +302,15 @@ class LoadingRun:
         self.arrest_strain_fraction = None if np.isnan(af) else af
         self._last_broken = int(sc("run.last_broken")) if "run.last_broken" in state else 0
         self._last_break_strain = float(sc("run.last_break_strain")) if "run.last_break_strain" in state else 0.0
+        # a state from before the tolerance schedule ran at one tolerance, the kernel's
+        self.ke_tolerance = float(sc("run.ke_tolerance")) if "run.ke_tolerance" in state else float(
+            self.sim.ctrl[K.C_TOL])
+        pk = float(sc("run.peak_ke_tolerance")) if "run.peak_ke_tolerance" in state else np.nan
+        self.peak_ke_tolerance = None if np.isnan(pk) else pk
+        self.tail_stress_fraction = (float(sc("run.tail_stress_fraction")) if "run.tail_stress_fraction" in state
+                                     else config.TAIL_STRESS_FRACTION)
+        self.init_broken_bonds = (int(sc("run.init_broken_bonds")) if "run.init_broken_bonds" in state
+                                  else config.INIT_BROKEN_BONDS)
         self.record_every = int(sc("run.record_every"))
         self.finished = bool(sc("run.finished"))
         self.reason = str(sc("run.reason"))

@@ -268,12 +268,26 @@ class Solver(_Model):
                                              "2 % of 1e-7 (the paper's value) on E_x, E_y, Σ_init and Σ_max of "
                                              "the alumina RVE at 5x fewer steps (docs/benchmarks.md, speed "
                                              "against error; the explicit route without the predictor). On "
-                                             "the default route to failure (the static predictor) it biases "
-                                             "the 4,000-particle nacre-like cell's Σ_max by +7.5 ± 3.8 % and "
-                                             "Σ_init by +3.6 ± 0.7 % against 1e-7, with the dissipated energy "
-                                             "and friction work unresolved in the seed scatter (6 seeds); 1e-7 "
-                                             "costs 5.6x the steps there (docs/benchmarks.md, the tolerance's "
-                                             "bias). Set 1e-7 where Σ_max within 3 % matters more than time.")
+                                             "the default route to failure (the static predictor) it is the "
+                                             "post-peak tail's tolerance, with "
+                                             "solver.peak_kinetic_energy_tolerance where the strengths are "
+                                             "read: at 1e-6 throughout that route biased the 4,000-particle "
+                                             "nacre-like cell's Σ_max by +7.5 ± 3.8 % and Σ_init by +3.6 ± 0.7 % "
+                                             "against 1e-7 (6 seeds); with the default schedule (1e-7 near the "
+                                             "peak) by −0.2 ± 0.1 % and +0.2 ± 0.2 %, the dissipated energy by "
+                                             "−2.0 ± 0.9 %, at 0.67x the steps of 1e-7 throughout "
+                                             "(docs/benchmarks.md, the tolerance schedule).")
+    peak_kinetic_energy_tolerance: float | None = _f(
+        None, 1e-12, 1e-3,
+        doc="Explicit route: the Eq 8 tolerance until solver.init_broken_bonds bonds have broken and while the "
+            "loaded stress is at least solver.tail_stress_fraction of its running peak (where Σ_init and Σ_max "
+            "are read); "
+            "kinetic_energy_tolerance applies in the post-peak tail below it. null (default): "
+            "min(1e-7, kinetic_energy_tolerance) with the static predictor (the default route to failure), "
+            "one tolerance throughout without it (solver.mode 'full', the paper's loading).")
+    tail_stress_fraction: float = _f(config.TAIL_STRESS_FRACTION, 0.05, 1.0,
+                                     doc="Explicit route with solver.peak_kinetic_energy_tolerance: the fraction "
+                                         "of the running peak stress below which the post-peak tail begins.")
     time_step_factor: float = _f(config.DT_SAFETY, 0.01, 0.95,
                                  doc="Time step as a fraction of the stability limit 2/ω_max "
                                      "(translations and rotations).")

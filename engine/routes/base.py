@@ -30,6 +30,22 @@ def predictor_of(sd: Mapping[str, Any]) -> str:
     return "static" if solver["mode"] == "auto" else "none"
 
 
+def peak_tolerance_of(sd: Mapping[str, Any]) -> float | None:
+    """The explicit route's near-peak Eq 8 tolerance of a filled-in spec (`engine.loading.LoadingRun`'s
+    schedule): `solver.peak_kinetic_energy_tolerance`, where null is min(config.PEAK_KE_TOLERANCE,
+    kinetic_energy_tolerance) with the static predictor (the default route to failure) and no schedule
+    (one tolerance, the paper's loading) without it."""
+    from engine import config
+
+    solver = sd["solver"]
+    asked = solver.get("peak_kinetic_energy_tolerance")
+    if asked is not None:
+        return float(asked)
+    if predictor_of(sd) != "static":
+        return None
+    return min(config.PEAK_KE_TOLERANCE, float(solver["kinetic_energy_tolerance"]))
+
+
 @dataclass
 class RouteContext:
     """The inputs of a route: the filled-in spec `sd` (SI), the scene, per-bond σ_N, σ_T, σ_Rc [Pa],

@@ -18,6 +18,7 @@ from engine.routes.base import (
     RouteOutcome,
     flatten,
     kernel_lateral,
+    peak_tolerance_of,
     predictor_of,
     progress_report,
     scalar,
@@ -55,7 +56,10 @@ def make_loading(scene: Any, sn: np.ndarray, st: np.ndarray, sr: np.ndarray, sd:
                       max_strain=None if max_strain is None else float(max_strain),
                       ke_tolerance=float(solver["kinetic_energy_tolerance"]),
                       strain_step_max=float(solver["strain_step_max"]),
-                      arrest_strain_fraction=solver["arrest_strain_fraction"])
+                      arrest_strain_fraction=solver["arrest_strain_fraction"],
+                      peak_ke_tolerance=peak_tolerance_of(sd),
+                      tail_stress_fraction=float(solver["tail_stress_fraction"]),
+                      init_broken_bonds=int(solver["init_broken_bonds"]))
 
 
 def _static_check(ctx: RouteContext) -> tuple[dict[str, Any] | None, dict[str, Any]]:

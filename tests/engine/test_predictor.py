@@ -90,10 +90,13 @@ def test_predictor_field_shape_and_errors(cell):
 
 @pytest.fixture(scope="module")
 def runs():
-    """The same 600-particle cell (E_i/E_t = 0.1) to failure: predicted at the default tolerance 1e-6,
-    unpredicted at 1e-6 and at 1e-8 (the quasi-static reference)."""
+    """The same 600-particle cell (E_i/E_t = 0.1) to failure: predicted at the default tolerance 1e-6
+    throughout (no tolerance schedule, so that both routes load at the same tolerance; the schedule has
+    its own tests, test_tolerance_schedule.py), unpredicted at 1e-6 and at 1e-8 (the quasi-static
+    reference)."""
     out = {}
-    for name, solver in {"predicted": {"predictor": "static"}, "plain": {"predictor": "none"},
+    for name, solver in {"predicted": {"predictor": "static", "peak_kinetic_energy_tolerance": 1e-6},
+                         "plain": {"predictor": "none"},
                          "tight": {"predictor": "none", "kinetic_energy_tolerance": 1e-8}}.items():
         spec = _cell(**solver)[0]
         out[name] = engine.run(spec)

@@ -248,7 +248,8 @@ def test_hash_changes_with_any_value():
         for p in parents:
             node = node[p]
         if isinstance(value, bool) or value is None:
-            node[key] = {"loading.max_strain": 0.1, "solver.max_steps": 1000, "geometry.end_gap_width": 0.2}[path]
+            node[key] = {"loading.max_strain": 0.1, "solver.max_steps": 1000, "geometry.end_gap_width": 0.2,
+                         "solver.peak_kinetic_energy_tolerance": 3e-7}[path]
         elif isinstance(value, str):
             node[key] = {"name": "other", "loading.lateral": "free", "solver.mode": "moduli",
                          "solver.elastic_check": "none", "contact.moment": "none", "contact.bending_history": "reset",
