@@ -4,9 +4,11 @@
 // or by phase; one z-layer at a time or all projected; the server wraps every centre into the state's
 // periodic cell. The markers follow the zoom (each particle at its diameter in data units). `drawCell`
 // is the drawing function (also window.nacrelab.drawCell); tests/frontend/test_cell_viewer.py loads
-// 80,000 particles through the states path and times a pan.
+// 80,000 particles through the states path and times a pan. A drag pans by the viewer's own code, with
+// fewer particles drawn while the view moves (cell_pan.js).
 
 import { api } from "./api.js";
+import { attachPan, cancelPan } from "./cell_pan.js";
 import { fill, h } from "./dom.js";
 import { fmtNum } from "./fields.js";
 import { draw } from "./plots.js";
@@ -198,8 +200,12 @@ export function drawCell(div, data, opts = {}) {
     Object.assign(fig.layout.xaxis, { range: [...xr], autorange: false });
     Object.assign(fig.layout.yaxis, { range: [...yr], autorange: false });
   }
+  cancelPan(div); // a drag in progress ends with these traces, not the ones it started with
   const ok = draw(div, fig, opts.uirevision);
   if (ok) {
+    attachPan(div);
+    div.dataset.drawn = div.dataset.points; // every particle of the figure (data-lod "pan": a subsample)
+    div.dataset.lod = "full";
     div._cellRevision = opts.uirevision;
     div._cellBox = data.box;
     if (!div._cellScaleKept && typeof div.on === "function") {

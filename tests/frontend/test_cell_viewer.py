@@ -3,21 +3,24 @@
 A tiny real job is run to success, then its result file is replaced by one of 80,000 synthetic
 particles written with the engine's result writer (big_cell.py), so the page loads the state as a
 user's would: `GET /api/v1/jobs/{id}/states/axial/peak` (gzip on the wire), drawn by the job page's
-own viewer. Then, at laptop width: the pan frame time in a requestAnimationFrame loop (all three z-layers
-projected, then one z-layer, the viewer's decimation by layer), the marker
-size following a zoom, the bytes on the wire; at phone width: the same view drawn; no console error.
-Screenshots go to the temporary folder of test_dashboard.shots_dir (never docs/screenshots).
+own viewer. Then, at laptop width: a drag pan timed frame by frame (all three z-layers projected, then
+one z-layer), what is drawn while it moves (the level of detail of cell_pan.js, and its note) and after
+it ends (every particle in the axis range), a drag with the real mouse, the marker size following a
+zoom, the bytes on the wire; at phone width: the same view drawn; no console error. Screenshots go to
+the temporary folder of test_dashboard.shots_dir (never docs/screenshots).
 """
 
 from __future__ import annotations
 
 import json
+import re
 import sqlite3
 import statistics
 import time
-import warnings
+from pathlib import Path
 
 import httpx
+import numpy as np
 import pytest
 from big_cell import write_big_result
 from playwright.sync_api import Page, expect
@@ -28,52 +31,89 @@ from contract.jobfiles import JobFiles
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(400)]
 
+ROOT = Path(__file__).resolve().parents[2]
+
 N = 80_000
-PAN_FRAMES = 40  # frames timed, after WARMUP untimed ones (the first pan compiles plotly's code paths)
+PAN_FRAMES = 40  # frames timed, after WARMUP untimed ones (the first frames swap in the level of detail)
 WARMUP = 3
 # The issue's budget: a pan under 50 ms a frame (20 frames a second, where a drag still feels attached
-# to the pointer). Not reachable in this test's browser: headless Chromium with --disable-gpu draws
-# WebGL with SwiftShader, a CPU rasteriser, on 2 cores shared with the service and other test runs.
-# There a frame costs about 3-4 µs per point drawn (measured with plotly alone, no page: 1,000 points
-# 20 ms, 10,000 points 90 ms, 80,000 points 360 ms at the screen's pixel ratio; 750 ms at plotly's
-# default ratio of 2, which cellFigure no longer takes), so 50 ms would mean drawing under about
-# 10,000 of the 80,000 particles. The 50 ms is held on what the page itself does in a frame (the
-# relayout's JavaScript: measured 8-25 ms median). The whole frame is held at HEADLESS_FRAME_MS, a net
-# for gross regressions only: medians of 267 ms (p90 about 300) were measured with the 2 cores to this
-# test and 537 ms (p90 663) with another session's engine run beside it, so a bound near those would
-# flake. The test warns, with the numbers, while the whole frame is above 50 ms, and the pixel-ratio
-# optimisation is asserted directly (the canvas size), deterministically.
+# to the pointer), asserted on the median frame of the drag. Where a frame's time goes (a Chrome trace
+# of the old pan, a Plotly.relayout a frame with every point drawn, 220 ms a frame): about 200 ms in the
+# GPU process running the WebGL draw in SwiftShader (headless --disable-gpu: a CPU rasteriser), which
+# the renderer waits for (GLES2::ReadPixels in its commit), 11 ms in the relayout's JavaScript; a frame
+# costs about 3 µs a point drawn. So the viewer pans by its own code (cell_pan.js: one relayout of the
+# ranges an animation frame) and draws at most PAN_POINTS (4,000) particles while the view moves.
+# Measured with this test (2 cores shared with other sessions' engine runs, load average 1.5-2.6): pan
+# frame medians 24-29 ms (p90 30-35 ms), page JavaScript 5-7 ms a frame; budgets of 2,000 / 6,000 /
+# 8,000 points gave 19-23 / 34-35 / 41-44 ms. The old full-detail pan: medians 209-274 ms, 129 ms on a
+# clean machine and 382 ms on a busy one (issue 22). 50 ms is about twice the median measured, room for
+# a busier machine; HEADLESS_FRAME_MS stays a net for the p90 (a gross regression, not noise).
 PAN_FRAME_MS = 50.0
 HEADLESS_FRAME_MS = 1500.0
+# the viewer's budget of points while a drag moves the view (its quotas add up to it; the pick keeps about
+# that many), read from the module so that the two never differ
+PAN_POINTS = int(re.search(r"^const PAN_POINTS = (\d+);", (ROOT / "frontend" / "cell_pan.js").read_text(), re.M)[1])
+# The full-detail redraw after the drag ends (one Plotly.react of 80,000 points): 225-360 ms measured;
+# bounded at ten times that, a net for a redraw that never comes or comes per frame.
+FULL_REDRAW_MS = 3000.0
 TINY = {"name": "tiny job for the 80,000-particle viewer", "geometry": {"type": "bulk", "box_aspect": [3, 1, 1]},
         "loading": {"directions": ["axial"], "max_strain": 0.0005}, "discretization": {"particles": 300, "seed": 81}}
 
-# One pan step per animation frame: Plotly.relayout of both axis ranges (the view moved by 2 % of its
-# width and height, back and forth so it stays on the cell, the scale kept), the next step in the next
-# requestAnimationFrame callback. A frame's time is the interval between two callbacks (performance.now()):
-# the relayout's JavaScript plus the browser's paint of the WebGL canvas before the next frame starts.
-PAN_JS = """async ([frames, warmup]) => {
+# A drag as the mouse makes it, one pointer move an animation frame: pointerdown on plotly's drag area
+# (the middle of the plot), then each frame a pointermove `step` (2 %) of the plot's width and height further,
+# five frames out and five back, so the view stays on the cell; pointerup after the last frame. The
+# viewer moves the view in its own animation-frame callback, which runs before this loop's in the same
+# frame: a frame's time is the interval between two of this loop's callbacks (performance.now()), the
+# page's JavaScript is the time from a callback registered just before the viewer's to this loop's.
+# During the drag: what is drawn (data-lod, data-drawn, the note); after it: the time until every
+# particle is drawn again, and how many drawn points lie inside the axis ranges.
+PAN_JS = """async ([frames, warmup, step]) => {
     const div = document.querySelector('#plot-cell');
-    const raf = () => new Promise((r) => requestAnimationFrame(() => r()));
+    const raf = () => new Promise((r) => requestAnimationFrame(() => r(performance.now())));
     await raf(); await raf();
-    const [x0, x1] = div._fullLayout.xaxis.range, [y0, y1] = div._fullLayout.yaxis.range;
-    const sx = 0.02 * (x1 - x0), sy = 0.02 * (y1 - y0);
-    const intervals = [], js = [];
-    let prev = null;
+    const area = div.querySelector('.nsewdrag');
+    const box = area.getBoundingClientRect();
+    const ev = (type, x, y) => area.dispatchEvent(new PointerEvent(type, {bubbles: true, cancelable: true,
+        composed: true, pointerId: 7, isPrimary: true, pointerType: 'mouse', clientX: x, clientY: y,
+        button: type === 'pointermove' ? -1 : 0, buttons: type === 'pointerup' ? 0 : 1}));
+    let x = box.left + box.width / 2, y = box.top + box.height / 2;
+    ev('pointerdown', x, y);
+    const intervals = [], js = [], drawn = [], lod = [], warm = [];
+    let prev = null, pre = null;
     for (let k = 0; k < frames + warmup; k++) {
-        await raf();
-        const t = performance.now();
-        if (prev !== null && k > warmup) intervals.push(t - prev);
+        const t = await raf();
+        if (prev !== null && k > warmup) {
+            intervals.push(t - prev);
+            js.push(t - pre);
+            drawn.push(Number(div.dataset.drawn));
+            lod.push(div.dataset.lod);
+        } else if (prev !== null) {
+            warm.push(t - prev);  // the first frames: the level of detail swapped in (one Plotly.react)
+        }
         prev = t;
-        const s = (k % 10) < 5 ? (k % 5) + 1 : 5 - (k % 5);  // 1..5 then 5..1 steps out and back
-        await window.Plotly.relayout(div, {'xaxis.range': [x0 + s * sx, x1 + s * sx],
-                                           'yaxis.range': [y0 + s * sy, y1 + s * sy]});
-        if (k >= warmup) js.push(performance.now() - t);
+        const s = (k % 10) < 5 ? 1 : -1;
+        x += s * step * box.width; y += s * step * box.height;
+        requestAnimationFrame(() => { pre = performance.now(); });  // registered before the viewer's
+        ev('pointermove', x, y);
     }
-    await raf();
-    intervals.push(performance.now() - prev);
-    return {intervals, js, traces: div.data.length, points: Number(div.dataset.points),
-            size: div._fullData[0].marker.size};
+    await raf(); await raf();
+    const note = [...div.querySelectorAll('.annotation-text')].map((a) => a.textContent);
+    const t0 = performance.now();
+    ev('pointerup', x, y);
+    while (div.dataset.lod !== 'full' && performance.now() - t0 < 20000) await raf();
+    const full = (await raf()) - t0;
+    const [x0, x1] = div._fullLayout.xaxis.range, [y0, y1] = div._fullLayout.yaxis.range;
+    let inside = 0, points = 0;
+    for (const tr of div.data) {
+        points += tr.x.length;
+        for (let i = 0; i < tr.x.length; i++) {
+            if (tr.x[i] >= x0 && tr.x[i] <= x1 && tr.y[i] >= y0 && tr.y[i] <= y1) inside++;
+        }
+    }
+    return {intervals, js, drawn, lod, note, warm, full, inside, points, range: [x0, x1, y0, y1],
+            after: {lod: div.dataset.lod, drawn: Number(div.dataset.drawn),
+                    note: [...div.querySelectorAll('.annotation-text')].map((a) => a.textContent)},
+            traces: div.data.length, size: div._fullData[0].marker.size};
 }"""
 
 
@@ -129,45 +169,52 @@ def test_80000_particles_pan_zoom_and_bytes(page: Page, service, console, big_jo
         .map((e) => ({transfer: e.transferSize, encoded: e.encodedBodySize, decoded: e.decodedBodySize}))""")
     assert wire, "the page fetched no state"
 
-    ms = page.evaluate(PAN_JS, [PAN_FRAMES, WARMUP])
+    state = plain.json()
+    ms = page.evaluate(PAN_JS, [PAN_FRAMES, WARMUP, 0.02])
     frames = ms["intervals"]
     median, p90 = statistics.median(frames), pct(frames, 0.9)
     js_median, js_p90 = statistics.median(ms["js"]), pct(ms["js"], 0.9)
-    print(f"\n{N:,} particles, {ms['traces']} traces, marker {ms['size']} px: pan frame median {median:.1f} ms, "
-          f"p90 {p90:.1f} ms (relayout JS median {js_median:.1f} ms, p90 {js_p90:.1f} ms); state "
-          f"{len(plain.content):,} bytes as JSON, {wire[0]['encoded']:,} on the wire")
-    print("frames: " + ", ".join(f"{f:.0f}" for f in frames))
-    if median >= PAN_FRAME_MS:
-        warnings.warn(f"the 80,000-particle pan frame is {median:.0f} ms (median; p90 {p90:.0f} ms) in headless "
-                      f"software WebGL, above the issue's {PAN_FRAME_MS:.0f} ms (see PAN_FRAME_MS)", stacklevel=1)
-    assert js_median < PAN_FRAME_MS, ms
-    assert median < HEADLESS_FRAME_MS, ms
+    print(f"\n{N:,} particles, {ms['traces']} traces, marker {ms['size']} px: drag pan frame median {median:.1f} ms, "
+          f"p90 {p90:.1f} ms (page JS median {js_median:.1f} ms, p90 {js_p90:.1f} ms), {ms['drawn'][0]:,} points drawn "
+          f"while moving; every point again {ms['full']:.0f} ms after the drag; state {len(plain.content):,} bytes "
+          f"as JSON, {wire[0]['encoded']:,} on the wire")
+    print("frames: " + ", ".join(f"{f:.0f}" for f in frames) + "; the first (untimed): "
+          + ", ".join(f"{f:.0f}" for f in ms["warm"]))
+    assert median < PAN_FRAME_MS and js_median < PAN_FRAME_MS and p90 < HEADLESS_FRAME_MS, ms
+    assert_pan_detail(ms, N)
+    assert_all_in_range(ms, state, N)
+
     # the WebGL canvases at the screen's pixel ratio, not plotly's default of twice it (4x the pixels)
     canvas = page.evaluate("""() => { const d = document.querySelector('#plot-cell');
         const c = d.querySelector('.gl-container canvas');
         return {canvas: c.width, layout: d._fullLayout.width, dpr: window.devicePixelRatio}; }""")
     assert canvas["canvas"] == round(canvas["layout"] * canvas["dpr"]), canvas
 
-    # one z-layer of the three (the viewer's decimation by layer): about a third of the points a frame
+    # one z-layer of the three (the viewer's decimation by layer): about a third of the points, thinned
+    # to the same budget while the view moves
     page.select_option("#cell-layer", "0")
     expect(cell).to_have_attribute("data-layer", "0")
-    one = page.evaluate(PAN_JS, [PAN_FRAMES // 2, WARMUP])
-    print(f"one z-layer ({one['points']:,} particles): pan frame median {statistics.median(one['intervals']):.1f} ms, "
-          f"p90 {pct(one['intervals'], 0.9):.1f} ms")
-    assert 0 < one["points"] < N / 2 and statistics.median(one["intervals"]) < HEADLESS_FRAME_MS, one
+    layer = int(cell.get_attribute("data-points") or 0)
+    one = page.evaluate(PAN_JS, [PAN_FRAMES // 2, WARMUP, 0.02])
+    print(f"one z-layer ({layer:,} particles): drag pan frame median {statistics.median(one['intervals']):.1f} ms, "
+          f"p90 {pct(one['intervals'], 0.9):.1f} ms, {one['drawn'][0]:,} drawn while moving")
+    assert 0 < layer < N / 2 and statistics.median(one["intervals"]) < PAN_FRAME_MS, one
+    assert_pan_detail(one, layer)
     page.select_option("#cell-layer", "all")
     expect(cell).to_have_attribute("data-points", str(N))
+
+    real_mouse_drag(page, state)
 
     # the bytes on the wire: gzip (backend.compression), the same JSON once decoded
     assert wire[0]["decoded"] == len(plain.content), wire
     assert wire[0]["encoded"] < wire[0]["decoded"] / 3, wire  # measured 4.0x smaller at zlib level 5
 
-    # zoom in 8x about the centre: the markers grow to the particles' diameter in data units
+    # zoom in 8x about the cell's centre: the markers grow to the particles' diameter in data units
     zoom = page.evaluate("""async () => {
         const div = document.querySelector('#plot-cell');
         const [x0, x1] = div._fullLayout.xaxis.range, [y0, y1] = div._fullLayout.yaxis.range;
         const before = div._fullData[0].marker.size;
-        const cx = (x0 + x1) / 2, cy = (y0 + y1) / 2, hx = (x1 - x0) / 16, hy = (y1 - y0) / 16;
+        const cx = div._cellBox[0] * 5e5, cy = div._cellBox[1] * 5e5, hx = (x1 - x0) / 16, hy = (y1 - y0) / 16;
         await window.Plotly.relayout(div, {'xaxis.range': [cx - hx, cx + hx], 'yaxis.range': [cy - hy, cy + hy]});
         const t0 = performance.now();
         while (div._fullData[0].marker.size === before && performance.now() - t0 < 10000) {
@@ -180,6 +227,15 @@ def test_80000_particles_pan_zoom_and_bytes(page: Page, service, console, big_jo
     expected = 2 * zoom["rMean"] * 1e6 * zoom["pxPerUm"]  # the mean diameter [µm] at the view's px per µm
     assert zoom["after"] == pytest.approx(expected, rel=0.05), zoom  # 0.1 px rounding, at > 10 px
     assert zoom["after"] == pytest.approx(8 * zoom["before"], rel=0.1), zoom  # 8x the zoom, 8x the marker
+    # zoomed in, a drag two views away and back: the particles of the view and its margin are drawn,
+    # thinned to the budget, picked again each time the view leaves that region; all in range after
+    far = page.evaluate(PAN_JS, [20, WARMUP, 0.4])
+    print(f"zoomed in 8x, a drag of 2 views: frame median {statistics.median(far['intervals']):.1f} ms, p90 "
+          f"{pct(far['intervals'], 0.9):.1f} ms, drawn while moving {sorted(set(far['drawn']))}")
+    assert set(far["lod"]) == {"pan"} and len(set(far["drawn"])) > 1, far
+    assert all(0 < d <= 1.05 * PAN_POINTS for d in far["drawn"]) and far["after"]["drawn"] == N, far
+    assert far["full"] < FULL_REDRAW_MS and statistics.median(far["intervals"]) < HEADLESS_FRAME_MS, far
+    assert_all_in_range(far, state, N)
     page.dblclick("#plot-cell .nsewdrag")  # plotly's reset: keepScale fits the cell again, markers back
     page.wait_for_function("""(b) => Math.abs(document.querySelector('#plot-cell')._fullData[0].marker.size - b)
         <= 0.05 * b""", arg=zoom["before"])
@@ -195,3 +251,66 @@ def test_80000_particles_pan_zoom_and_bytes(page: Page, service, console, big_jo
     page.set_viewport_size(LAPTOP)
     page.locator("#plot-cell").screenshot(path=str(shots / "cell-80000-laptop.png"))
     assert_clean(console)
+
+
+def assert_pan_detail(ms: dict, total: int) -> None:
+    """While the drag moved the view: a subsample of about PAN_POINTS drawn (data-lod "pan"), the same
+    size on every frame (one region: the fitted cell lies inside the view and its margin) and said on
+    the plot; after it: every particle again, the note gone."""
+    assert set(ms["lod"]) == {"pan"}, ms["lod"]
+    assert len(set(ms["drawn"])) == 1 and 0.9 * PAN_POINTS < ms["drawn"][0] <= 1.05 * PAN_POINTS, ms["drawn"]
+    assert ms["note"] == [f"panning: {ms['drawn'][0]:,} of {total:,} particles drawn"], ms["note"]
+    assert ms["full"] < FULL_REDRAW_MS, ms["full"]
+    assert ms["after"] == {"lod": "full", "drawn": total, "note": []}, ms["after"]
+    assert ms["points"] == total, ms["points"]
+
+
+def inside(state: dict, rng: list[float]) -> int:
+    """The particles of `state` (all layers) inside `rng` = [x0, x1, y0, y1] [µm], at the float32 the
+    page draws them at (cellFigure: Float32Array of the µm values)."""
+    x = np.asarray(state["x"]) * 1e6
+    y = np.asarray(state["y"]) * 1e6
+    x, y = x.astype(np.float32).astype(float), y.astype(np.float32).astype(float)
+    return int(np.count_nonzero((x >= rng[0]) & (x <= rng[1]) & (y >= rng[2]) & (y <= rng[3])))
+
+
+def assert_all_in_range(ms: dict, state: dict, total: int) -> None:
+    """After the drag: the points drawn inside the axis ranges are the state's particles inside them
+    (counted here from the JSON the API sent), and the view is on the cell."""
+    want = inside(state, ms["range"])
+    assert ms["inside"] == want, (ms["inside"], want, ms["range"])
+    assert 0 < want <= total, want
+
+
+def real_mouse_drag(page: Page, state: dict) -> None:
+    """A drag with Playwright's mouse (trusted events): the viewer pans, not plotly (whose own pan
+    would set `_dragging` and draw every point on every move), the view follows the pointer exactly
+    (its scale kept), and when the button is released every particle in range is drawn."""
+    div = "document.querySelector('#plot-cell')"
+    page.locator("#plot-cell").scroll_into_view_if_needed()  # the mouse acts in the viewport
+    box = page.locator("#plot-cell .nsewdrag").bounding_box()
+    assert box
+    before = page.evaluate(f"""() => {{ const d = {div}; return {{xr: d._fullLayout.xaxis.range.slice(),
+        yr: d._fullLayout.yaxis.range.slice(), w: d._fullLayout._size.w, h: d._fullLayout._size.h}}; }}""")
+    x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    page.mouse.move(x, y)
+    page.mouse.down()
+    for k in range(1, 6):
+        page.mouse.move(x - 24 * k, y + 8 * k)
+    page.wait_for_function(f"() => {div}.dataset.lod === 'pan'")
+    during = page.evaluate(f"() => ({{plotly: Boolean({div}._dragging), drawn: Number({div}.dataset.drawn)}})")
+    page.mouse.up()
+    page.wait_for_function(f"() => {div}.dataset.lod === 'full'")
+    after = page.evaluate(f"""() => {{ const d = {div}; const [x0, x1] = d._fullLayout.xaxis.range;
+        const [y0, y1] = d._fullLayout.yaxis.range; let n = 0;
+        for (const t of d.data) for (let i = 0; i < t.x.length; i++) {{
+            if (t.x[i] >= x0 && t.x[i] <= x1 && t.y[i] >= y0 && t.y[i] <= y1) n++; }}
+        return {{range: [x0, x1, y0, y1], inside: n, drawn: Number(d.dataset.drawn)}}; }}""")
+    assert during["plotly"] is False and 0 < during["drawn"] <= 1.05 * PAN_POINTS, during
+    ux = (before["xr"][1] - before["xr"][0]) / before["w"]
+    uy = (before["yr"][1] - before["yr"][0]) / before["h"]
+    rng = after["range"]
+    assert rng[0] == pytest.approx(before["xr"][0] + 120 * ux, abs=0.5 * ux), (before, after)  # 120 px left
+    assert rng[3] == pytest.approx(before["yr"][1] + 40 * uy, abs=0.5 * uy), (before, after)  # 40 px down
+    assert rng[1] - rng[0] == pytest.approx(before["xr"][1] - before["xr"][0], rel=1e-9), (before, after)
+    assert after["drawn"] == N and after["inside"] == inside(state, rng), after
