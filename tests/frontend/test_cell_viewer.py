@@ -43,17 +43,21 @@ WARMUP = 3
 # the renderer waits for (GLES2::ReadPixels in its commit), 11 ms in the relayout's JavaScript; a frame
 # costs about 3 µs a point drawn. So the viewer pans by its own code (cell_pan.js: one relayout of the
 # ranges an animation frame) and draws at most PAN_POINTS (4,000) particles while the view moves.
-# Measured with this test (2 cores shared with other sessions' engine runs, load average 1.5-2.6): pan
-# frame medians 24-29 ms (p90 30-35 ms), page JavaScript 5-7 ms a frame; budgets of 2,000 / 6,000 /
-# 8,000 points gave 19-23 / 34-35 / 41-44 ms. The old full-detail pan: medians 209-274 ms, 129 ms on a
-# clean machine and 382 ms on a busy one (issue 22). 50 ms is about twice the median measured, room for
-# a busier machine; HEADLESS_FRAME_MS stays a net for the p90 (a gross regression, not noise).
+# Measured with this test (2 cores shared with other sessions' engine runs, load average 1.0-3.4): drag
+# pan frame medians 24-33 ms (p90 33-48 ms) in seven runs, page JavaScript 6-8 ms a frame, one z-layer
+# 26-33 ms; budgets of 2,000 / 6,000 / 8,000 points gave 19-23 / 34-35 / 41-44 ms. The old full-detail
+# pan (a relayout a frame, every point), run alternately with it: medians 230-246 ms (p90 268-277 ms);
+# 129 ms on a clean machine and 382 ms on a busy one (issue 22). 50 ms is 1.5 times the highest median
+# measured, room for a busier machine, and the issue's budget; the p90 is not held to it (it reached
+# 48 ms), only to HEADLESS_FRAME_MS, a net for a gross regression. The zoomed-in drag below (markers
+# 8x larger, the region picked again every third frame) measured medians 34-47 ms, p90 53-68 ms: held
+# to the net only.
 PAN_FRAME_MS = 50.0
 HEADLESS_FRAME_MS = 1500.0
 # the viewer's budget of points while a drag moves the view (its quotas add up to it; the pick keeps about
 # that many), read from the module so that the two never differ
 PAN_POINTS = int(re.search(r"^const PAN_POINTS = (\d+);", (ROOT / "frontend" / "cell_pan.js").read_text(), re.M)[1])
-# The full-detail redraw after the drag ends (one Plotly.react of 80,000 points): 225-360 ms measured;
+# The full-detail redraw after the drag ends (one Plotly.react of 80,000 points): 217-377 ms measured;
 # bounded at ten times that, a net for a redraw that never comes or comes per frame.
 FULL_REDRAW_MS = 3000.0
 TINY = {"name": "tiny job for the 80,000-particle viewer", "geometry": {"type": "bulk", "box_aspect": [3, 1, 1]},
