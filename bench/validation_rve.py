@@ -191,7 +191,13 @@ def fracture_spec(rho: float, k: float, phi: float, n: int, seed: int, e_ratio: 
                   strength_over_modulus: float, layers: int, ke_tol: float, e_t: float = E_T,
                   n_init: int | None = None, damping: float | None = None,
                   friction: float | None = None, lateral: str | None = None,
-                  contact: dict[str, str] | None = None, predictor: str | None = None) -> dict[str, Any]:
+                  contact: dict[str, str] | None = None, predictor: str | None = None,
+                  peak_ke_tol: float | None = None) -> dict[str, Any]:
+    """A fracture run's spec. predictor 'static' (the default route's loading) takes the Eq 8 tolerance
+    schedule, `solver.peak_kinetic_energy_tolerance` = peak_ke_tol (None: the route's default,
+    min(config.PEAK_KE_TOLERANCE, ke_tol); ke_tol itself: one tolerance, as the rows made before it)."""
+    from engine import config
+
     s_t = strength_over_modulus * e_t
     out = spec(rho, k, phi, n, seed, e_t=e_t, e_i=e_ratio * e_t, s_t=s_t, s_i=s_ratio * s_t, mode="full",
                layers=layers, directions=("axial",), ke_tol=ke_tol)
@@ -207,6 +213,9 @@ def fracture_spec(rho: float, k: float, phi: float, n: int, seed: int, e_ratio: 
         out["contact"] = dict(contact)
     if predictor is not None:  # None: mode full's own, the paper's loading (the cached rows' spec has no key)
         out["solver"]["predictor"] = predictor
+        if predictor == "static":  # given explicitly, so that the cache keys say which schedule ran
+            out["solver"]["peak_kinetic_energy_tolerance"] = (min(config.PEAK_KE_TOLERANCE, ke_tol)
+                                                              if peak_ke_tol is None else float(peak_ke_tol))
     return out
 
 
@@ -273,7 +282,8 @@ def fracture_convergence_spec(a: argparse.Namespace, n: int, seed: int) -> dict[
     """The (c) convergence RVE (ρ = 20, k = 0.25, φ, E_i/E_t = 0.1, Σ_i/Σ_t = 0.1) to failure, axial, 4
     layers, at the current spec default damping (0.7; the older fracture rows pin 0.05)."""
     s = fracture_spec(20.0, 0.25, a.phi_convergence, n, seed, 0.1, 0.1, a.strength_over_modulus, 4, a.ke_tol,
-                      predictor=getattr(a, "predictor", None))
+                      predictor=getattr(a, "predictor", None),
+                      peak_ke_tol=getattr(a, "peak_ke_tol", None))
     s["solver"]["damping"] = 0.7
     return s
 
@@ -290,7 +300,8 @@ def part_fracture(a: argparse.Namespace, cache: Cache, log: Callable[[str], None
             s = fracture_spec(10.0, rho0 / 10.0, 0.87, a.n_fracture, seed, e_ratio, 1.0 / 6.0,
                               a.strength_over_modulus, a.layers_fracture, a.ke_tol,
                               n_init=scaled_n_init(a.n_fracture, a.init_per_20000) if a.init_per_20000 else None,
-                              damping=a.damping, predictor=a.predictor)
+                              damping=a.damping, predictor=a.predictor,
+                              peak_ke_tol=a.peak_ke_tol)
             if a.max_steps:
                 s["solver"]["max_steps"] = a.max_steps
             run_one(s, cache, log)
@@ -321,7 +332,7 @@ def alumina_spec(a: argparse.Namespace, s_i: float, seed: int = 1) -> dict[str, 
                          al["E_i"] / al["E_t"], s_i / al["S_t"], som, a.layers_alumina, a.ke_tol, e_t=al["E_t"],
                          n_init=scaled_n_init(a.n_alumina, a.init_per_20000) if a.init_per_20000 else None,
                          damping=a.damping, friction=a.friction, lateral=a.lateral, contact=a.contact,
-                         predictor=a.predictor)
+                         predictor=a.predictor, peak_ke_tol=a.peak_ke_tol)
 
 
 def part_alumina(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
@@ -622,6 +633,14 @@ def _fracture_convergence_group(rs: list[dict[str, Any]]) -> str:
 
 #: the contact-column label of a row run with the static predictor
 PREDICTOR_TAG = "static predictor"
+#: ... and of one run with the Eq 8 tolerance schedule (its near-peak tolerance follows)
+SCHEDULE_TAG = "schedule"
+
+
+def _peak_tol(s: dict[str, Any]) -> float | None:
+    """The near-peak Eq 8 tolerance of a row's spec where it ran a schedule (None: one tolerance)."""
+    p = s["solver"].get("peak_kinetic_energy_tolerance")
+    return None if p is None or p == s["solver"]["kinetic_energy_tolerance"] else float(p)
 
 
 def fracture_rows(cache: Cache) -> list[dict[str, Any]]:
@@ -651,7 +670,8 @@ def fracture_rows(cache: Cache) -> list[dict[str, Any]]:
                     # the conditions beyond boundary and μ: the contact law where not the default, and the
                     # static predictor (engine/predictor.py) where the row ran with it
                     "contact": ", ".join([f"{k} {v}" for k, v in sorted((s.get("contact") or {}).items())]
-                                         + ([PREDICTOR_TAG] if s["solver"].get("predictor") == "static" else [])),
+                                         + ([PREDICTOR_TAG] if s["solver"].get("predictor") == "static" else [])
+                                         + ([f"{SCHEDULE_TAG} {_peak_tol(s):g}"] if _peak_tol(s) else [])),
                     "fw": (r.get("friction_work") or {}).get("axial"),
                     "lat_at_max": (r.get("lateral_stress_at_max") or {}).get("axial")})
     return out
@@ -839,6 +859,52 @@ def predictor_table(rows: list[dict[str, Any]], select: Callable[[dict[str, Any]
     return "\n".join(lines) + "\n"
 
 
+def schedule_table(rows: list[dict[str, Any]], select: Callable[[dict[str, Any]], bool],
+                   seq_rows: list[dict[str, Any]] | None = None) -> str:
+    """The rows run with the Eq 8 tolerance schedule (the default route since it, `--predictor static`)
+    beside the same spec with the predictor at one tolerance (the default route before it) and on the
+    paper's loading (no predictor): steps, Σ_init, Σ_max, W, regime, and Σ_init against the
+    sequential-linear route of the same cell and seed where one was run."""
+    def parts(r: dict[str, Any]) -> list[str]:
+        return [p for p in (r.get("contact") or "").split(", ") if p]
+
+    def key(r: dict[str, Any], label: tuple[str, ...]) -> tuple:
+        return (r["rho"], r["phi"], r["rho0"], r["Ei"], r["Si"], r["n_req"], r["seed"], r["som"], r["damp"],
+                r["ke"], _boundary(r), r["mu"], label)
+
+    new = [r for r in rows if select(r) and any(p.startswith(SCHEDULE_TAG + " ") for p in parts(r))]
+    if not new:
+        return "_not run_\n"
+    by = {key(r, tuple(parts(r))): r for r in rows if select(r)}
+    seq = {(s["rho0"], s["Ei"], s["seed"], s["n_req"], s["layers"]): s for s in (seq_rows or [])
+           if s["max_breaks"] <= INITIATION_EVENTS_MAX and s["init"] is not None}
+    lines = ["| case | n | seed | explicit: steps | Σ_init/Σ_t | Σ_max/Σ_t | W/(Σ_t²/E_t) | predicted, one tolerance: "
+             "steps | Σ_init/Σ_t | Σ_max/Σ_t | W/(Σ_t²/E_t) | schedule: steps | Σ_init/Σ_t | Σ_max/Σ_t | "
+             "W/(Σ_t²/E_t) | regimes (explicit, one, schedule) | Σ_init seq.-lin. | explicit vs seq.-lin. | "
+             "one tolerance vs seq.-lin. | schedule vs seq.-lin. |", "|" + "---|" * 20]
+    for r in sorted(new, key=lambda r: (r["rho"], r["Ei"], r["rho0"], r["som"], r["n_req"], r["seed"])):
+        rest = tuple(p for p in parts(r) if not p.startswith(SCHEDULE_TAG + " "))
+        one = by.get(key(r, rest))
+        plain = by.get(key(r, tuple(p for p in rest if p != PREDICTOR_TAG)))
+        sq = seq.get((r["rho0"], r["Ei"], r["seed"], r["n_req"], r["layers"]))
+
+        def cells(x: dict[str, Any] | None) -> str:
+            if x is None:
+                return "– | – | – | –"
+            init = "n/a" if x["init"] is None else f"{x['init']:.3f}"
+            return f"{x['steps']:,} | {init} | {x['max']:.3f} | {x['W']:.4g}"
+
+        def err(x: dict[str, Any] | None, sq: dict[str, Any] | None = sq) -> str:
+            return "–" if x is None or x["init"] is None or sq is None else _pct(_rel(x["init"], sq["init"]))
+
+        regimes = ", ".join("–" if x is None else str(x["regime"]) for x in (plain, one, r))
+        case = f"E_i/E_t = {r['Ei']:g}, ρ0 = {r['rho0']:g}, Σ_t/E_t = {r['som']:.3g}"
+        lines.append(f"| {case} | {r['n_req']} | {r['seed']} | {cells(plain)} | {cells(one)} | {cells(r)} | "
+                     f"{regimes} | {'–' if sq is None else format(sq['init'], '.3f')} | "
+                     f"{err(plain)} | {err(one)} | {err(r)} |")
+    return "\n".join(lines) + "\n"
+
+
 def _seq_cells(s: dict[str, Any] | None, old: dict[str, Any], new: dict[str, Any]) -> str:
     """The sequential-linear Σ_init of a row's cell and the two routes' errors against it."""
     if s is None:
@@ -936,12 +1002,12 @@ def initiation_table(cache: Cache, fr: list[dict[str, Any]]) -> str:
                   key=lambda r: (r["n_req"], r["Ei"], r["rho0"], r["seed"]))
     if not rows:
         return "_not run_\n"
-    explicit = {(r["Ei"], r["rho0"], r["seed"], r["n_req"]): r for r in fr
-                if r["rho"] == 10.0 and abs(r["Si"] - 1 / 6) < 1e-9 and r["N"] == 50 and r["ke"] == 1e-6
-                and abs(r["som"] - 2e-4) < 1e-12}
-    paper = {(r["Ei"], r["rho0"], r["seed"], r["n_req"]): r for r in fr
-             if r["rho"] == 10.0 and abs(r["Si"] - 1 / 6) < 1e-9 and r["N"] == 50 and r["ke"] == 1e-6
-             and abs(r["som"] - 0.01325) < 1e-9}
+    # the paper's loading only (no predictor, the default contact law, ε = 0 across): the predicted
+    # rows of the same cells are in `predictor_table` and `schedule_table`
+    plain = [r for r in fr if r["rho"] == 10.0 and abs(r["Si"] - 1 / 6) < 1e-9 and r["N"] == 50 and r["ke"] == 1e-6
+             and not r.get("contact") and _boundary(r) == "fixed"]
+    explicit = {(r["Ei"], r["rho0"], r["seed"], r["n_req"]): r for r in plain if abs(r["som"] - 2e-4) < 1e-12}
+    paper = {(r["Ei"], r["rho0"], r["seed"], r["n_req"]): r for r in plain if abs(r["som"] - 0.01325) < 1e-9}
     lines = []
     for e in sorted({r["Ei"] for r in rows}):
         for n in sorted({r["n_req"] for r in rows}):
@@ -1142,6 +1208,12 @@ def fracture_section(cache: Cache, fr: list[dict[str, Any]], a: argparse.Namespa
         "at a tight tolerance where it was run (docs/benchmarks.md):",
         "",
         predictor_table(fr, _fracture_cell, initiation_rows(cache)),
+        "The same (d) cells on the default route with the Eq 8 tolerance schedule (issue 23, eleventh session: "
+        "`solver.peak_kinetic_energy_tolerance`, 1e-7 until Σ_init's N breaks and while the stress is within 0.8 "
+        "of its peak, the row's 1e-6 after; `--parts fracture --predictor static`, the other arguments as those "
+        "rows') beside the predicted rows at one tolerance above and the paper's loading:",
+        "",
+        schedule_table(fr, _fracture_cell, initiation_rows(cache)),
         "The (c) fracture convergence cells (ρ = 20, k = 0.25, E_i/E_t = 0.1) on the new default "
         "(`--parts fracture_convergence --predictor static`):",
         "",
@@ -1312,6 +1384,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--predictor", default=None, choices=("static", "none"),
                     help="solver.predictor of the alumina and Fig. 15 runs (default: none given, mode full's "
                          "own: the paper's loading, as the cached rows; 'static': the default route's)")
+    ap.add_argument("--peak-ke-tol", type=float, default=None,
+                    help="with --predictor static: solver.peak_kinetic_energy_tolerance (default: the route's, "
+                         "min(1e-7, --ke-tol); --ke-tol itself: one tolerance throughout, as the rows made before "
+                         "the tolerance schedule)")
     ap.add_argument("--refresh-regime", action="store_true",
                     help="rerun the cached fracture rows that predate the tablet-cut regime rule")
     a = ap.parse_args(argv)
