@@ -86,6 +86,15 @@ def set_disabled(session: Session, name: str, disabled: bool) -> bool:
     return changed
 
 
+def set_quota(session: Session, name: str, quota_bytes: int | None) -> User:
+    """User `name`'s own disk quota on stored results (bytes), or None: the service default
+    (`NACRELAB_USER_QUOTA_BYTES`). Committed; the user."""
+    user = get_user(session, name)
+    user.quota_bytes = quota_bytes
+    session.commit()
+    return user
+
+
 def new_token(session: Session, name: str, expires_days: int | None = None) -> str:
     """One more token for an existing user (after a revoke, or for a second machine)."""
     return issue_token(session, get_user(session, name), expires_days)

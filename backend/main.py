@@ -24,6 +24,7 @@ from backend.db import Database
 from backend.errors import BodyLimitMiddleware, install_exception_handlers
 from backend.log_redaction import install as mask_secrets_in_logs
 from backend.metrics import Metrics, MetricsMiddleware
+from backend.retention import Sweeper
 from backend.scheduler import Scheduler
 from backend.security_headers import SecurityHeadersMiddleware
 from backend.state import AppState
@@ -75,12 +76,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         db.migrate()
         scheduler = Scheduler(settings, db, state.redis, state.celery)
+        sweeper = Sweeper(settings, db)  # retention and the quota's measurements (backend.retention)
         if settings.scheduler_enabled:
             scheduler.start()
+            sweeper.start()
         app.state.scheduler = scheduler
+        app.state.sweeper = sweeper
         try:
             yield
         finally:
+            sweeper.stop()
             scheduler.stop()
             db.dispose()
 

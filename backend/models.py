@@ -10,7 +10,7 @@ import uuid
 from datetime import UTC, datetime
 from typing import Any
 
-from sqlalchemy import JSON, Boolean, DateTime, Float, ForeignKey, Index, Integer, String, Text, false
+from sqlalchemy import JSON, BigInteger, Boolean, DateTime, Float, ForeignKey, Index, Integer, String, Text, false
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
 from contract.states import QUEUED, TERMINAL
@@ -40,6 +40,9 @@ class User(Base):
     max_particles: Mapped[int | None] = mapped_column(Integer, default=None)
     max_sweep_size: Mapped[int | None] = mapped_column(Integer, default=None)
     max_wall_time_s: Mapped[float | None] = mapped_column(Float, default=None)
+    # stored result bytes at or above which this user's new jobs are refused (`nacrelab user quota`;
+    # None: Settings.user_quota_bytes). Revision 0007.
+    quota_bytes: Mapped[int | None] = mapped_column(BigInteger, default=None)
     # No token of a disabled user is accepted until the user is enabled again (`nacrelab user disable`).
     # server_default: the rows of a registry from before revision 0002 are enabled users.
     disabled: Mapped[bool] = mapped_column(Boolean, default=False, server_default=false())
@@ -122,6 +125,12 @@ class Job(Base):
     # when DELETE /jobs/{id}/result removed the job's result and checkpoint files (None: not purged);
     # the record, its summary and its hash stay
     purged: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), default=None)
+    # the retention sweep skips a pinned job (PUT /jobs/{id}/pin); revision 0007
+    pinned: Mapped[bool] = mapped_column(Boolean, default=False, server_default=false())
+    # bytes the job's files take once it ended (result + trace; backend.quota.measure), recorded when
+    # the registry takes its outcome; None: not measured yet (a job of before 0007 until the first
+    # sweep measures it) or unfinished. A user's usage is the sum over their unpurged jobs.
+    stored_bytes: Mapped[int | None] = mapped_column(BigInteger, default=None)
 
     owner: Mapped[User] = relationship()
 

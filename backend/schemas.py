@@ -58,7 +58,12 @@ class JobPublic(BaseModel):
     sha256: str | None = Field(None, description="SHA-256 of the result file as its worker wrote it (succeeded "
                                                  "jobs; null for a result older than this field)")
     purged: datetime | None = Field(None, description="when the result files were purged (DELETE "
-                                                     "/jobs/{id}/result); null: not purged")
+                                                     "/jobs/{id}/result, or the retention sweep); null: not purged")
+    pinned: bool = Field(False, description="kept by the retention sweep (PUT /jobs/{id}/pin; DELETE to unpin); "
+                                            "a pinned result can still be purged by DELETE /jobs/{id}/result")
+    stored_bytes: int | None = Field(None, description="bytes the job's result and trace took on disk when it ended "
+                                                       "(counted in its owner's quota until purged); null: unfinished "
+                                                       "or not measured yet")
     links: JobLinks
 
 
@@ -83,6 +88,9 @@ class StudyPointPublic(BaseModel):
     job_id: str
     status: str
     summary: dict[str, Any] | None = None
+    purged: datetime | None = Field(None, description="when this point's result files were purged (its summary "
+                                                     "stays; re-submitting the study runs the point afresh); "
+                                                     "null: the result is stored or not there yet")
 
 
 class StudyAggregate(BaseModel):
@@ -111,6 +119,8 @@ class StudyPublic(StudyBrief):
 
     parameters: list[str] = Field(description="swept paths other than discretization.seed")
     jobs: list[StudyPointPublic]
+    purged_points: list[int] = Field([], description="indices of the points whose result files are gone "
+                                                     "(purged); their summaries still count in `aggregate`")
     aggregate: list[StudyAggregate]
 
 
@@ -123,10 +133,24 @@ class StudySubmitted(StudyPublic):
     deduplicated_jobs: int = Field(0, description="points served by an identical job of yours")
 
 
+class StoragePublic(BaseModel):
+    """What a user's stored results take, against their quota (docs/operations.md)."""
+
+    used_bytes: int = Field(description="bytes of stored results: the sum of `stored_bytes` over your jobs not purged")
+    quota_bytes: int | None = Field(description="new jobs are refused (409) while used_bytes is at or over this; "
+                                                "null: no quota")
+    free_bytes: int | None = Field(description="quota_bytes - used_bytes (0 at or over the quota); null: no quota")
+    stored_jobs: int = Field(description="jobs with a stored result")
+    pinned_jobs: int = Field(description="of your jobs not purged, those pinned (kept by the retention sweep)")
+    retention_days: int | None = Field(description="unpinned results are purged this many days after their job "
+                                                   "ended; null: kept until purged")
+
+
 class UserPublic(BaseModel):
     name: str
     is_admin: bool
     limits: dict[str, float | int]
+    storage: StoragePublic | None = Field(None, description="stored results against the quota")
 
 
 class Health(BaseModel):
@@ -158,7 +182,7 @@ def job_public(job: Job, prefix: str, progress: dict[str, Any] | None = None,
         started=aware(job.started), finished=aware(job.finished), wall_time_s=job.wall_time_s,
         wall_time_limit_s=job.wall_time_limit_s, particles=job.particles, spec_hash=job.spec_hash,
         engine_version=job.engine_version, sha256=job.result_sha256, purged=aware(job.purged),
-        links=job_links(job.id, prefix))
+        pinned=bool(job.pinned), stored_bytes=job.stored_bytes, links=job_links(job.id, prefix))
     if issubclass(cls, JobDetail):
         fields["spec"] = job.spec
     return cls(**fields, **extra)

@@ -23,6 +23,7 @@ from sqlalchemy.orm import Session
 
 from backend.core.config import Settings
 from backend.errors import InputError, input_error, reject_non_finite
+from backend.quota import check_quota
 from backend.models import Job, Study, StudyPoint, User, new_id
 from contract.jobfiles import write_spec
 from contract.states import ACTIVE
@@ -183,6 +184,7 @@ def submit_job(session: Session, settings: Settings, user: User, body: Any) -> t
     if existing is not None:
         return existing, True
     check_queue_room(session, user, limits, 1)
+    check_quota(session, settings, user, 1)  # after the dedupe: a duplicate stores nothing new
     return create_job(session, settings, user, spec, limits)
 
 
@@ -216,6 +218,7 @@ def submit_study(session: Session, settings: Settings, user: User, body: Any) ->
     digests = [_digest(s) for s in specs]
     new = len({d for d in digests if find_duplicate(session, user, d) is None})
     check_queue_room(session, user, limits, new)
+    check_quota(session, settings, user, new)  # a study counts as its new points
     base = study_spec.model_dump(mode="json", exclude={"sweep"})
     study = Study(id=new_id(), owner_id=user.id, owner=user, name=study_spec.name, spec=base,
                   sweep={k: list(v) for k, v in study_spec.sweep.items()})

@@ -21,6 +21,7 @@ from sqlalchemy.orm import Session
 from backend.core.config import Settings
 from backend.integrity import recorded_sha256
 from backend.models import Job
+from backend.quota import record_stored_bytes
 from backend.timeutil import aware, now
 from contract.jobfiles import read_outcome, write_outcome
 from contract.redis_schema import cancel_key, decode_progress, heartbeat_key, progress_key
@@ -59,6 +60,7 @@ def write_backend_outcome(settings: Settings, job: Job) -> None:
         outcome = read_outcome(path)
         if outcome is not None:
             _take_outcome(job, outcome)
+    record_stored_bytes(settings, job)  # the quota's count of what the job left on disk
 
 
 def apply_outcome(job: Job, outcome: dict[str, Any]) -> None:
@@ -134,6 +136,7 @@ def sync_job(session: Session, settings: Settings, r: redis.Redis | None, job: J
             # between two polls would otherwise keep the report of the poll before (e.g. "0 %")
             _read_progress(r, job)
         apply_outcome(job, outcome)
+        record_stored_bytes(settings, job)  # the result is in place before its outcome (backend.quota)
         if r is not None:
             try:  # the progress hash is not needed once the registry holds the outcome
                 r.delete(cancel_key(job.id))

@@ -6,6 +6,9 @@
 - `user list [--json]`: name, admin, created, last used, disabled, live tokens, expiry; never a token.
 - `user revoke NAME`: delete every token of that user (their jobs and studies stay).
 - `user disable NAME` / `user enable NAME`: no token of theirs is accepted until enabled again.
+- `user quota NAME [BYTES|unlimited|none]`: set the user's own disk quota on stored results (50G,
+  500MiB, an integer of bytes; `none`: back to the service default `NACRELAB_USER_QUOTA_BYTES`), or,
+  without a value, show their usage and quota.
 
 Tokens are stored only as SHA-256 digests. Exit codes: 0 done, 1 no such user / already exists,
 2 bad arguments.
@@ -19,7 +22,7 @@ import sys
 from collections.abc import Callable
 from datetime import datetime
 
-COMMANDS = ("add", "token", "list", "revoke", "disable", "enable")
+COMMANDS = ("add", "token", "list", "revoke", "disable", "enable", "quota")
 
 
 def add_parser(sub: argparse._SubParsersAction, common: Callable[[argparse.ArgumentParser], argparse.ArgumentParser]
@@ -43,6 +46,11 @@ def add_parser(sub: argparse._SubParsersAction, common: Callable[[argparse.Argum
                        ("disable", "refuse every token of the user until enabled"),
                        ("enable", "accept the user's tokens again")):
         common(us.add_parser(name, help=what)).add_argument("name")
+    q = common(us.add_parser("quota", help="set (or show) the user's disk quota on stored results"))
+    q.add_argument("name")
+    q.add_argument("bytes", nargs="?", default=None, metavar="BYTES|none",
+                   help="50G, 500MiB, 1000000 (k/M/G/T: powers of 1000; KiB/MiB/GiB/TiB: of 1024), unlimited, "
+                        "or none for the service default (NACRELAB_USER_QUOTA_BYTES); omitted: show usage and quota")
 
 
 def _when(d: datetime | None, never: str = "never") -> str:
@@ -77,7 +85,39 @@ def _check_expires(args: argparse.Namespace) -> bool:
     return True
 
 
-def _run(session, args: argparse.Namespace, name: str | None) -> int:  # noqa: ANN001 (Session)
+def _parse_quota(args: argparse.Namespace) -> tuple[bool, int | None]:
+    """(ok, bytes) of `user quota`'s value; the error printed when it is not one."""
+    from backend.core.config import QUOTA_BYTES_MAX, parse_bytes
+
+    if getattr(args, "bytes", None) is None:
+        return True, None
+    if args.bytes.strip().lower() == "unlimited":  # above any disk: no quota even where the default sets one
+        return True, QUOTA_BYTES_MAX
+    try:
+        return True, parse_bytes(args.bytes, "BYTES", "the service default, NACRELAB_USER_QUOTA_BYTES")
+    except ValueError as exc:
+        print(f"nacrelab user quota: {exc}", file=sys.stderr)
+        return False, None
+
+
+def _quota(session, settings, args: argparse.Namespace, name: str) -> None:  # noqa: ANN001
+    from backend import accounts
+    from backend.quota import human, usage_of
+
+    if args.bytes is not None:
+        accounts.set_quota(session, name, _parse_quota(args)[1])
+    user = accounts.get_user(session, name)
+    usage = usage_of(session, settings, user)
+    if usage.quota_bytes is None:
+        quota = "no quota"
+    else:
+        quota = f"quota {usage.quota_bytes} bytes ({human(usage.quota_bytes)})"
+    source = "own" if user.quota_bytes is not None else "service default"
+    print(f"{name}: {usage.used_bytes} bytes ({human(usage.used_bytes)}) stored in {usage.stored_jobs} job(s), "
+          f"{quota} ({source})")
+
+
+def _run(session, args: argparse.Namespace, name: str | None, settings=None) -> int:  # noqa: ANN001 (Session)
     from backend import accounts
     from backend.crud import UserExists, create_user
 
@@ -93,6 +133,8 @@ def _run(session, args: argparse.Namespace, name: str | None) -> int:  # noqa: A
         elif cmd == "revoke":
             n = accounts.revoke_tokens(session, name)
             print(f"revoked {n} token(s) of {name}")
+        elif cmd == "quota":
+            _quota(session, settings, args, name)
         else:
             changed = accounts.set_disabled(session, name, cmd == "disable")
             print(f"{name} {cmd}d" if changed else f"{name} was already {cmd}d")
@@ -109,7 +151,7 @@ def main(args: argparse.Namespace) -> int:
         print(f"nacrelab user: unknown command {args.user_command!r}", file=sys.stderr)
         return 2
     name = _name(args) if hasattr(args, "name") else None
-    if (hasattr(args, "name") and name is None) or not _check_expires(args):
+    if (hasattr(args, "name") and name is None) or not _check_expires(args) or not _parse_quota(args)[0]:
         return 2
-    with registry_session(args) as (_settings, session):
-        return _run(session, args, name)
+    with registry_session(args) as (settings, session):
+        return _run(session, args, name, settings)

@@ -7,10 +7,11 @@ The service has no secret of its own: tokens are random and stored hashed, so no
 
 from __future__ import annotations
 
+import re
 from functools import lru_cache
 from pathlib import Path
 
-from pydantic import AliasChoices, Field, model_validator
+from pydantic import AliasChoices, Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from contract import config as _paths
@@ -18,6 +19,49 @@ from contract import tasks
 from contract.jobfiles import JobFiles
 
 API_PREFIX = "/api/v1"
+RETENTION_ENV = "NACRELAB_RESULT_RETENTION_DAYS"
+QUOTA_ENV = "NACRELAB_USER_QUOTA_BYTES"
+RETENTION_DAYS_RANGE = (1, 36_500)
+QUOTA_BYTES_MAX = 1 << 60  # 1 EiB: far above any disk, below every database's BIGINT
+NONE_WORDS = ("", "none", "null", "off", "never", "unlimited")
+_UNITS = {"": 1, "b": 1, "k": 10**3, "kb": 10**3, "m": 10**6, "mb": 10**6, "g": 10**9, "gb": 10**9,
+          "t": 10**12, "tb": 10**12, "kib": 1 << 10, "mib": 1 << 20, "gib": 1 << 30, "tib": 1 << 40}
+_SIZE = re.compile(r"^\s*([0-9]+(?:\.[0-9]+)?)\s*([a-z]*)\s*$")
+
+
+def parse_retention_days(value: object, name: str = RETENTION_ENV) -> int | None:
+    """A retention in whole days, or None (keep forever: unset, empty, `none`). ValueError naming
+    `name`, the value and the allowed range otherwise."""
+    if value is None or (isinstance(value, str) and value.strip().lower() in NONE_WORDS):
+        return None
+    lo, hi = RETENTION_DAYS_RANGE
+    text = str(value).strip()
+    if isinstance(value, bool) or not (isinstance(value, int) or text.isdigit()) or not lo <= int(text) <= hi:
+        raise ValueError(f"{name} = {value!r}: allowed are whole days from {lo} to {hi}, "
+                         f"or none (keep results forever)")
+    return int(text)
+
+
+def parse_bytes(value: object, name: str = QUOTA_ENV, none: str = "no quota") -> int | None:
+    """A size in bytes, or None (no quota: unset, empty, `none`): an integer, or a number with a unit
+    (k, M, G, T: powers of 1000; KiB, MiB, GiB, TiB: powers of 1024; case-insensitive). ValueError
+    naming `name`, the value and the allowed range otherwise."""
+    if value is None or (isinstance(value, str) and value.strip().lower() in NONE_WORDS):
+        return None
+    allowed = (f"allowed are 0 to {QUOTA_BYTES_MAX} bytes, as an integer or with a unit (50G, 500MiB), "
+               f"or none ({none})")
+    if isinstance(value, bool):
+        raise ValueError(f"{name} = {value!r}: {allowed}")
+    if isinstance(value, int):
+        n = value
+    else:
+        m = _SIZE.match(str(value).lower())
+        if m is None or m.group(2) not in _UNITS:
+            raise ValueError(f"{name} = {value!r}: {allowed}")
+        n = int(float(m.group(1)) * _UNITS[m.group(2)])
+    if not 0 <= n <= QUOTA_BYTES_MAX:
+        raise ValueError(f"{name} = {value!r}: {allowed}")
+    return n
 
 
 class Settings(BaseSettings):
@@ -44,6 +88,19 @@ class Settings(BaseSettings):
     # memory, so the limit is the disk's: 16 GiB is a result of several million particles.
     max_upload_bytes: int = Field(16 << 30, ge=1024, description="worker upload size limit [bytes]")
 
+    # Durability (docs/operations.md, "Retention, quota and pins"): None keeps results forever and
+    # sets no quota. Read from the environment by the names below; a bad value stops the start with
+    # an error naming the variable, the value and the allowed range (`_retention_days`, `_quota`).
+    result_retention_days: int | None = Field(
+        None, description="purge the result of a finished, unpinned job this many days after it ended "
+                          f"({RETENTION_DAYS_RANGE[0]} to {RETENTION_DAYS_RANGE[1]}; None: keep forever)",
+        validation_alias=AliasChoices(RETENTION_ENV, "result_retention_days"))
+    user_quota_bytes: int | None = Field(
+        None, description="stored result bytes per user at or above which new jobs are refused (409); "
+                          "a user row may set its own (`nacrelab user quota`); None: no quota",
+        validation_alias=AliasChoices(QUOTA_ENV, "user_quota_bytes"))
+    retention_interval_s: float = Field(3600.0, gt=0, description="time between two retention sweeps [s]")
+
     # The dashboard's static files (served at / when the folder has an index.html).
     frontend_dir: Path = Field(Path(__file__).resolve().parents[2] / "frontend")
 
@@ -54,6 +111,16 @@ class Settings(BaseSettings):
                                  "newcomer's job waits behind at most this many")
     max_attempts: int = Field(3, ge=1, description="deliveries of one job before it is failed")
     heartbeat_grace_s: float = Field(10.0, ge=0, description="missing-heartbeat time before requeue [s]")
+
+    @field_validator("result_retention_days", mode="before")
+    @classmethod
+    def _retention_days(cls, value: object) -> int | None:
+        return parse_retention_days(value, RETENTION_ENV)
+
+    @field_validator("user_quota_bytes", mode="before")
+    @classmethod
+    def _quota(cls, value: object) -> int | None:
+        return parse_bytes(value, QUOTA_ENV)
 
     @model_validator(mode="after")
     def _fill_locations(self) -> Settings:

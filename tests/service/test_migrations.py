@@ -499,3 +499,43 @@ def test_0006_keeps_every_worker_token_of_0005_valid(tmp_path: Path, db_url: str
             {"id", "name", "token_hash", "created", "last_used"}
     finally:
         engine.dispose()
+
+
+def test_0007_adds_pins_stored_bytes_and_quotas_and_keeps_every_row(tmp_path: Path, db_url: str | None) -> None:
+    """Revision 0007 (jobs.pinned, jobs.stored_bytes, users.quota_bytes) on a registry at 0006 with the
+    last release's rows: every row stays; no job is pinned (the retention applies to all), none has
+    its stored bytes measured (the first sweep measures them: backend.retention), no user has a quota
+    of their own (the service default applies); head is the models; down to 0006 with the same rows."""
+    from alembic import command
+
+    from backend.retention import measure_unrecorded
+
+    settings = make_settings(tmp_path, db_url)
+    engine = make_engine(settings)
+    try:
+        migrations.upgrade(engine, "0006_worker_token_state")
+        written = write_previous_release_registry(settings)
+        before = rows(engine)
+        migrations.upgrade(engine, "0007_retention_quota")
+        assert revision_of(engine) == ["0007_retention_quota"] and rows(engine) == before
+        with engine.connect() as c:
+            assert [tuple(r) for r in c.execute(text("SELECT pinned, stored_bytes FROM jobs"))] == [(False, None)] * 7
+            assert [r[0] for r in c.execute(text("SELECT quota_bytes FROM users"))] == [None] * 3
+        migrations.upgrade(engine)
+        assert schema_diff(engine, Base.metadata) == []
+        # the sweep measures the finished jobs of before the revision (their files are absent here: 0 bytes)
+        finished = [i for i, (_, status) in written["jobs"].items() if status in ("succeeded", "failed", "cancelled")]
+        with Session(engine) as s:
+            assert measure_unrecorded(s, settings) == len(finished) > 0
+        with engine.connect() as c:
+            measured = dict(c.execute(text("SELECT id, stored_bytes FROM jobs")).all())
+        assert {i for i, b in measured.items() if b is not None} == set(finished)
+        with engine.begin() as c:
+            c.execute(text("UPDATE jobs SET stored_bytes = NULL"))
+        with migrations.migration_transaction(engine) as conn:
+            command.downgrade(migrations.alembic_config(conn), "0006_worker_token_state")
+        assert revision_of(engine) == ["0006_worker_token_state"] and rows(engine) == before
+        assert not {"pinned", "stored_bytes"} & {col["name"] for col in inspect(engine).get_columns("jobs")}
+        assert "quota_bytes" not in {col["name"] for col in inspect(engine).get_columns("users")}
+    finally:
+        engine.dispose()

@@ -8,7 +8,7 @@ from typing import Annotated, Any, Literal
 import redis
 from fastapi import APIRouter, Body, HTTPException, Path, Query, Request, Response, status
 from fastapi.responses import FileResponse
-from sqlalchemy import func, select
+from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
 from backend.api.deps import (
@@ -67,12 +67,16 @@ def live_progress(r: redis.Redis, job: Job) -> dict[str, Any] | None:
 
 
 @router.post("", status_code=status.HTTP_202_ACCEPTED, response_model=JobSubmitted, operation_id="submit_job",
-             openapi_extra=SPEC_BODY, responses=errors(401, 413, 422, 429))
+             openapi_extra=SPEC_BODY, responses=errors(401, 409, 413, 422, 429))
 def submit(session: SessionDep, settings: SettingsDep, user: CurrentUser,
            spec: Annotated[dict[str, Any], Body(description="a spec (DESIGN.md)")]) -> JobSubmitted:
     """Submit one spec: 202 with the job's id: a new job, or your identical one (same spec, same
     engine version; `deduplicated: true`) so that nothing is computed twice. Always 202, as the
-    contract says: a script that submits the same spec twice gets an accepted job both times."""
+    contract says: a script that submits the same spec twice gets an accepted job both times.
+
+    409 `quota_exceeded` when your stored results are at or over your disk quota
+    (NACRELAB_USER_QUOTA_BYTES, GET /me `storage`): the detail names the quota, the usage and how to
+    free space (DELETE /jobs/{id}/result). A deduplicated submission stores nothing and is accepted."""
     job, deduplicated = submit_job(session, settings, user, spec)
     return job_public(job, API_PREFIX, cls=JobSubmitted, deduplicated=deduplicated)
 
@@ -146,9 +150,11 @@ def _result_path(session: Session, settings: Settings, r: redis.Redis, user: Use
 @router.delete("/{job_id}/result", response_model=JobPublic, operation_id="purge_result",
                responses=errors(401, 404, 409, 422), summary="Purge the result files, keep the record")
 def purge(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser, job_id: JobId) -> JobPublic:
-    """Remove a finished job's result, checkpoint and trace files (backend.purge): the record, summary
-    and recorded SHA-256 stay, `purged` gives the time, and an identical spec submitted again runs
-    afresh. 409 while the job is queued or running (cancel it first: DELETE /jobs/{id}). Idempotent."""
+    """Remove a finished job's result, checkpoint and trace files (backend.purge, the same code as the
+    retention sweep): the record, summary and recorded SHA-256 stay, `purged` gives the time, the
+    job's `stored_bytes` no longer count in your quota, and an identical spec submitted again runs
+    afresh. A pinned job is purged too (the pin only keeps the retention sweep away). 409 while the
+    job is queued or running (cancel it first: DELETE /jobs/{id}). Idempotent."""
     job = visible_job(session, user, job_id)
     sync_job(session, settings, r, job)
     try:
@@ -156,6 +162,36 @@ def purge(session: SessionDep, settings: SettingsDep, r: RedisDep, user: Current
     except NotFinished as exc:
         raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from None
     return job_public(job, API_PREFIX)
+
+
+def _set_pin(session: Session, settings: Settings, r: redis.Redis, user: User, job_id: str,
+             pinned: bool) -> JobPublic:
+    job = visible_job(session, user, job_id)
+    sync_job(session, settings, r, job)
+    # one UPDATE of the column alone: a retention sweep deciding at the same moment sees the pin or not
+    session.execute(update(Job).where(Job.id == job.id).values(pinned=pinned)
+                    .execution_options(synchronize_session=False))
+    session.commit()
+    session.refresh(job)
+    return job_public(job, API_PREFIX)
+
+
+@router.put("/{job_id}/pin", response_model=JobPublic, operation_id="pin_job", responses=ERRORS,
+            summary="Pin a job: the retention sweep keeps its result")
+def pin(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser, job_id: JobId) -> JobPublic:
+    """Keep this job's result when the retention rule (NACRELAB_RESULT_RETENTION_DAYS) would purge it;
+    `pinned` is true in the record. Any job, in any state (a queued job's pin applies once it ends);
+    its stored bytes still count in your quota, and DELETE /jobs/{id}/result still purges it.
+    Idempotent; the owner or an admin."""
+    return _set_pin(session, settings, r, user, job_id, True)
+
+
+@router.delete("/{job_id}/pin", response_model=JobPublic, operation_id="unpin_job", responses=ERRORS,
+               summary="Unpin a job: the retention rule applies to it again")
+def unpin(session: SessionDep, settings: SettingsDep, r: RedisDep, user: CurrentUser, job_id: JobId) -> JobPublic:
+    """The retention sweep may purge this job's result again (at its next run, if the job ended longer
+    ago than the retention). Idempotent; the owner or an admin."""
+    return _set_pin(session, settings, r, user, job_id, False)
 
 
 @router.get("/{job_id}/result.h5", response_class=FileResponse, operation_id="get_result",

@@ -49,7 +49,9 @@ def study_public(study: Study, cls: type[StudyPublic] = StudyPublic, **extra: An
     return cls(id=study.id, name=study.name, owner=study.owner.name, status=overall_status(counts),
                counts=counts, created=aware(study.created), sweep=study.sweep, parameters=parameters(study),
                jobs=[StudyPointPublic(index=p.index, params=p.params, job_id=p.job_id, status=p.job.status,
-                                      summary=p.job.summary) for p in study.points],
+                                      summary=p.job.summary, purged=aware(p.job.purged))
+                     for p in study.points],
+               purged_points=[p.index for p in study.points if p.job.purged is not None],
                aggregate=aggregate(study), **extra)
 
 
@@ -57,7 +59,9 @@ def study_public(study: Study, cls: type[StudyPublic] = StudyPublic, **extra: An
              operation_id="create_study", responses=errors(401, 409, 413, 422, 429))
 def submit(session: SessionDep, settings: SettingsDep, user: CurrentUser,
            body: Annotated[dict[str, Any], Body(description="spec fields plus sweep")]) -> StudySubmitted:
-    """One job per point of the product of the sweep lists (identical specs of yours are reused)."""
+    """One job per point of the product of the sweep lists (identical specs of yours are reused).
+    409 `quota_exceeded` when the study has new points and your stored results are at or over your
+    disk quota (a study made only of points you already have stores nothing and is accepted)."""
     study, dedup = submit_study(session, settings, user, body)
     return study_public(study, StudySubmitted, deduplicated_jobs=dedup)
 

@@ -4,19 +4,26 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
-from backend.api.deps import CurrentUser, SettingsDep
+from backend.api.deps import CurrentUser, SessionDep, SettingsDep
 from backend.api.responses import errors
-from backend.schemas import UserPublic
+from backend.quota import usage_of
+from backend.schemas import StoragePublic, UserPublic
 from backend.services import limits_for
 
 router = APIRouter(tags=["users"])
 
 
 @router.get("/me", response_model=UserPublic, operation_id="get_me", responses=errors(401))
-def read_me(user: CurrentUser, settings: SettingsDep) -> UserPublic:
-    """The token's user and the limits that apply to them."""
+def read_me(session: SessionDep, user: CurrentUser, settings: SettingsDep) -> UserPublic:
+    """The token's user, the limits that apply to them, and their stored results against their disk
+    quota (`storage`: used, quota, free, the retention in days; docs/operations.md)."""
     lim = limits_for(user, settings)
+    usage = usage_of(session, settings, user)
+    free = None if usage.quota_bytes is None else max(0, usage.quota_bytes - usage.used_bytes)
     return UserPublic(name=user.name, is_admin=user.is_admin, limits={
         "max_queued_jobs": lim.max_queued_jobs, "max_particles": lim.max_particles,
         "max_sweep_size": lim.max_sweep_size, "max_wall_time_s": lim.max_wall_time_s,
-        "max_body_bytes": settings.max_body_bytes})
+        "max_body_bytes": settings.max_body_bytes},
+        storage=StoragePublic(used_bytes=usage.used_bytes, quota_bytes=usage.quota_bytes, free_bytes=free,
+                              stored_jobs=usage.stored_jobs, pinned_jobs=usage.pinned_jobs,
+                              retention_days=settings.result_retention_days))
