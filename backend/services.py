@@ -23,8 +23,8 @@ from sqlalchemy.orm import Session
 
 from backend.core.config import Settings
 from backend.errors import InputError, input_error, reject_non_finite
-from backend.quota import check_quota
 from backend.models import Job, Study, StudyPoint, User, new_id
+from backend.quota import check_quota
 from contract.jobfiles import write_spec
 from contract.states import ACTIVE
 from engine import provenance

@@ -24,6 +24,9 @@ HANDLERS = {
     "show": "nacrelab.cmd_jobs:main",
     "cancel": "nacrelab.cmd_jobs:main",
     "download": "nacrelab.cmd_jobs:main",
+    "purge": "nacrelab.cmd_jobs:main",
+    "pin": "nacrelab.cmd_jobs:main",
+    "unpin": "nacrelab.cmd_jobs:main",
 }
 
 
@@ -106,7 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     from nacrelab.cmd_jobs import add_parsers
 
-    add_parsers(sub, _common)  # jobs, show ID, cancel ID, download ID
+    add_parsers(sub, _common)  # jobs, show ID, cancel ID, download ID, purge ID, pin ID, unpin ID
     return p
 
 

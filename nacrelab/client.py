@@ -293,6 +293,11 @@ class Client:
             return Study(self, self._json("POST", "/studies", json=spec, spec=True))
         return Job(self, self._json("POST", "/jobs", json=spec, spec=True))
 
+    def me(self) -> dict[str, Any]:
+        """``GET /me``: your name, your limits and ``storage`` (stored result bytes, your quota, the
+        retention in days; docs/operations.md)."""
+        return self._json("GET", "/me")
+
     def job(self, job_id: str) -> Job:
         """The job with this id (fetched now); `NotFound` if you cannot see it."""
         return Job(self, self._json("GET", f"/jobs/{job_id}"))
@@ -515,6 +520,18 @@ class Job(_Remote):
             finally:
                 response.close()
                 tmp.unlink(missing_ok=True)
+
+    def purge(self) -> Job:
+        """``DELETE /jobs/{id}/result``: remove the finished job's result files (its record and summary
+        stay; its bytes no longer count in your quota). `APIError` 409 while it is queued or running."""
+        self.record.update(self.client._json("DELETE", f"/jobs/{self.id}/result"))
+        return self
+
+    def pin(self, pinned: bool = True) -> Job:
+        """``PUT /jobs/{id}/pin`` (``DELETE`` with `pinned=False`): the retention sweep keeps (again
+        may purge) this job's result. The job, refreshed."""
+        self.record.update(self.client._json("PUT" if pinned else "DELETE", f"/jobs/{self.id}/pin"))
+        return self
 
     def cancel(self) -> Job:
         """Cancel: a queued job ends `cancelled` at once; a running one is asked to stop and ends

@@ -1,4 +1,6 @@
-"""`nacrelab jobs | show ID | cancel ID | download ID`: a running service's jobs, over the client.
+"""`nacrelab jobs | show ID | cancel ID | download ID | purge ID | pin ID | unpin ID`: a running
+service's jobs, over the client. `jobs` ends with your stored bytes against your quota (on stderr,
+so the table on stdout stays the table).
 
 Every call goes through `nacrelab.client.Client` (`--url`, `--token`, else `NACRELAB_URL`,
 `NACRELAB_TOKEN`). Errors are one line on stderr, `nacrelab <command>: <what went wrong>`, never a
@@ -78,9 +80,63 @@ def cmd_jobs(args: argparse.Namespace) -> int:
             print(jobs_table(records))
         else:
             print("no jobs" + (f" with status {args.status}" if args.status else ""), file=sys.stderr)
+        if not args.json:
+            line = storage_line(client)
+            if line:
+                print(line, file=sys.stderr)
         return 0
 
     return _run("jobs", args, body)
+
+
+def _bytes(n: int) -> str:
+    size = float(n)
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB"):
+        if size < 1024 or unit == "TiB":
+            return f"{n} B" if unit == "B" else f"{size:.1f} {unit}"
+        size /= 1024
+    return f"{n} B"
+
+
+def storage_line(client: Client) -> str | None:
+    """`stored results: 1.2 GiB of a 50.0 GiB quota (3 jobs, 1 pinned); retention 90 days`, from GET /me
+    (None where the service says nothing of storage: an older release)."""
+    try:
+        st = client.me().get("storage")
+    except (APIError, ConnectionFailed):
+        return None
+    if not isinstance(st, dict):
+        return None
+    quota = st.get("quota_bytes")
+    text = f"stored results: {_bytes(int(st.get('used_bytes') or 0))}"
+    text += f" of a {_bytes(int(quota))} quota" if isinstance(quota, int) else " (no quota)"
+    text += f" ({st.get('stored_jobs', 0)} jobs, {st.get('pinned_jobs', 0)} pinned)"
+    days = st.get("retention_days")
+    text += f"; unpinned results are purged {days} days after their job ended" if days else ""
+    if isinstance(quota, int) and int(st.get("used_bytes") or 0) >= quota:
+        text += "; at the quota: new jobs are refused until you purge some (nacrelab purge ID)"
+    return text
+
+
+def cmd_purge(args: argparse.Namespace) -> int:
+    def body(client: Client) -> int:
+        job = Job(client, {"id": args.id}).purge()
+        print(f"job {job.id}: result purged (record and summary kept)")
+        return 0
+
+    return _run("purge", args, body)
+
+
+def cmd_pin(args: argparse.Namespace) -> int:
+    pinned = args.command == "pin"
+
+    def body(client: Client) -> int:
+        job = Job(client, {"id": args.id}).pin(pinned)
+        print(f"job {job.id}: " + ("pinned (the retention sweep keeps its result)" if pinned
+                                   else "unpinned (the retention rule applies again)"))
+        return 0
+
+    return _run(args.command, args, body)
 
 
 def cmd_show(args: argparse.Namespace) -> int:
@@ -145,7 +201,8 @@ def cmd_download(args: argparse.Namespace) -> int:
     return _run("download", args, body)
 
 
-HANDLERS = {"jobs": cmd_jobs, "show": cmd_show, "cancel": cmd_cancel, "download": cmd_download}
+HANDLERS = {"jobs": cmd_jobs, "show": cmd_show, "cancel": cmd_cancel, "download": cmd_download,
+            "purge": cmd_purge, "pin": cmd_pin, "unpin": cmd_pin}
 
 
 def main(args: argparse.Namespace) -> int:
@@ -153,7 +210,7 @@ def main(args: argparse.Namespace) -> int:
 
 
 def add_parsers(sub: Any, common: Callable[[argparse.ArgumentParser], argparse.ArgumentParser]) -> None:
-    """The four subcommands' arguments (called by `nacrelab.cli.build_parser`)."""
+    """The subcommands' arguments (called by `nacrelab.cli.build_parser`)."""
 
     def client_flags(s: argparse.ArgumentParser) -> argparse.ArgumentParser:
         s.add_argument("--url", default=None, help="service URL (default: $NACRELAB_URL or http://127.0.0.1:8000)")
@@ -173,6 +230,11 @@ def add_parsers(sub: Any, common: Callable[[argparse.ArgumentParser], argparse.A
 
     s = client_flags(sub.add_parser("cancel", help="cancel a queued or running job"))
     s.add_argument("id")
+
+    for name, what in (("purge", "remove a finished job's result files (its record and summary stay)"),
+                       ("pin", "keep a job's result through the retention sweep"),
+                       ("unpin", "let the retention rule purge a job's result again")):
+        client_flags(sub.add_parser(name, help=what)).add_argument("id")
 
     s = client_flags(sub.add_parser("download", help="save a job's result file, curves or a particle export"))
     s.add_argument("id")

@@ -52,6 +52,7 @@ OPERATION_IDS = {
     ("get", "/api/v1/jobs/{job_id}/plots/{name}"): "get_job_plot",
     ("get", "/api/v1/jobs/{job_id}/live"): "get_job_live", ("get", "/api/v1/jobs/{job_id}/verify"): "verify_result",
     ("delete", "/api/v1/jobs/{job_id}/result"): "purge_result",
+    ("put", "/api/v1/jobs/{job_id}/pin"): "pin_job", ("delete", "/api/v1/jobs/{job_id}/pin"): "unpin_job",
     ("get", "/api/v1/compare"): "compare_jobs",
     ("post", "/api/v1/studies"): "create_study", ("get", "/api/v1/studies"): "list_studies",
     ("get", "/api/v1/studies/{study_id}"): "get_study", ("delete", "/api/v1/studies/{study_id}"): "cancel_study",

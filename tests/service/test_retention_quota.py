@@ -318,3 +318,43 @@ def test_the_api_refuses_to_start_with_a_bad_retention(tmp_path: Path) -> None:
         server.start()
     log = next(data.glob("uvicorn-*.log")).read_text()
     assert "NACRELAB_RESULT_RETENTION_DAYS = '-3': allowed are whole days from 1 to 36500" in log
+
+
+def test_cli_pin_purge_and_the_storage_line_of_jobs(tmp_path: Path, flushed_redis: redis.Redis) -> None:
+    """`nacrelab pin | unpin | purge ID`, `nacrelab jobs`' storage line and `nacrelab submit`'s quota
+    refusal, against a real uvicorn process with a 1-byte quota and a 7-day retention."""
+    import json
+
+    a = Api(make_settings(tmp_path))
+    try:
+        job = finished_job(a, bulk(seed=91))
+        token = a.tokens["alice"]
+    finally:
+        a.close()
+    data = tmp_path / "data"
+    server = Server({"NACRELAB_DATA_DIR": str(data), "REDIS_URL": REDIS_URL, "NACRELAB_USER_QUOTA_BYTES": "1",
+                     "NACRELAB_RESULT_RETENTION_DAYS": "7"}).start()
+    env = {**os.environ, "NACRELAB_URL": server.url, "NACRELAB_TOKEN": token}
+
+    def cli(*args: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run([sys.executable, "-m", "nacrelab.cli", *args], env=env, cwd=ROOT, capture_output=True,
+                              text=True, timeout=120)
+
+    try:
+        r = cli("pin", job["id"])
+        assert r.returncode == 0 and r.stdout.strip() == f"job {job['id']}: pinned (the retention sweep keeps its result)"
+        r = cli("jobs")
+        assert r.returncode == 0 and r.stdout.splitlines()[1].startswith(job["id"])
+        assert (f"stored results: {job['stored_bytes'] / 1024:.1f} KiB of a 1 B quota (1 jobs, 1 pinned); unpinned "
+                "results are purged 7 days after their job ended; at the quota") in r.stderr
+        spec = tmp_path / "new.json"
+        spec.write_text(json.dumps(bulk(seed=92)))
+        r = cli("submit", str(spec))
+        assert r.returncode == 1 and "409" in r.stderr and "at or over the quota of 1 bytes" in r.stderr
+        assert cli("unpin", job["id"]).returncode == 0
+        r = cli("purge", job["id"])
+        assert r.returncode == 0 and r.stdout.strip() == f"job {job['id']}: result purged (record and summary kept)"
+        assert "stored results: 0 B of a 1 B quota (0 jobs, 0 pinned)" in cli("jobs").stderr
+        assert cli("submit", str(spec)).returncode == 0
+    finally:
+        server.stop()
