@@ -342,7 +342,8 @@ def test_cli_pin_purge_and_the_storage_line_of_jobs(tmp_path: Path, flushed_redi
 
     try:
         r = cli("pin", job["id"])
-        assert r.returncode == 0 and r.stdout.strip() == f"job {job['id']}: pinned (the retention sweep keeps its result)"
+        assert r.returncode == 0
+        assert r.stdout.strip() == f"job {job['id']}: pinned (the retention sweep keeps its result)"
         r = cli("jobs")
         assert r.returncode == 0 and r.stdout.splitlines()[1].startswith(job["id"])
         assert (f"stored results: {job['stored_bytes'] / 1024:.1f} KiB of a 1 B quota (1 jobs, 1 pinned); unpinned "
