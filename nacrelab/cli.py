@@ -124,7 +124,19 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         print(f"nacrelab {args.command}: not implemented yet", file=sys.stderr)
         return 2
-    return int(getattr(module, func_name)(args) or 0)
+    from pydantic import ValidationError
+
+    try:
+        return int(getattr(module, func_name)(args) or 0)
+    except ValidationError as exc:
+        if exc.title != "Settings":
+            raise
+        # a bad NACRELAB_* setting: one line per field naming the variable, the value and the range
+        # (the validators' own text), not a traceback
+        for err in exc.errors():
+            print(f"nacrelab {args.command}: configuration: {err['msg'].removeprefix('Value error, ')}",
+                  file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -122,3 +122,16 @@ def test_simulate_stamps_provenance_in_the_summary_and_the_file(tmp_path):
         got[name] = summary
     a, b = got.values()
     assert a["spec_hash"] == b["spec_hash"] == provenance.spec_hash({"name": "x", **spec})
+
+
+def test_a_bad_setting_is_one_line_naming_the_variable_not_a_traceback(tmp_path):
+    """A bad NACRELAB_* environment value stops a command with exit 2 and the validator's message
+    (the variable, the value, the allowed range) on stderr, for any command that reads the settings."""
+    env = {**os.environ, "NACRELAB_RESULT_RETENTION_DAYS": "-3", "NACRELAB_DATA_DIR": str(tmp_path)}
+    r = subprocess.run([str(BIN), "user", "list"], capture_output=True, text=True, env=env, timeout=120)
+    assert r.returncode == 2, r.stderr
+    assert "Traceback" not in r.stderr
+    assert "NACRELAB_RESULT_RETENTION_DAYS = '-3'" in r.stderr and "36500" in r.stderr, r.stderr
+    env = {**os.environ, "NACRELAB_USER_QUOTA_BYTES": "lots", "NACRELAB_DATA_DIR": str(tmp_path)}
+    r = subprocess.run([str(BIN), "user", "list"], capture_output=True, text=True, env=env, timeout=120)
+    assert r.returncode == 2 and "Traceback" not in r.stderr and "NACRELAB_USER_QUOTA_BYTES" in r.stderr, r.stderr
