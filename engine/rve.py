@@ -102,6 +102,8 @@ def rve_sizing(aspect_ratio: float, tablet_fraction: float, thickness_layers: in
     g_d = float(gap_width_diameters)
     for _ in range(50):
         x = math.sqrt(n_pack * math.pi * c3 * phi / (12.0 * density * rho * layers))
+        if x == 0.0:  # φ near the smallest float underflows the product: sqrt(φ) apart stays > 0
+            x = math.sqrt(n_pack * math.pi * c3 / (12.0 * density * rho * layers)) * math.sqrt(phi)
         if gap_width_t is not None:
             g_d = float(gap_width_t) * x
         f = min((g_d + 1.0) * phi / (rho * x), 0.9)

@@ -281,3 +281,20 @@ def test_solver_strain_step_default_is_the_engine_default() -> None:
     assert Solver().strain_step_max == config.STRAIN_STEP_MAX
     assert Solver().arrest_strain_fraction == config.ARREST_STRAIN_FRACTION
     assert Solver().damping == config.DEFAULT_DAMPING
+
+
+@pytest.mark.parametrize("path,value,particles,field", [
+    # the open ends of the ranges at the last representable float: the scene check must name a field
+    # (the API fuzz found 5e-324 underflowing the RVE sizing to a division by zero)
+    ("geometry.tablet_fraction", 5e-324, 100, "geometry.tablet_fraction"),
+    ("geometry.tablet_fraction", math.nextafter(1.0, 0.0), 100, "discretization.particles"),
+    ("geometry.overlap_ratio", 5e-324, 20000, "geometry.overlap_ratio"),
+    ("geometry.end_gap_width", 5e-324, 20000, "geometry.end_gap_width"),
+])
+def test_smallest_floats_at_open_bounds_give_field_errors(path, value, particles, field):
+    data = copy.deepcopy(EXAMPLE)
+    data["discretization"]["particles"] = particles
+    section, _, key = path.rpartition(".")
+    data[section][key] = value
+    errs = errors_of(data)
+    assert [e["field"] for e in errs] == [field], errs
