@@ -7,10 +7,15 @@ any left). A user's usage is the sum over their jobs not purged: one indexed SQL
 no folder walked per request.
 
 A submission that would store something new (a new job, a study with at least one new point) is
-refused with 409 while the usage is at or over the quota; one answered by an identical job of yours
-(deduplicated) stores nothing and is accepted. Jobs still queued or running are not counted until
-they end, so a user just under the quota may queue several jobs at once: the quota bounds what is
-stored when a submission is made, not what those jobs will add.
+refused with 409 while the projected usage is at or over the quota; one answered by an identical job
+of yours (deduplicated) stores nothing and is accepted. The projected usage is the stored bytes plus
+what the user's unfinished jobs (queued, dispatched, running) are expected to add: their particles
+times this registry's measured bytes per particle (the sum of `stored_bytes` over the sum of
+`particles` of the finished jobs with a measured result, any user's). The estimate is the mean of
+what this server stored, so a job of many more states than usual is under-counted; a fresh
+registry with no measured result has no estimate and counts unfinished jobs as 0 until its first
+result. A submission is checked against what was stored and reserved before it, so one submission
+(a job, a study of at most `max_sweep_size` points) may still carry the usage past the quota.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from sqlalchemy.orm import Session
 from backend.core.config import API_PREFIX, QUOTA_ENV, Settings
 from backend.errors import InputError
 from backend.models import Job, User
+from contract.states import TERMINAL
 
 
 @dataclass(frozen=True)
@@ -31,10 +37,21 @@ class Usage:
     quota_bytes: int | None  # None: no quota
     stored_jobs: int  # jobs with a stored result (not purged, stored_bytes > 0)
     pinned_jobs: int
+    reserved_bytes: int = 0  # what the user's unfinished jobs are expected to store (`reserved_bytes`)
+    unfinished_jobs: int = 0  # queued, dispatched or running
+
+    @property
+    def projected_bytes(self) -> int:
+        return self.used_bytes + self.reserved_bytes
 
     @property
     def over(self) -> bool:
-        return self.quota_bytes is not None and self.used_bytes >= self.quota_bytes
+        return self.quota_bytes is not None and self.projected_bytes >= self.quota_bytes
+
+    @property
+    def free_bytes(self) -> int | None:
+        """quota - projected usage (0 at or over the quota); None: no quota."""
+        return None if self.quota_bytes is None else max(0, self.quota_bytes - self.projected_bytes)
 
 
 def measure(settings: Settings, job: Job) -> int:
@@ -59,13 +76,34 @@ def quota_for(user: User, settings: Settings) -> int | None:
     return user.quota_bytes if user.quota_bytes is not None else settings.user_quota_bytes
 
 
+def bytes_per_particle(session: Session) -> float | None:
+    """This registry's stored bytes per requested particle over finished jobs with a measured result
+    (None: none yet). One indexed aggregate."""
+    stored, particles = session.execute(
+        select(func.coalesce(func.sum(Job.stored_bytes), 0), func.coalesce(func.sum(Job.particles), 0))
+        .where(Job.status.in_(TERMINAL), Job.purged.is_(None), Job.stored_bytes > 0, Job.particles > 0)).one()
+    return float(stored) / float(particles) if particles else None
+
+
+def reserved_of(session: Session, user: User) -> tuple[int, int]:
+    """(bytes the user's unfinished jobs are expected to store, how many there are)."""
+    particles, count = session.execute(
+        select(func.coalesce(func.sum(Job.particles), 0), func.count())
+        .where(Job.owner_id == user.id, Job.status.not_in(TERMINAL))).one()
+    if not count:
+        return 0, 0
+    per = bytes_per_particle(session)
+    return (0 if per is None else int(round(per * float(particles)))), int(count)
+
+
 def usage_of(session: Session, settings: Settings, user: User) -> Usage:
     live = (Job.owner_id == user.id, Job.purged.is_(None))
     used, stored = session.execute(select(func.coalesce(func.sum(Job.stored_bytes), 0),
                                           func.count(Job.stored_bytes).filter(Job.stored_bytes > 0))
                                    .where(*live)).one()
     pinned = session.scalar(select(func.count()).select_from(Job).where(*live, Job.pinned == true())) or 0
-    return Usage(int(used or 0), quota_for(user, settings), int(stored or 0), int(pinned))
+    reserved, unfinished = reserved_of(session, user)
+    return Usage(int(used or 0), quota_for(user, settings), int(stored or 0), int(pinned), reserved, unfinished)
 
 
 def human(n: int) -> str:
@@ -88,15 +126,18 @@ def check_quota(session: Session, settings: Settings, user: User, new_jobs: int)
         return
     quota = usage.quota_bytes
     source = "this user's own quota (nacrelab user quota)" if user.quota_bytes is not None else QUOTA_ENV
+    pending = (f" plus about {usage.reserved_bytes} bytes ({human(usage.reserved_bytes)}) that {usage.unfinished_jobs} "
+               "unfinished job(s) are expected to store" if usage.unfinished_jobs else "")
     raise InputError([{
-        "field": "quota", "loc": ["body"], "value": usage.used_bytes,
-        "allowed": f"< {quota} bytes of stored results",
+        "field": "quota", "loc": ["body"], "value": usage.projected_bytes,
+        "allowed": f"< {quota} bytes of stored and expected results",
         "msg": (f"stored results of {user.name}: {usage.used_bytes} bytes ({human(usage.used_bytes)}) in "
-                f"{usage.stored_jobs} job(s), at or over the quota of {quota} bytes ({human(quota)}, {source}); "
-                f"{new_jobs} new job(s) refused. Free space by purging results you no longer need "
-                f"(DELETE {API_PREFIX}/jobs/{{id}}/result); pinned jobs (PUT/DELETE {API_PREFIX}/jobs/{{id}}/pin) "
-                "are kept by the retention sweep but still count. An identical spec of yours is still "
-                "accepted (deduplicated): it stores nothing new"),
+                f"{usage.stored_jobs} job(s){pending}, at or over the quota of {quota} bytes ({human(quota)}, "
+                f"{source}); {new_jobs} new job(s) refused. Free space by purging results you no longer need "
+                f"(DELETE {API_PREFIX}/jobs/{{id}}/result) or wait for your running jobs to end; pinned jobs "
+                f"(PUT/DELETE {API_PREFIX}/jobs/{{id}}/pin) are kept by the retention sweep but still count. An "
+                "identical spec of yours is still accepted (deduplicated): it stores nothing new"),
         "type": "quota_exceeded", "quota_bytes": quota, "usage_bytes": usage.used_bytes,
+        "reserved_bytes": usage.reserved_bytes, "unfinished_jobs": usage.unfinished_jobs,
         "stored_jobs": usage.stored_jobs, "pinned_jobs": usage.pinned_jobs,
         "free_space": f"DELETE {API_PREFIX}/jobs/{{id}}/result"}], status_code=409)

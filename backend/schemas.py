@@ -137,9 +137,13 @@ class StoragePublic(BaseModel):
     """What a user's stored results take, against their quota (docs/operations.md)."""
 
     used_bytes: int = Field(description="bytes of stored results: the sum of `stored_bytes` over your jobs not purged")
-    quota_bytes: int | None = Field(description="new jobs are refused (409) while used_bytes is at or over this; "
-                                                "null: no quota")
-    free_bytes: int | None = Field(description="quota_bytes - used_bytes (0 at or over the quota); null: no quota")
+    quota_bytes: int | None = Field(description="new jobs are refused (409) while used_bytes + reserved_bytes is at "
+                                                "or over this; null: no quota")
+    free_bytes: int | None = Field(description="quota_bytes - used_bytes - reserved_bytes (0 at or over the quota); "
+                                               "null: no quota")
+    reserved_bytes: int = Field(0, description="what your unfinished jobs are expected to store: their particles times "
+                                               "this server's measured bytes per particle (0 before its first result)")
+    unfinished_jobs: int = Field(0, description="your jobs queued, dispatched or running")
     stored_jobs: int = Field(description="jobs with a stored result")
     pinned_jobs: int = Field(description="of your jobs not purged, those pinned (kept by the retention sweep)")
     retention_days: int | None = Field(description="unpinned results are purged this many days after their job "

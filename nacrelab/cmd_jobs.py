@@ -111,9 +111,12 @@ def storage_line(client: Client) -> str | None:
     text = f"stored results: {_bytes(int(st.get('used_bytes') or 0))}"
     text += f" of a {_bytes(int(quota))} quota" if isinstance(quota, int) else " (no quota)"
     text += f" ({st.get('stored_jobs', 0)} jobs, {st.get('pinned_jobs', 0)} pinned)"
+    reserved = int(st.get("reserved_bytes") or 0)
+    if st.get("unfinished_jobs"):
+        text += f", about {_bytes(reserved)} expected from {st['unfinished_jobs']} unfinished"
     days = st.get("retention_days")
     text += f"; unpinned results are purged {days} days after their job ended" if days else ""
-    if isinstance(quota, int) and int(st.get("used_bytes") or 0) >= quota:
+    if isinstance(quota, int) and int(st.get("used_bytes") or 0) + reserved >= quota:
         text += "; at the quota: new jobs are refused until you purge some (nacrelab purge ID)"
     return text
 

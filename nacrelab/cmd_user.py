@@ -113,8 +113,10 @@ def _quota(session, settings, args: argparse.Namespace, name: str) -> None:  # n
     else:
         quota = f"quota {usage.quota_bytes} bytes ({human(usage.quota_bytes)})"
     source = "own" if user.quota_bytes is not None else "service default"
-    print(f"{name}: {usage.used_bytes} bytes ({human(usage.used_bytes)}) stored in {usage.stored_jobs} job(s), "
-          f"{quota} ({source})")
+    pending = (f", about {usage.reserved_bytes} bytes ({human(usage.reserved_bytes)}) expected from "
+               f"{usage.unfinished_jobs} unfinished job(s)" if usage.unfinished_jobs else "")
+    print(f"{name}: {usage.used_bytes} bytes ({human(usage.used_bytes)}) stored in {usage.stored_jobs} job(s)"
+          f"{pending}, {quota} ({source})")
 
 
 def _run(session, args: argparse.Namespace, name: str | None, settings=None) -> int:  # noqa: ANN001 (Session)

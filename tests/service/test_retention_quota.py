@@ -166,8 +166,8 @@ def test_quota_refuses_a_new_job_names_quota_and_usage_accepts_a_duplicate_and_p
     used = first["stored_bytes"]
     assert used > 1000  # a real HDF5 result
     me = api.req("GET", "/me", "bob").json()["storage"]
-    assert me == {"used_bytes": used, "quota_bytes": 1, "free_bytes": 0, "stored_jobs": 1, "pinned_jobs": 0,
-                  "retention_days": DAYS}
+    assert me == {"used_bytes": used, "quota_bytes": 1, "free_bytes": 0, "reserved_bytes": 0, "unfinished_jobs": 0,
+                  "stored_jobs": 1, "pinned_jobs": 0, "retention_days": DAYS}
 
     r = api.req("POST", "/jobs", "bob", json=bulk(seed=52))
     assert r.status_code == 409, r.text
@@ -196,6 +196,30 @@ def test_quota_refuses_a_new_job_names_quota_and_usage_accepts_a_duplicate_and_p
     assert api.req("DELETE", f"/jobs/{first['id']}/result", "bob").status_code == 200
     assert api.req("GET", "/me", "bob").json()["storage"]["used_bytes"] == 0
     assert api.req("POST", "/jobs", "bob", json=bulk(seed=52)).status_code == 202
+
+
+def test_unfinished_jobs_count_at_the_registrys_bytes_per_particle(api: Api) -> None:
+    """A quota of 1.5 results: one stored result and one queued job of the same size project 2 results,
+    so the third submission is refused naming the reserved bytes; when the queued job is cancelled
+    (terminal, no result) its reservation is gone and the submission passes."""
+    first = finished_job(api, bulk(seed=81), "bob")
+    size = first["stored_bytes"]
+    with api.session() as s:
+        accounts.set_quota(s, "bob", size * 3 // 2)
+    queued = api.req("POST", "/jobs", "bob", json=bulk(seed=82))
+    assert queued.status_code == 202, queued.text
+    me = api.req("GET", "/me", "bob").json()["storage"]
+    # the registry's only measured job has the same particle count: the estimate is its size exactly
+    # (alice's own finished job would change the mean, so none is made here)
+    assert me["reserved_bytes"] == size and me["unfinished_jobs"] == 1 and me["free_bytes"] == 0, me
+    r = api.req("POST", "/jobs", "bob", json=bulk(seed=83))
+    assert r.status_code == 409, r.text
+    (detail,) = r.json()["detail"]
+    assert detail["reserved_bytes"] == size and detail["unfinished_jobs"] == 1 and detail["usage_bytes"] == size
+    assert f"about {size} bytes" in detail["msg"] and "1 unfinished job(s)" in detail["msg"]
+    assert api.req("DELETE", f"/jobs/{queued.json()['id']}", "bob").status_code == 200
+    assert api.req("GET", "/me", "bob").json()["storage"]["reserved_bytes"] == 0
+    assert api.req("POST", "/jobs", "bob", json=bulk(seed=83)).status_code == 202
 
 
 def test_a_users_own_quota_overrides_the_default_and_none_restores_it(api: Api) -> None:
