@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import sys
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -19,7 +20,7 @@ from backend import api_docs
 from backend.api.responses import content
 from backend.api.routes import analytic, health, integrity, jobs, live, queue, studies, users, worker
 from backend.broker import make_celery, make_redis
-from backend.core.config import API_PREFIX, Settings, get_settings
+from backend.core.config import API_PREFIX, Settings, get_settings, settings_error_lines
 from backend.db import Database
 from backend.errors import BodyLimitMiddleware, install_exception_handlers
 from backend.log_redaction import install as mask_secrets_in_logs
@@ -127,6 +128,14 @@ def __getattr__(name: str) -> Any:
     global _app
     if name == "app":
         if _app is None:
-            _app = create_app()
+            try:
+                _app = create_app()
+            except ValueError as exc:  # pydantic's ValidationError: a bad NACRELAB_* setting
+                lines = settings_error_lines(exc)
+                if lines is None:
+                    raise
+                # `uvicorn backend.main:app` would print a traceback: one line per setting, exit 2
+                print("\n".join(f"nacrelab api: {line}" for line in lines), file=sys.stderr)
+                raise SystemExit(2) from None
         return _app
     raise AttributeError(name)

@@ -126,18 +126,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     from pydantic import ValidationError
 
+    from backend.core.config import settings_error_lines
+
     try:
         return int(getattr(module, func_name)(args) or 0)
     except ValidationError as exc:
-        if exc.title != "Settings":
+        lines = settings_error_lines(exc)
+        if lines is None:
             raise
-        # a bad NACRELAB_* setting: one line per field naming the variable, the value and the range
-        # (the validators' own text), not a traceback
-        for err in exc.errors():
-            print(f"nacrelab {args.command}: configuration: {err['msg'].removeprefix('Value error, ')}",
-                  file=sys.stderr)
+        for line in lines:  # a bad NACRELAB_* setting: its own line, not a traceback
+            print(f"nacrelab {args.command}: {line}", file=sys.stderr)
         return 2
-
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -149,3 +149,13 @@ class Settings(BaseSettings):
 @lru_cache
 def get_settings() -> Settings:
     return Settings()
+
+
+def settings_error_lines(exc: Exception) -> list[str] | None:
+    """The lines that say what is wrong with a bad NACRELAB_* setting (the validators' own text: the
+    variable, the value and the range), one per field; None if `exc` is not a Settings error."""
+    from pydantic import ValidationError
+
+    if not isinstance(exc, ValidationError) or exc.title != "Settings":
+        return None
+    return [f"configuration: {err['msg'].removeprefix('Value error, ')}" for err in exc.errors()]

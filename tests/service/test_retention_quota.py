@@ -342,6 +342,8 @@ def test_the_api_refuses_to_start_with_a_bad_retention(tmp_path: Path) -> None:
         server.start()
     log = next(data.glob("uvicorn-*.log")).read_text()
     assert "NACRELAB_RESULT_RETENTION_DAYS = '-3': allowed are whole days from 1 to 36500" in log
+    # `uvicorn backend.main:app` run by hand: the one line and exit status 2, no traceback
+    assert "Traceback" not in log and server.proc.returncode == 2, log
 
 
 def test_cli_pin_purge_and_the_storage_line_of_jobs(tmp_path: Path, flushed_redis: redis.Redis) -> None:
