@@ -813,6 +813,19 @@ def _predicted(r: dict[str, Any]) -> bool:
     return PREDICTOR_TAG in (r.get("contact") or "")
 
 
+def _same_case(r: dict[str, Any], label: Any) -> tuple:
+    """What makes two rows the same case and packing, apart from the route's `label` (the contact
+    and solver tags of `contact`): the old-and-new tables pair rows by it."""
+    return (r["rho"], r["phi"], r["rho0"], r["Ei"], r["Si"], r["n_req"], r["seed"], r["som"], r["damp"],
+            r["ke"], _boundary(r), r["mu"], label)
+
+
+def _seq_index(seq_rows: list[dict[str, Any]] | None) -> dict[tuple, dict[str, Any]]:
+    """The sequential-linear initiation rows usable as Σ_init's reference, by cell, seed and packing."""
+    return {(s["rho0"], s["Ei"], s["seed"], s["n_req"], s["layers"]): s for s in (seq_rows or [])
+            if s["max_breaks"] <= INITIATION_EVENTS_MAX and s["init"] is not None}
+
+
 def predictor_table(rows: list[dict[str, Any]], select: Callable[[dict[str, Any]], bool] | None = None,
                     seq_rows: list[dict[str, Any]] | None = None) -> str:
     """Issue 23's old-and-new table: each row run with the static predictor (the default route to
@@ -827,24 +840,19 @@ def predictor_table(rows: list[dict[str, Any]], select: Callable[[dict[str, Any]
     if not new:
         return "_not run_\n"
 
-    def key(r: dict[str, Any], label: str) -> tuple:
-        return (r["rho"], r["phi"], r["rho0"], r["Ei"], r["Si"], r["n_req"], r["seed"], r["som"], r["damp"],
-                r["ke"], _boundary(r), r["mu"], label)
-
     def init(r: dict[str, Any]) -> str:
         return "n/a" if r["init"] is None else f"{r['init']:.3f}"
 
-    old = {key(r, r.get("contact") or ""): r for r in rows if select(r) and not _predicted(r)}
+    old = {_same_case(r, r.get("contact") or ""): r for r in rows if select(r) and not _predicted(r)}
     lines = ["| case | n | seed | boundary | explicit: steps | wall [s] | Σ_init/Σ_t | Σ_max/Σ_t | W/(Σ_t²/E_t) | "
              "regime | predicted: steps | wall [s] | Σ_init/Σ_t | Σ_max/Σ_t | W/(Σ_t²/E_t) | regime | "
              "steps new/old | Σ_init new/old | Σ_max new/old | W new/old | Σ_init seq.-lin. | "
              "explicit vs seq.-lin. | predicted vs seq.-lin. |", "|" + "---|" * 23]
-    seq = {(s["rho0"], s["Ei"], s["seed"], s["n_req"], s["layers"]): s for s in (seq_rows or [])
-           if s["max_breaks"] <= INITIATION_EVENTS_MAX and s["init"] is not None}
+    seq = _seq_index(seq_rows)
     for r in sorted(new, key=lambda r: (r["rho"], r["Ei"], r["rho0"], r["Si_abs_paper"], r["som"], r["n_req"],
                                         r["seed"])):
         label = ", ".join(p for p in (r.get("contact") or "").split(", ") if p != PREDICTOR_TAG)
-        o = old.get(key(r, label))
+        o = old.get(_same_case(r, label))
         if o is None:
             continue
         case = (f"Σ_i = {r['Si_abs_paper'] / 1e6:.0f} MPa" if r["rho"] == 14.0
@@ -868,24 +876,19 @@ def schedule_table(rows: list[dict[str, Any]], select: Callable[[dict[str, Any]]
     def parts(r: dict[str, Any]) -> list[str]:
         return [p for p in (r.get("contact") or "").split(", ") if p]
 
-    def key(r: dict[str, Any], label: tuple[str, ...]) -> tuple:
-        return (r["rho"], r["phi"], r["rho0"], r["Ei"], r["Si"], r["n_req"], r["seed"], r["som"], r["damp"],
-                r["ke"], _boundary(r), r["mu"], label)
-
     new = [r for r in rows if select(r) and any(p.startswith(SCHEDULE_TAG + " ") for p in parts(r))]
     if not new:
         return "_not run_\n"
-    by = {key(r, tuple(parts(r))): r for r in rows if select(r)}
-    seq = {(s["rho0"], s["Ei"], s["seed"], s["n_req"], s["layers"]): s for s in (seq_rows or [])
-           if s["max_breaks"] <= INITIATION_EVENTS_MAX and s["init"] is not None}
+    by = {_same_case(r, tuple(parts(r))): r for r in rows if select(r)}
+    seq = _seq_index(seq_rows)
     lines = ["| case | n | seed | explicit: steps | Σ_init/Σ_t | Σ_max/Σ_t | W/(Σ_t²/E_t) | predicted, one tolerance: "
              "steps | Σ_init/Σ_t | Σ_max/Σ_t | W/(Σ_t²/E_t) | schedule: steps | Σ_init/Σ_t | Σ_max/Σ_t | "
              "W/(Σ_t²/E_t) | regimes (explicit, one, schedule) | Σ_init seq.-lin. | explicit vs seq.-lin. | "
              "one tolerance vs seq.-lin. | schedule vs seq.-lin. |", "|" + "---|" * 20]
     for r in sorted(new, key=lambda r: (r["rho"], r["Ei"], r["rho0"], r["som"], r["n_req"], r["seed"])):
         rest = tuple(p for p in parts(r) if not p.startswith(SCHEDULE_TAG + " "))
-        one = by.get(key(r, rest))
-        plain = by.get(key(r, tuple(p for p in rest if p != PREDICTOR_TAG)))
+        one = by.get(_same_case(r, rest))
+        plain = by.get(_same_case(r, tuple(p for p in rest if p != PREDICTOR_TAG)))
         sq = seq.get((r["rho0"], r["Ei"], r["seed"], r["n_req"], r["layers"]))
 
         def cells(x: dict[str, Any] | None) -> str:
