@@ -64,9 +64,14 @@ def run_one(case: str, n: int, seed: int, setting: str) -> dict[str, Any]:
             **{q: d[q] for q in QUANTITIES}}
 
 
-def key(case: str, n: int, seed: int, setting: str) -> str:
+def normalised(setting: str) -> str:
+    """One spelling per setting ("1e-07" and "1E-7" are "1e-07"; "PEAK/TAIL" likewise)."""
     peak, tol = parse_setting(setting)
-    return f"{case}:{n}:{seed}:{tol:g}" if peak is None else f"{case}:{n}:{seed}:{peak:g}/{tol:g}"
+    return f"{tol:g}" if peak is None else f"{peak:g}/{tol:g}"
+
+
+def key(case: str, n: int, seed: int, setting: str) -> str:
+    return f"{case}:{n}:{seed}:{normalised(setting)}"
 
 
 def bias(rows: list[dict[str, Any]], q: str, tol: str, ref: str) -> tuple[float, float, float, int] | None:
@@ -122,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="settings (TOL or PEAK/TAIL, module docstring); the last is the reference")
     ap.add_argument("--refresh", action="store_true")
     a = ap.parse_args(argv)
-    tols = [key("", 0, 0, t).split(":", 3)[3] for t in a.tolerances.split(",")]  # normalised spelling
+    tols = [normalised(t) for t in a.tolerances.split(",")]
     rows = json.loads(CACHE.read_text()) if CACHE.exists() else {}
     for case in a.cases.split(","):
         for seed in range(1, a.seeds + 1):
