@@ -12,7 +12,6 @@ meet purge each job once and a pin set meanwhile wins.
 from __future__ import annotations
 
 import logging
-import threading
 from dataclasses import dataclass, field
 from datetime import datetime, timedelta
 
@@ -22,6 +21,7 @@ from sqlalchemy.orm import Session
 from backend.core.config import Settings
 from backend.db import Database
 from backend.models import Job
+from backend.periodic import Periodic
 from backend.purge import purge_result
 from backend.quota import measure
 from backend.timeutil import now
@@ -76,14 +76,19 @@ def sweep(session: Session, settings: Settings, at: datetime | None = None) -> S
     return report
 
 
-class Sweeper:
+class Sweeper(Periodic):
     """The sweep in a daemon thread of the API process: once at start, then every interval."""
 
+    name = "nacrelab-retention"
+    log = log
+
     def __init__(self, settings: Settings, db: Database) -> None:
+        super().__init__()
         self.settings, self.db = settings, db
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
         self.sweeps = 0
+
+    def interval_s(self) -> float:
+        return self.settings.retention_interval_s
 
     def run_once(self) -> SweepReport | None:
         try:
@@ -95,16 +100,5 @@ class Sweeper:
         finally:
             self.sweeps += 1
 
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            self.run_once()
-            self._stop.wait(self.settings.retention_interval_s)
-
-    def start(self) -> None:
-        self._thread = threading.Thread(target=self._run, name="nacrelab-retention", daemon=True)
-        self._thread.start()
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=10)
+    def round(self) -> None:
+        self.run_once()

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import logging
 import os
-import threading
 import uuid
 
 import redis
@@ -17,6 +16,7 @@ from celery import Celery
 from backend.core.config import Settings
 from backend.db import Database
 from backend.dispatcher import dispatch_once
+from backend.periodic import Periodic
 from backend.reaper import reap, recover_on_startup
 from backend.sync import sync_active
 from contract.redis_schema import SCHEDULER_LOCK
@@ -27,13 +27,18 @@ _RENEW = """if redis.call('get', KEYS[1]) == ARGV[1] then
   return redis.call('pexpire', KEYS[1], ARGV[2]) else return 0 end"""
 
 
-class Scheduler:
+class Scheduler(Periodic):
+    name = "nacrelab-scheduler"
+    log = log
+
     def __init__(self, settings: Settings, db: Database, r: redis.Redis, celery: Celery) -> None:
+        super().__init__()
         self.settings, self.db, self.redis, self.celery = settings, db, r, celery
         self.owner = f"{os.getpid()}-{uuid.uuid4().hex[:8]}"
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
         self._recovered = False
+
+    def interval_s(self) -> float:
+        return self.settings.scheduler_interval_s
 
     def _hold_lock(self) -> bool:
         # a killed holder's lock lapses after this; ticks are far shorter
@@ -53,25 +58,13 @@ class Scheduler:
             reap(session, self.settings, self.redis)
             dispatch_once(session, self.settings, self.redis, self.celery)
 
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            try:
-                if self._hold_lock():
-                    self.tick()
-            except Exception:  # keep the loop alive through outages
-                log.exception("scheduler tick failed")
-            self._stop.wait(self.settings.scheduler_interval_s)
+    def round(self) -> None:
+        if self._hold_lock():
+            self.tick()
+
+    def finish(self) -> None:
         try:
             if self.redis.get(SCHEDULER_LOCK) == self.owner:
                 self.redis.delete(SCHEDULER_LOCK)
         except redis.RedisError:
             pass
-
-    def start(self) -> None:
-        self._thread = threading.Thread(target=self._run, name="nacrelab-scheduler", daemon=True)
-        self._thread.start()
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=10)
