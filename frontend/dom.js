@@ -52,3 +52,14 @@ export function fmtTime(iso) {
 export function badge(status) {
   return h("span", { class: `badge ${status}`, text: status });
 }
+
+/** Bytes in binary units as the API and the CLI write them (backend/quota.py human): 512 B, 1.5 MiB. */
+export function fmtBytes(n) {
+  if (typeof n !== "number" || !Number.isFinite(n) || n < 0) return "–";
+  let size = n;
+  for (const unit of ["B", "KiB", "MiB", "GiB", "TiB", "PiB"]) {
+    if (size < 1024 || unit === "PiB") return unit === "B" ? `${n} B` : `${size.toFixed(1)} ${unit}`;
+    size /= 1024;
+  }
+  return `${n} B`;
+}

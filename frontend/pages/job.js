@@ -1,5 +1,7 @@
 // The job page (#/jobs/<id>): status and progress, the curves (live while it runs, the result's
-// after), the summary, analytic and cost panels, downloads, the broken-bond map and the deformed cell.
+// after), the summary, analytic and cost panels, downloads, the broken-bond map and the deformed cell;
+// the result's stored size, Pin / Unpin and Delete result (job_storage.js): a purged result's page
+// keeps the record and the summary and says when the files went, instead of plots that cannot load.
 
 import { api } from "../api.js";
 import { cellView } from "../cell.js";
@@ -11,6 +13,7 @@ import { hasPath } from "../schema.js";
 import { TERMINAL, errorPanel, ownerOf, plotCard, poller } from "../ui.js";
 import { downloadButtons, jobHead } from "./job_bar.js";
 import { analyticPanel, costPanel, summaryPanel } from "./job_panels.js";
+import { storageControls, storageKey } from "./job_storage.js";
 
 // Plot names of the API's plot endpoints (backend/plots.py: JOB_PLOTS).
 export const JOB_PLOTS = { stress: "stress_strain", broken: "broken_bonds", map: "broken_bonds_map" };
@@ -35,11 +38,12 @@ export function pageJob(app, id) {
   const analyticBox = h("div", { class: "panel", id: "analytic-panel" });
   const costBox = h("div", { class: "panel", id: "cost-panel" });
   const downloads = h("div", { class: "downloads", id: "downloads" });
+  const storageBox = h("div", { class: "toolbar storage-bar", id: "job-storage" });
   const specBox = h("pre", { class: "spec mono", id: "spec-json" });
   const plotsRow = h("div", { class: "grid-2" }, stress.card, broken.card);
   const mapRow = h("div", {}, h("div", { class: "toolbar", style: "margin-bottom:.6rem" }, mapBtn, cellBtn),
     h("div", { class: "grid-maps" }, map.card, cell.card));
-  root.append(head, h("div", { class: "panel" }, progressBox, live, downloads), plotsRow,
+  root.append(head, h("div", { class: "panel" }, progressBox, live, downloads, storageBox), plotsRow,
     h("div", { class: "grid-2" }, summaryBox, h("div", {}, analyticBox, costBox)), mapRow,
     h("details", { class: "panel" }, h("summary", { text: "Spec (SI units, defaults filled)" }), specBox));
   map.card.hidden = true;
@@ -76,7 +80,28 @@ export function pageJob(app, id) {
     fill(head, ...jobHead(job, id));
   }
 
-  const renderDownloads = () => fill(downloads, ...downloadButtons(job, id, stress.div));
+  const renderDownloads = () => fill(downloads, ...(job.purged ? [] : downloadButtons(job, id, stress.div)));
+
+  // The API's answer to Pin, Unpin or Delete result (the job record) is what the page shows then.
+  let storageShown = "";
+  function renderStorage() {
+    const key = storageKey(job);
+    if (key === storageShown) return; // not on every poll: the confirm step stays open
+    storageShown = key;
+    root.dataset.pinned = String(Boolean(job.pinned));
+    root.dataset.purged = job.purged ? "true" : "false";
+    fill(storageBox, ...storageControls(job, id, (answer) => {
+      job = { ...job, ...answer };
+      renderStorage();
+      if (job.purged) showPurged();
+    }));
+  }
+
+  function showPurged() { // the result files are gone: nothing to draw or download from them
+    plotsRow.hidden = true;
+    mapRow.hidden = true;
+    renderDownloads();
+  }
 
   function renderProgress() {
     fill(progressBox, progressBar(job));
@@ -128,9 +153,10 @@ export function pageJob(app, id) {
     root.dataset.status = job.status;
     renderHead();
     renderProgress();
-    if (job.status === "succeeded" && !finalDrawn) await drawPlots();
+    if (job.status === "succeeded" && !finalDrawn && !job.purged) await drawPlots();
     else if (liveWanted()) await drawLive();
     renderDownloads();
+    renderStorage();
     specBox.textContent = JSON.stringify(job.spec ?? {}, null, 2);
     if (job.status === "succeeded" && job.summary) {
       mapBtn.disabled = false;
@@ -145,13 +171,14 @@ export function pageJob(app, id) {
         text: job.status === "failed" ? `No result: ${job.error || "the job failed"}.` : "No result: the job was cancelled." }));
       analyticBox.hidden = true;
       mapRow.hidden = true;
-      if (!livePoints && hasPath("/api/v1/jobs/{job_id}/live")) await drawLive(); // a cancelled run keeps its curve so far
+      if (!livePoints && !job.purged && hasPath("/api/v1/jobs/{job_id}/live")) await drawLive(); // a cancelled run keeps its curve so far
       plotsRow.hidden = livePoints === 0;
     }
     if (!analyticBox.firstChild) analyticBox.append(h("h2", { text: "Simulation against the analytic models" }),
       h("p", { class: "muted small", text: "Appears with the summary." }));
     fill(costBox, costPanel(job));
-    return !TERMINAL.has(job.status) || !finalDrawn && job.status === "succeeded";
+    if (job.purged) showPurged();
+    return !TERMINAL.has(job.status) || !finalDrawn && job.status === "succeeded" && !job.purged;
   }
 
   const stop = poller(async () => {

@@ -1,11 +1,13 @@
 // The jobs page (#/jobs?status=&q=&limit=): the table of jobs, filtered and paged, updated live,
-// with Cancel on a running job and the ticks that open the compare view.
+// with Cancel on a running job and the ticks that open the compare view; above it the queue line and
+// the storage line (your stored results against your quota), pinned and purged jobs marked in the rows.
 
 import { api } from "../api.js";
 import { badge, fill, fmtDuration, fmtTime, h } from "../dom.js";
 import { progressBar } from "../progress.js";
 import { queueLine } from "../queue.js";
 import { hasPath } from "../schema.js";
+import { storageLine } from "../storage.js";
 import { STATUSES, TERMINAL, ownerOf, poller } from "../ui.js";
 import { compareHref } from "./compare.js";
 
@@ -45,10 +47,11 @@ export function pageJobs(app, params) {
     compareBtn.textContent = picked.size ? `Compare ${picked.size}` : "Compare";
   };
   const queue = hasPath("/api/v1/queue") ? queueLine() : null;
+  const storage = hasPath("/api/v1/me") ? storageLine() : null;
   app.append(h("div", { id: "page-jobs" },
     h("div", { class: "page-head" }, h("h1", { class: "grow", text: "Jobs" }),
       h("a", { class: "button", href: "#/submit", text: "New simulation" })),
-    queue ? h("div", { class: "panel slim" }, queue.el) : null,
+    queue || storage ? h("div", { class: "panel slim" }, queue?.el, storage?.el) : null,
     h("div", { class: "panel" },
       h("div", { class: "toolbar" }, statusSel, search, compareBtn,
         h("span", { class: "small muted", text: "updates live · tick finished jobs to compare them" })),
@@ -68,6 +71,7 @@ export function pageJobs(app, params) {
     const key = JSON.stringify([rows, count]);
     if (key === last) return true;
     last = key;
+    if (storage) storage.refresh(); // the table changed: a job may have ended, been pinned or purged
     if (rows.length === 0) {
       fill(tbody, h("tr", {}, h("td", { colspan: "8", class: "muted", text: state.status || state.q
         ? "No job matches the filter." : "No jobs yet: start one from New simulation." })));
@@ -123,7 +127,11 @@ function jobRow(job, refresh, picked = new Set(), onPick = () => {}) {
       refresh();
     }, text: asked ? "Cancelling…" : "Cancel" }) : null;
   return h("tr", { dataset: { id: job.id, status: job.status, key: JSON.stringify(job) } },
-    h("td", { "data-label": "Name" }, h("a", { href: `#/jobs/${encodeURIComponent(job.id)}`, text: job.name || job.id })),
+    h("td", { "data-label": "Name" }, h("a", { href: `#/jobs/${encodeURIComponent(job.id)}`, text: job.name || job.id }),
+      job.pinned ? h("span", { class: "mark pinned", "data-mark": "pinned", title: "pinned: the retention sweep keeps "
+        + "its result", text: "pinned" }) : null,
+      job.purged ? h("span", { class: "mark purged", "data-mark": "purged", title: `result purged ${job.purged}`,
+        text: "purged" }) : null),
     h("td", { "data-label": "Status" }, badge(job.status)),
     h("td", { "data-label": "Progress" }, progressBar(job)),
     h("td", { "data-label": "Owner", text: ownerOf(job) }),

@@ -36,6 +36,16 @@ function fieldValue(f, input) {
   return Number.isFinite(Number(t)) ? toSI(f, t) : t; // let the API say what is wrong with it
 }
 
+/** The API's 409 quota_exceeded item: its message (usage, quota, how to free space) in its own box. */
+function quotaError(item) {
+  return h("div", { class: "form-error quota-error", id: "quota-error", role: "alert",
+    dataset: { usage: String(item.usage_bytes ?? ""), quota: String(item.quota_bytes ?? "") } },
+  h("strong", { text: "Not submitted: your stored results are at your quota." }),
+  h("p", { id: "quota-error-msg", text: item.msg || item.message || "" }),
+  h("p", { class: "small" }, "Delete results you no longer need (Delete result on a job's page; ",
+    h("a", { href: "#/jobs", text: "your jobs and storage" }), "), then submit again."));
+}
+
 /**
  * The form of `store.draft.spec`. `onChange` runs after a field's value changed (the study builder
  * re-renders); `errorsBox` holds the API's messages that name no field.
@@ -137,7 +147,10 @@ export function specForm(store, { onChange, errorsBox }) {
   function showErrors(err) {
     clear(errorsBox);
     const loose = [];
-    for (const item of err.items.length ? err.items : [{ field: "", msg: err.message }]) {
+    const quota = err.items.filter((item) => item.type === "quota_exceeded"); // 409: the spec is fine
+    if (quota.length) errorsBox.append(quotaError(quota[0]));
+    const rest = err.items.filter((item) => item.type !== "quota_exceeded");
+    for (const item of err.items.length ? rest : [{ field: "", msg: err.message }]) {
       const field = String(item.field || "");
       // the longest form path that the error's field ends with (studies may prefix "spec." or a point)
       const match = Object.keys(inputs).filter((p) => field === p || field.endsWith(`.${p}`) || field.startsWith(`${p}.`))

@@ -23,12 +23,17 @@ from __future__ import annotations
 import json
 import os
 import re
+import subprocess
+import sys
 import tempfile
+import time
 from pathlib import Path
 
 import httpx
 import pytest
 from playwright.sync_api import Page, expect
+
+from backend.quota import human
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(300)]  # a hung page fails its test, fixtures still stop
 
@@ -610,4 +615,158 @@ def test_a_bad_figure_shows_an_error_in_its_place(page: Page, service, console) 
     assert ok is False
     expect(page.locator("#bad-plot .plot-error")).to_contain_text("could not be drawn")
     expect(page.locator("#page-jobs")).to_be_visible()
+    assert_clean(console)
+
+
+# The storage tests (issue 21): a job loaded axially to 0.01 % strain, the elastic start only (seconds).
+STORAGE_SPEC = {"name": "storage (browser test)", "loading": {"directions": ["axial"], "max_strain": 0.0001},
+                "geometry": {"type": "brick_and_mortar", "tablet_fraction": 0.75, "thickness_layers": 3},
+                "discretization": {"particles": 2000, "seed": 31}}
+
+
+def api_job(service, job_id: str) -> dict:
+    r = httpx.get(f"{service.base}/api/v1/jobs/{job_id}", headers=auth(service), timeout=30)
+    assert r.status_code == 200, r.text
+    return r.json()
+
+
+def storage_matches_me(page: Page, service, timeout_s: float = 20.0) -> dict:
+    """Wait until the jobs page's storage line shows what GET /me `storage` answers now (asked again
+    each try: a job of another test may end meanwhile, and the line follows the table); the storage."""
+    line = page.locator("#storage-line")
+    expect(line).to_be_visible()
+    deadline = time.monotonic() + timeout_s
+    while True:
+        st = httpx.get(f"{service.base}/api/v1/me", headers=auth(service), timeout=30).json()["storage"]
+        shown = page.evaluate("() => ({...document.querySelector('#storage-line').dataset})")
+        want = {"used": str(st["used_bytes"]), "quota": "" if st["quota_bytes"] is None else str(st["quota_bytes"]),
+                "stored": str(st["stored_jobs"]), "pinned": str(st["pinned_jobs"])}
+        if all(shown.get(k) == v for k, v in want.items()) or time.monotonic() > deadline:
+            assert {k: shown.get(k) for k in want} == want, (shown, st)
+            return st
+        page.wait_for_timeout(500)
+
+
+def test_pin_purge_and_the_storage_line(page: Page, service, console) -> None:
+    """A finished job's page shows its stored size; Pin / Unpin go to the API and the page shows its
+    answer; the jobs page's storage line says what GET /me does, the row is marked pinned; Delete
+    result asks first (Keep leaves it), then purges: the page says when, draws and offers nothing of
+    the gone files (a reload asks for none of them), and the API answers 404 for result.h5."""
+    r = httpx.post(f"{service.base}/api/v1/jobs", json=STORAGE_SPEC, headers=auth(service), timeout=30)
+    assert r.status_code == 202, r.text
+    job_id = r.json()["id"]
+    login(page, service)
+    page.goto(f"{service.base}/#/jobs/{job_id}")
+    root = page.locator("#page-job")
+    expect(root).to_have_attribute("data-status", "succeeded", timeout=JOB_TIMEOUT_MS)
+    expect(page.locator("#plot-stress")).to_have_attribute("data-state", "ready")
+    job = api_job(service, job_id)
+    assert job["stored_bytes"] and job["stored_bytes"] > 0 and job["pinned"] is False, job
+    expect(page.locator("#stored-size")).to_have_text(f"Stored: {human(job['stored_bytes'])}")
+    expect(page.locator("#pin-state")).to_have_attribute("data-pinned", "false")
+    page.click("#pin-job")
+    expect(page.locator("#pin-job")).to_have_text("Unpin")
+    expect(page.locator("#pin-state")).to_contain_text("Pinned")
+    assert api_job(service, job_id)["pinned"] is True
+    page.click("#pin-job")
+    expect(page.locator("#pin-job")).to_have_text("Pin")
+    expect(page.locator("#pin-state")).to_have_attribute("data-pinned", "false")
+    assert api_job(service, job_id)["pinned"] is False
+    page.click("#pin-job")
+    expect(root).to_have_attribute("data-pinned", "true")
+    assert api_job(service, job_id)["pinned"] is True
+    assert_fits(page)
+
+    page.goto(f"{service.base}/#/jobs")
+    page.fill("#filter-name", "storage (browser test)")
+    row = page.locator(f"#jobs-body tr[data-id='{job_id}']")
+    expect(row.locator("[data-mark=pinned]")).to_have_text("pinned")
+    st = storage_matches_me(page, service)
+    assert st["pinned_jobs"] >= 1 and st["stored_jobs"] >= 1, st
+    line = page.locator("#storage-line")
+    expect(line).to_contain_text(human(st["used_bytes"]))
+    quota = st["quota_bytes"]
+    expect(line).to_contain_text("(no quota)" if quota is None else f"of a {human(quota)} quota")
+    expect(line).to_contain_text(f"{st['stored_jobs']} job{'' if st['stored_jobs'] == 1 else 's'} stored, "
+                                 f"{st['pinned_jobs']} pinned")
+    assert_fits(page)
+
+    page.goto(f"{service.base}/#/jobs/{job_id}")
+    expect(root).to_have_attribute("data-pinned", "true")
+    page.click("#purge-result")
+    expect(page.locator("#purge-ask")).to_be_visible()
+    page.click("#purge-cancel")  # the confirm step: Keep leaves the result alone
+    expect(page.locator("#purge-ask")).to_be_hidden()
+    expect(page.locator("#purge-result")).to_be_visible()
+    assert api_job(service, job_id)["purged"] is None
+    page.click("#purge-result")
+    page.click("#purge-confirm")
+    note = page.locator("#purged-note")
+    expect(note).to_contain_text("Result purged")
+    expect(root).to_have_attribute("data-purged", "true")
+    job = api_job(service, job_id)
+    assert job["purged"], job
+    expect(note).to_have_attribute("data-purged", job["purged"])
+    expect(page.locator("#downloads button")).to_have_count(0)
+    expect(page.locator("#plot-stress")).to_be_hidden()
+    expect(page.locator("#open-map")).to_be_hidden()
+    expect(page.locator("#pin-job")).to_have_count(0)
+    expect(page.locator("#summary")).to_be_visible()  # the record and its summary stay
+    gone = httpx.get(f"{service.base}/api/v1/jobs/{job_id}/result.h5", headers=auth(service), timeout=30)
+    assert gone.status_code == 404 and "Result not available (purged" in gone.json()["detail"], gone.text
+    page.reload()  # a purged job's page asks for no plot or file (a 404 would be a console error)
+    expect(note).to_contain_text("Result purged")
+    expect(page.locator("#summary")).to_be_visible()
+    expect(page.locator("#plot-stress")).to_be_hidden()
+    assert page.locator("#plot-stress").get_attribute("data-state") == "waiting"
+    page.goto(f"{service.base}/#/jobs")
+    page.fill("#filter-name", "storage (browser test)")
+    expect(row.locator("[data-mark=purged]")).to_have_text("purged")
+    assert storage_matches_me(page, service)["pinned_jobs"] == st["pinned_jobs"] - 1  # a purged job counts no more
+    assert_clean(console)
+
+
+def test_quota_exceeded_shows_the_api_message(page: Page, service, console) -> None:
+    """A user at their quota (`nacrelab user quota NAME 0`: 0 bytes stored is at it) submits from the
+    form: the API's 409 quota_exceeded message (usage, quota, how to free space) is shown whole in its
+    own box, no field is marked; the jobs page's storage line says the user is at the quota."""
+    if service.data is None:
+        pytest.skip("needs the test's own service (its registry): NACRELAB_DASHBOARD_URL is set")
+    env = dict(os.environ, NACRELAB_DATA_DIR=str(service.data))
+    env.pop("DATABASE_URL", None)
+    name = "quota-browser-test"
+
+    def cli(*args: str) -> str:
+        return subprocess.run([sys.executable, "-m", "nacrelab.cli", "user", *args], env=env, capture_output=True,
+                              text=True, check=True, cwd=Path(__file__).resolve().parents[2]).stdout
+
+    token = cli("add", name).split()[-1]
+    assert "quota 0 bytes" in cli("quota", name, "0")
+    headers = {"Authorization": f"Bearer {token}"}
+    spec = {**STORAGE_SPEC, "name": "over the quota"}
+    r = httpx.post(f"{service.base}/api/v1/jobs", json=spec, headers=headers, timeout=30)
+    assert r.status_code == 409 and r.json()["detail"][0]["type"] == "quota_exceeded", r.text
+    msg = r.json()["detail"][0]["msg"]
+
+    page.goto(f"{service.base}/#token={token}")
+    expect(page.locator("#user-name")).to_have_text(name)
+    line = page.locator("#storage-line")
+    expect(line).to_have_attribute("data-over", "true")
+    expect(line).to_contain_text("0 B of a 0 B quota")
+    expect(line).to_contain_text("at the quota")
+    page.click("#nav a[data-nav=submit]")
+    page.click("#preset-alumina")
+    fill(page, SMALL)
+    console.allow(r"status of 409")
+    page.click("#submit-button")
+    box = page.locator("#quota-error")
+    expect(box).to_be_visible()
+    expect(page.locator("#quota-error-msg")).to_have_text(msg)  # the API's words, whole
+    for part in (f"stored results of {name}", "at or over the quota of 0 bytes", "DELETE /api/v1/jobs/{id}/result"):
+        assert part in msg, msg
+    expect(page.locator("#submit-status")).to_contain_text("at your storage quota")
+    expect(page.locator(".field.invalid")).to_have_count(0)
+    expect(page.locator("#form-errors")).not_to_contain_text("The API refused this")
+    assert "#/submit" in page.url  # not submitted: the form stays
+    assert_fits(page)
     assert_clean(console)
