@@ -61,6 +61,7 @@ export function pageJobs(app, params) {
       h("div", { class: "pager" }, note, sizeSel, pagerText, prev, next))));
 
   let last = "";
+  let lastStored = null; // what of the rows changes the storage line (not the progress of a running job)
   async function refresh() {
     const q = new URLSearchParams({ limit: String(state.limit), offset: String(state.offset) });
     if (state.status) q.set("status", state.status);
@@ -71,7 +72,9 @@ export function pageJobs(app, params) {
     const key = JSON.stringify([rows, count]);
     if (key === last) return true;
     last = key;
-    if (storage) storage.refresh(); // the table changed: a job may have ended, been pinned or purged
+    const stored = JSON.stringify(rows.map((j) => [j.id, j.status, j.pinned, j.purged]));
+    if (storage && stored !== lastStored) storage.refresh(); // a job ended, was pinned or purged
+    lastStored = stored;
     if (rows.length === 0) {
       fill(tbody, h("tr", {}, h("td", { colspan: "8", class: "muted", text: state.status || state.q
         ? "No job matches the filter." : "No jobs yet: start one from New simulation." })));

@@ -110,7 +110,7 @@ export function pageSubmit(app, params) {
       status.textContent = "";
       location.hash = next;
     } catch (err) {
-      const quota = err.status === 409 && err.items.some((item) => item.type === "quota_exceeded");
+      const quota = err.status === 409 && (err.items || []).some((item) => item.type === "quota_exceeded");
       status.textContent = quota ? "Not submitted: at your storage quota (see the message at the top of the form)."
         : err.status === 422 || err.status === 413 ? "Not submitted: see the fields marked in red." : "";
       formView.showErrors(err);

@@ -147,10 +147,11 @@ export function specForm(store, { onChange, errorsBox }) {
   function showErrors(err) {
     clear(errorsBox);
     const loose = [];
-    const quota = err.items.filter((item) => item.type === "quota_exceeded"); // 409: the spec is fine
+    const items = err.items || []; // (not an ApiError: the request did not reach the API)
+    const quota = items.filter((item) => item.type === "quota_exceeded"); // 409: the spec is fine
     if (quota.length) errorsBox.append(quotaError(quota[0]));
-    const rest = err.items.filter((item) => item.type !== "quota_exceeded");
-    for (const item of err.items.length ? rest : [{ field: "", msg: err.message }]) {
+    const rest = items.filter((item) => item.type !== "quota_exceeded");
+    for (const item of items.length ? rest : [{ field: "", msg: err.message }]) {
       const field = String(item.field || "");
       // the longest form path that the error's field ends with (studies may prefix "spec." or a point)
       const match = Object.keys(inputs).filter((p) => field === p || field.endsWith(`.${p}`) || field.startsWith(`${p}.`))
