@@ -11,6 +11,7 @@ export function storageText(st) {
   const quota = typeof st.quota_bytes === "number" ? st.quota_bytes : null;
   const parts = [`${fmtBytes(used)} ${quota === null ? "(no quota)" : `of a ${fmtBytes(quota)} quota`}`];
   parts.push(`${st.stored_jobs ?? 0} job${st.stored_jobs === 1 ? "" : "s"} stored, ${st.pinned_jobs ?? 0} pinned`);
+  if (st.unfinished_jobs) parts.push(`about ${fmtBytes(st.reserved_bytes ?? 0)} expected from ${st.unfinished_jobs} unfinished`);
   if (st.retention_days) parts.push(`unpinned results are purged ${st.retention_days} days after their job ended`);
   return parts.join(" · ");
 }
@@ -27,7 +28,8 @@ export function storageLine() {
     try {
       const st = (await api("me"))?.storage;
       if (!st || typeof st !== "object") return;
-      const over = typeof st.quota_bytes === "number" && (st.used_bytes ?? 0) >= st.quota_bytes;
+      // the API's rule (backend/quota.py): stored plus what unfinished jobs are expected to store
+      const over = typeof st.quota_bytes === "number" && (st.used_bytes ?? 0) + (st.reserved_bytes ?? 0) >= st.quota_bytes;
       Object.assign(el.dataset, { used: String(st.used_bytes ?? 0), quota: String(st.quota_bytes ?? ""),
         stored: String(st.stored_jobs ?? 0), pinned: String(st.pinned_jobs ?? 0), over: String(over) });
       el.classList.toggle("over", over);

@@ -28,6 +28,11 @@ with _STATE.db.session() as _s:
     TOKEN = create_user(_s, "fuzzer")[1]
 schema = schemathesis.openapi.from_asgi("/openapi.json", APP)
 EXAMPLES = int(os.environ.get("NACRELAB_FUZZ_EXAMPLES", "25"))  # per operation
+# The suite draws the same examples on every run (derandomized: a CI run fails on a change, not on a
+# lucky draw); NACRELAB_FUZZ_RANDOM=1 draws fresh ones, for exploring with more examples. A failure
+# found that way gets its own test where the bug is fixed (tests/engine/test_spec.py has the
+# tablet_fraction = 5e-324 one).
+RANDOM = os.environ.get("NACRELAB_FUZZ_RANDOM") == "1"
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -40,7 +45,8 @@ def _clean():  # noqa: ANN202
 
 
 @schema.parametrize()
-@settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=list(HealthCheck))
+@settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=list(HealthCheck),
+          **({} if RANDOM else {"derandomize": True, "database": None}))
 def test_no_server_error(case) -> None:  # noqa: ANN001
     response = case.call(headers={"Authorization": f"Bearer {TOKEN}"})
     case.validate_response(response, checks=[not_a_server_error])
