@@ -1,18 +1,22 @@
 """Velocity-Verlet with rotations over the bonded packing: the fused, compiled step loop.
 
-`run_steps` advances many steps in one compiled call. Each step:
+`run_steps` advances many steps in one compiled call. Each step, one stage function each
+(`inline="always"`, so the stages compile into the one kernel and its prange loops):
 
-1. quasi-static control (Eq 8): the axial strain increment of the step from the previous step's
-   normalised kinetic energy (hold while it exceeds the tolerance), lateral strain increments
-   (fixed, or a stress servo for lateral = free_3d / free_plane / shear);
-2. first half kick, drift, affine displacement into the deformed cell, rotation increments
-   (prange over fixed particle chunks);
-3. bond pass (prange over fixed bond chunks): beam law (Eqs 3-6), Rankine check (Eq 7, flag only),
-   Love stress (Eq 9), stored energy and max |N| R*, each summed per chunk;
-4. break pass: flagged bonds become broken (each bond writes only its own row);
-5. contacts (serial, only once a bond broke or unbonded pairs can touch);
-6. gather through the CSR adjacency, local non-viscous damping, second half kick, kinetic energy
-   (prange over particle chunks).
+1. `_strain_increments`, the quasi-static control (Eq 8): the axial strain increment of the step
+   from the previous step's normalised kinetic energy (hold while it exceeds the tolerance), lateral
+   strain increments (fixed, or a stress servo for lateral = free_3d / free_plane / shear);
+2. `_drift`: first half kick, drift, affine displacement into the deformed cell, rotation
+   increments (prange over fixed particle chunks);
+3. `_bond_pass` (prange over fixed bond chunks): beam law (Eqs 3-6), Rankine check (Eq 7, flag
+   only), Love stress (Eq 9), stored energy and max |N| R*, each summed per chunk;
+4. `_apply_breaks`: flagged bonds become broken (each bond writes only its own row);
+5. `_contact_pass` (serial, only once a bond broke or unbonded pairs can touch);
+6. `_gather` through the CSR adjacency, local non-viscous damping, second half kick, kinetic
+   energy (prange over particle chunks); `_end_of_step` then decides whether the call returns.
+
+The stages live in this file because Numba's on-disk cache of `run_steps` is invalidated by this
+file's changes only: a stage in another module could change under a stale cached kernel.
 
 Every reduction is a per-chunk partial (fixed chunk sizes from `engine.config`) summed over chunks in
 index order: results are bit-identical for any thread count. No prange iteration writes to memory
