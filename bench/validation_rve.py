@@ -2,7 +2,7 @@
 
 Runs the comparisons through `engine.run` (the same route as `nacrelab simulate`) and writes
 docs/validation.md with its tables and SVG plots (docs/validation_*.svg, hand-written SVG through
-`engine.calibration._panel`). Every run is cached (JSON, keyed by its full spec) so that the parts
+`engine.svg_panel.panel`). Every run is cached (JSON, keyed by its full spec) so that the parts
 can be run one at a time and the document re-rendered without recomputing:
 
     .venv/bin/python bench/validation_rve.py --parts routes,soft,elastic      # cheap (static solve)
@@ -459,7 +459,7 @@ def elastic_table(cache: Cache) -> tuple[str, list[dict[str, Any]]]:
 
 def elastic_svg(rows: list[dict[str, Any]]) -> str:
     from engine import analytic as an
-    from engine.calibration import _panel
+    from engine.svg_panel import panel
 
     cols = {0.5: "#1f77b4", 0.75: "#2ca02c", 0.9: "#d62728"}
     best: dict[tuple[float, float], dict[str, Any]] = {}
@@ -488,9 +488,9 @@ def elastic_svg(rows: list[dict[str, Any]]) -> str:
     sy.append({"x": [r["phi"] for r in rows], "y": [r["Ey"] for r in rows], "err": [r["Ey_sd"] for r in rows],
                "color": "#d62728", "label": "DEM (all ρ0; largest n)"})
     ymax = max([1.0] + [r["Ex"] * 1.1 for r in rows])
-    pa = _panel(70, 40, 420, 300, (0.0, 10.0), (0.0, ymax), "(a) E_x/E_t, ρ = 20, E_i/E_t = 0.1", "ρ0 = kρ",
+    pa = panel(70, 40, 420, 300, (0.0, 10.0), (0.0, ymax), "(a) E_x/E_t, ρ = 20, E_i/E_t = 0.1", "ρ0 = kρ",
                 "E_x/E_t", sx)
-    pb = _panel(590, 40, 420, 300, (0.3, 0.97), (0.0, 0.6), "(b) E_y/E_t, ρ = 20, E_i/E_t = 0.1", "φ",
+    pb = panel(590, 40, 420, 300, (0.3, 0.97), (0.0, 0.6), "(b) E_y/E_t, ρ = 20, E_i/E_t = 0.1", "φ",
                 "E_y/E_t", sy)
     return ('<svg xmlns="http://www.w3.org/2000/svg" width="1060" height="390" font-family="sans-serif">\n'
             '<rect width="1060" height="390" fill="white"/>\n' + pa + "\n" + pb + "\n</svg>\n")
@@ -1070,7 +1070,7 @@ def alumina_table(rows: list[dict[str, Any]], values: tuple[float, ...], expect:
 def fracture_svg(rows: list[dict[str, Any]], init_rows: list[dict[str, Any]] | None = None) -> str:
     """Left: Σ_init of the sequential-linear route (seed means, filled) and of the explicit runs at
     Σ_t/E_t = 2e-4 (hollow) against consistent Eq 30, Σ_max of the explicit runs; right: Fig. 15."""
-    from engine.calibration import _panel
+    from engine.svg_panel import panel
 
     cols = {1e-3: "#1f77b4", 0.1: "#2ca02c", 1.0: "#d62728"}
     rs = [r for r in rows if r["rho"] == 10.0 and abs(r["Si"] - 1 / 6) < 1e-9 and abs(r["som"] - 2e-4) < 1e-12]
@@ -1105,7 +1105,7 @@ def fracture_svg(rows: list[dict[str, Any]], init_rows: list[dict[str, Any]] | N
     if peak_rows:
         series.append({"x": [r["rho0"] for r in peak_rows], "y": [r["max"] for r in peak_rows], "color": "#9467bd",
                        "symbol": "star", "label": peak_label})
-    pa = _panel(70, 40, 480, 320, (0.0, 5.5), (0.0, 0.6), f"Σ/Σ_t, ρ = 10, φ = 0.87, Σ_i/Σ_t = 1/6, n = {n_plot}", "ρ0",
+    pa = panel(70, 40, 480, 320, (0.0, 5.5), (0.0, 0.6), f"Σ/Σ_t, ρ = 10, φ = 0.87, Σ_i/Σ_t = 1/6, n = {n_plot}", "ρ0",
                 "Σ/Σ_t", series)
     pb = _fig15_panel(660, 40, *fig15_set(rows), "ε_yy = ε_zz = 0")
     pc = _fig15_panel(660, 430, *fig15_set(rows, "free"), "plane strain, Σ_yy = 0")
@@ -1118,7 +1118,7 @@ def fracture_svg(rows: list[dict[str, Any]], init_rows: list[dict[str, Any]] | N
 
 def _fig15_panel(x0: float, y0: float, al: list[dict[str, Any]], group: tuple[float, float, int], boundary: str) -> str:
     """Σ_max (per seed, coloured by regime; mean line) and mean W (scaled) against Σ_i/Σ_t (log)."""
-    from engine.calibration import _panel
+    from engine.svg_panel import panel
 
     som, damp, n_req = group
     if len({r["Si"] for r in al}) < 3:  # a sweep needs a few Σ_i
@@ -1136,7 +1136,7 @@ def _fig15_panel(x0: float, y0: float, al: list[dict[str, Any]], group: tuple[fl
     wmax = max(mean_w) or 1.0
     s2.append({"kind": "line", "x": sig, "y": [0.6 * w / wmax for w in mean_w], "color": "#ff7f0e",
                "dash": True, "label": f"W mean (scaled: 0.6 = {wmax:.3g} Σ_t²/E_t)"})
-    return _panel(x0, y0, 480, 320, (min(sig) * 0.8, max(sig) * 1.25), (0.0, 0.6),
+    return panel(x0, y0, 480, 320, (min(sig) * 0.8, max(sig) * 1.25), (0.0, 0.6),
                   f"Alumina (Fig. 15), {boundary}, n = {n_req}, Σ_t/E_t = {som:.3g}, damping {damp:g}",
                   "Σ_i/Σ_t (log)", "Σ_max/Σ_t", s2, logx=True)
 

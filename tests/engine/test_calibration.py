@@ -19,8 +19,8 @@ from engine.calibration import (
     CalibrationRangeError,
     bond_parameters,
     load_table,
-    measure_strength,
 )
+from engine.calibration_measure import measure_strength
 from engine.errors import SetupError
 from engine.static_solve import BondNetwork, youngs_modulus_and_poisson
 
