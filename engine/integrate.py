@@ -133,11 +133,11 @@ def run_steps(nsteps, dt,
         # 2. first half kick, drift, affine move, rotation increments
         _drift(npc, n, dt, x, v, w, fixed, F, T, Fd, Td, Fext, Text, rot, drot, chi, kick_v, kick_w, dq, deps,
                scale, nbox, predict, contacts, cref, ppart)
-        dmp, wex, dmax, wpr = _sum_drift_partials(ppart, npc)
-        acc[A_DAMP] -= q * dmp
-        acc[A_WFORCE] += q * wex
-        acc[A_WPRED] += 0.5 * wpr
-        obs[O_DISP] = math.sqrt(dmax)
+        tot = _sum_particle_partials(ppart, npc)
+        acc[A_DAMP] -= q * tot[2]
+        acc[A_WFORCE] += q * tot[3]
+        acc[A_WPRED] += 0.5 * tot[5]
+        obs[O_DISP] = math.sqrt(tot[4])
         for a in range(3):
             box[a] = nbox[a]
             eps[a] += deps[a]
@@ -174,12 +174,12 @@ def run_steps(nsteps, dt,
         # 6. gather, damping, second half kick, kinetic energy
         _gather(npc, n, v, w, m, inertia, fixed, F, T, Fd, Td, Fext, Text, load, indptr, adj, fc, tc, dq, alpha,
                 kick_v, kick_w, predict, contacts, ppart)
-        kt_, kr_, dmp, wex, wpr = _sum_gather_partials(ppart, npc)
-        acc[A_WPRED] += 0.5 * wpr
-        acc[A_KT] = 0.5 * kt_
-        acc[A_KR] = 0.5 * kr_
-        acc[A_DAMP] -= q * dmp
-        acc[A_WFORCE] += q * wex
+        tot = _sum_particle_partials(ppart, npc)
+        acc[A_WPRED] += 0.5 * tot[5]
+        acc[A_KT] = 0.5 * tot[0]
+        acc[A_KR] = 0.5 * tot[1]
+        acc[A_DAMP] -= q * tot[2]
+        acc[A_WFORCE] += q * tot[3]
         ke = acc[A_KT] + acc[A_KR]
         # Eq 8: normalised kinetic energy E_kin/(n max |N| R*)
         obs[O_MAXNR] = mnr
@@ -282,19 +282,7 @@ def _drift(npc, n, dt, x, v, w, fixed, F, T, Fd, Td, Fext, Text, rot, drot, chi,
                 xn1 = x[p, 1] * sy_
                 xn2 = x[p, 2] * sz_
             else:
-                im = kick_v[p]
-                ii = kick_w[p]
-                for a in range(3):
-                    va = v[p, a]
-                    vb = va + im * F[p, a]
-                    v[p, a] = vb
-                    dmp += Fd[p, a] * (va + vb)
-                    wex += Fext[p, a] * (va + vb)
-                    wa = w[p, a]
-                    wb = wa + ii * T[p, a]
-                    w[p, a] = wb
-                    dmp += Td[p, a] * (wa + wb)
-                    wex += Text[p, a] * (wa + wb)
+                dmp, wex = _half_kick(p, v, w, F, T, Fd, Td, Fext, Text, kick_v[p], kick_w[p], dmp, wex)
                 xn0 = x[p, 0] + v[p, 0] * dt
                 xn1 = x[p, 1] + v[p, 1] * dt
                 xn2 = x[p, 2] + v[p, 2] * dt
@@ -359,19 +347,36 @@ def _drift(npc, n, dt, x, v, w, fixed, F, T, Fd, Td, Fext, Text, rot, drot, chi,
 
 
 @numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL, inline="always")
-def _sum_drift_partials(ppart, npc):
-    """Stage 2's chunk partials summed in chunk order: (damping, external, largest displacement²,
-    predictor work)."""
-    dmp = 0.0
-    wex = 0.0
-    dmax = 0.0
-    wpr = 0.0
+def _half_kick(p, v, w, F, T, Fd, Td, Fext, Text, im, ii, dmp, wex):
+    """Half a velocity-Verlet kick of particle p (im = dt/(2m), ii = dt/(2I)); returns the damping
+    and external work sums dmp, wex with this particle's terms added (in the order of the axes)."""
+    for a in range(3):
+        va = v[p, a]
+        vb = va + im * F[p, a]
+        v[p, a] = vb
+        dmp += Fd[p, a] * (va + vb)
+        wex += Fext[p, a] * (va + vb)
+        wa = w[p, a]
+        wb = wa + ii * T[p, a]
+        w[p, a] = wb
+        dmp += Td[p, a] * (wa + wb)
+        wex += Text[p, a] * (wa + wb)
+    return dmp, wex
+
+
+@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL, inline="always")
+def _sum_particle_partials(ppart, npc):
+    """The particle passes' chunk partials summed in chunk order (NP_PART columns; column 4, the
+    largest displacement², by max). Each pass reads the columns it wrote: 2-5 after `_drift`, 0-3
+    and 5 after `_gather`."""
+    out = np.zeros(NP_PART)
     for c in range(npc):
-        dmp += ppart[c, 2]
-        wex += ppart[c, 3]
-        dmax = max(dmax, ppart[c, 4])
-        wpr += ppart[c, 5]
-    return dmp, wex, dmax, wpr
+        for k in range(NP_PART):
+            if k == 4:
+                out[k] = max(out[k], ppart[c, k])
+            else:
+                out[k] += ppart[c, k]
+    return out
 
 
 @numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL, inline="always")
@@ -620,44 +625,15 @@ def _gather(npc, n, v, w, m, inertia, fixed, F, T, Fd, Td, Fext, Text, load, ind
             T[p, 0] = t0 + e0
             T[p, 1] = t1 + e1
             T[p, 2] = t2 + e2
-            im = kick_v[p]
-            ii = kick_w[p]
+            dmp, wex = _half_kick(p, v, w, F, T, Fd, Td, Fext, Text, kick_v[p], kick_w[p], dmp, wex)
             for a in range(3):
-                va = v[p, a]
-                vb = va + im * F[p, a]
-                v[p, a] = vb
-                dmp += Fd[p, a] * (va + vb)
-                wex += Fext[p, a] * (va + vb)
-                wa = w[p, a]
-                wb = wa + ii * T[p, a]
-                w[p, a] = wb
-                dmp += Td[p, a] * (wa + wb)
-                wex += Text[p, a] * (wa + wb)
-                kt_ += m[p] * vb * vb
-                kr_ += inertia[p] * wb * wb
+                kt_ += m[p] * v[p, a] * v[p, a]
+                kr_ += inertia[p] * w[p, a] * w[p, a]
         ppart[c, 0] = kt_
         ppart[c, 1] = kr_
         ppart[c, 2] = dmp
         ppart[c, 3] = wex
         ppart[c, 5] = wpr
-
-
-@numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL, inline="always")
-def _sum_gather_partials(ppart, npc):
-    """Stage 6's chunk partials in chunk order: (2 E_kin trans, 2 E_kin rot, damping, external,
-    predictor work)."""
-    kt_ = 0.0
-    kr_ = 0.0
-    dmp = 0.0
-    wex = 0.0
-    wpr = 0.0
-    for c in range(npc):
-        kt_ += ppart[c, 0]
-        kr_ += ppart[c, 1]
-        dmp += ppart[c, 2]
-        wex += ppart[c, 3]
-        wpr += ppart[c, 5]
-    return kt_, kr_, dmp, wex, wpr
 
 
 @numba.njit(cache=True, fastmath=FASTMATH, error_model=ERROR_MODEL, inline="always")
