@@ -3,7 +3,8 @@
 Both sides import this package and neither imports the other, so a change to the boundary is made
 once. It is light (the standard library, `engine.paths` for the data-directory rule, kombu only
 inside `tasks.celery_conf`, httpx only in `http_retry`, which only the two HTTP clients import): the
-API process and the worker's prefork parent import it without Numba. docs/CONTRACTS-internal.md describes the boundary in prose.
+API process and the worker's prefork parent import it without Numba. docs/CONTRACTS-internal.md
+describes the boundary in prose.
 
 - `contract.config`: where an installation keeps its state (data directory, Redis, registry URL).
 - `contract.jobfiles`: the data directory's layout (`JobFiles`), the spec and outcome files.
