@@ -166,7 +166,7 @@ def part_alumina(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]
 
 
 def part_fig15(a: argparse.Namespace, cache: Cache, log: Callable[[str], None]) -> None:
-    for s_i, seed in [(v, sd) for sd in range(a.first_seed, a.seeds_fracture + 1) for v in FIG15_SI]:
+    for s_i, seed in [(v, sd) for sd in range(a.first_seed, a.seeds_fracture + 1) for v in a.fig15_si]:
         s = alumina_spec(a, s_i, seed)
         if cache.get(s) is None and a.fig15_max_strain:
             # regime 1 keeps a residual (friction) stress, so "failure complete" may never come: cap the
@@ -238,6 +238,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fig15-max-strain", type=float, default=0.0,
                     help="max_strain of the Fig. 15 runs not yet cached (0: none, load to failure)")
     ap.add_argument("--n-alumina", type=int, default=20000)
+    ap.add_argument("--fig15-si", type=lambda s: [float(x) for x in s.split(",")], default=list(FIG15_SI),
+                    help="Σ_i values [Pa] of the fig15 part (default: the 10 of the sweep, 50 MPa to 4 GPa)")
     ap.add_argument("--alumina-si", type=lambda s: [float(x) for x in s.split(",")], default=list(ALUMINA_SI),
                     help="Σ_i [Pa] of the alumina part (default: 200 MPa, 1.3 GPa, 4 GPa)")
     ap.add_argument("--layers-alumina", type=int, default=4)
