@@ -8,14 +8,16 @@ What is retried (a *transient* failure, likely gone in a moment):
   is not idempotent, only one that never reached the server (`NOT_SENT`: connect errors and
   timeouts, a full pool), since repeating one that did could do its work twice;
 - a 5xx answer (502, 503, 504 from a proxy or a restarting API above all; `Client` has always
-  retried 500 as well);
-- a 429 that carries `Retry-After` (the server says when to come back). A 429 without it is a
-  quota (too many unfinished jobs) that waiting a few seconds does not lift.
+  retried 500 as well).
 
-Nothing else is: a 4xx is the request's fault and answers the same way every time. The delay before
-retry k (0-based) is drawn in [d/2, d], d = min(backoff_max_s, backoff_s * 2**k) (the jitter spreads
-clients that failed together), or the server's `Retry-After` (seconds or an HTTP date), capped at
-backoff_max_s. httpx and the standard library only.
+Nothing else is: a 4xx is the caller's to handle and is answered at once, 429 included. This API's
+429 is a quota (too many unfinished jobs of yours) that a few seconds' wait does not lift, and
+even a 429 with `Retry-After` is a request to slow down, which a client that repeats it on its own
+would ignore; `retry_after_s(response)` reads the header (the Python client's errors carry it as
+`retry_after_s`), so the caller decides whether and when to come back. The delay before retry k
+(0-based) is drawn in [d/2, d], d = min(backoff_max_s, backoff_s * 2**k) (the jitter spreads clients
+that failed together), or a 5xx's `Retry-After` (seconds or an HTTP date; a 503's "back in ..."),
+capped at backoff_max_s. httpx and the standard library only.
 """
 
 from __future__ import annotations
@@ -91,16 +93,15 @@ def retry_after_s(response: httpx.Response) -> float | None:
 
 
 def transient(response: httpx.Response) -> bool:
-    """Whether an error answer is worth repeating (module docstring): 5xx, or 429 with Retry-After."""
-    code = response.status_code
-    return code >= 500 or (code == 429 and retry_after_s(response) is not None)
+    """Whether an error answer is worth repeating (module docstring): a 5xx, never a 4xx."""
+    return response.status_code >= 500
 
 
 def send(http: httpx.Client, build: Callable[[], httpx.Request], policy: Backoff, *, stream: bool = False,
          idempotent: bool = True, sleep: Callable[[float], None] = time.sleep) -> tuple[httpx.Response, int]:
     """Send the request `build()` makes (called once per attempt, so a streamed body starts afresh)
     with retries; (the final answer, attempts made). The answer may be an error status: a 4xx at
-    once, a transient one once retries are spent. Raises `Unreachable` when no answer came, after
+    once (429 included), a 5xx once retries are spent. Raises `Unreachable` when no answer came, after
     the retries a transport error allows (none for an unsupported URL, a redirect loop or a bad
     encoding: those repeat identically)."""
     attempts = 0

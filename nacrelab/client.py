@@ -17,17 +17,20 @@ energies, m for lengths, s for times; strains are dimensionless.
 
 Light by design: it imports httpx and the standard library (and `contract.states`, standard library
 only, and `contract.http_retry`, httpx only); pandas is imported by `curves()` and `table()` and tqdm by
-`wait(progress=True)`, never Numba or the engine. pandas and tqdm are plain dependencies of the
-package (it already needs numpy, so an extra would not make an install lighter). A study's table is
-built by the API (`contract.table`, one definition for `table.csv`, `table.json` and `Study.table()`).
+`wait(progress=True)`, never Numba or the engine. httpx, pandas and tqdm are all that the base install
+(`pip install nacrelab`) brings; the engine and the service are the `engine` and `server` extras. A
+study's table is built by the API (`contract.table`, one definition for `table.csv`, `table.json` and
+`Study.table()`).
 
 Errors: a refused spec raises `SpecRejected` (a `ValueError`) whose text names, for each error, the
 field, the value and the allowed range; other bad input `InputRejected`; a wrong token
-`AuthenticationError`; an unknown id `NotFound`. Connection errors, 5xx answers and a 429 with
-`Retry-After` are retried with exponential backoff (`retries` more tries, the delay doubling from
-`backoff_s` up to `backoff_max_s`; `contract.http_retry`, the policy the remote worker's client
-shares), then raise `ConnectionFailed` (a `ConnectionError`) or `ServerError`; any other 4xx answer is
-never retried. Submitting is safe to retry: the API answers an identical spec of yours with the same job.
+`AuthenticationError`; an unknown id `NotFound`. Connection errors and 5xx answers are retried with
+exponential backoff (`retries` more tries, the delay doubling from `backoff_s` up to `backoff_max_s`;
+`contract.http_retry`, the policy the remote worker's client shares), then raise `ConnectionFailed` (a
+`ConnectionError`) or `ServerError`. A 4xx answer is never retried, 429 included: every `APIError`
+carries the server's `Retry-After` as `retry_after_s` (seconds, None without one), so the caller
+decides whether to come back and when. Submitting is safe to retry: the API answers an identical spec
+of yours with the same job.
 """
 
 from __future__ import annotations
@@ -102,12 +105,15 @@ class ConnectionFailed(NacreLabError, ConnectionError):
 
 class APIError(NacreLabError):
     """The API answered with an error status. `status_code`, `detail` (the body's `detail`, or its
-    text), and `response` (the `httpx.Response`, its body read) describe it."""
+    text), `retry_after_s` (the answer's `Retry-After` in seconds [s], an HTTP date converted; None
+    without one: a 429 or 503 that says when to come back has it) and `response` (the
+    `httpx.Response`, its body read) describe it."""
 
     def __init__(self, response: httpx.Response, message: str | None = None) -> None:
         self.response = response
         self.status_code = response.status_code
         self.detail = _detail(response)
+        self.retry_after_s: float | None = http_retry.retry_after_s(response)
         super().__init__(message or f"{self.status_code}: {_detail_text(self.detail)}")
 
 
@@ -199,7 +205,8 @@ class Client:
             ``http://127.0.0.1:8000``); a trailing ``/api/v1`` is accepted.
         token: your API token, from ``nacrelab user add NAME`` (default: ``$NACRELAB_TOKEN``).
         timeout_s: per-request timeout [s].
-        retries: further tries after a connection error or a 5xx answer (0: none).
+        retries: further tries after a connection error or a 5xx answer (0: none); a 4xx is never
+            retried.
         backoff_s: delay before the first retry [s]; it doubles on each further retry ...
         backoff_max_s: ... up to this cap [s] (each delay is drawn in [d/2, d] to spread clients).
         transport: an httpx transport to send requests through (tests count attempts with one).
@@ -241,8 +248,8 @@ class Client:
 
     # -- transport ---------------------------------------------------------------------------------
     def _send(self, method: str, path: str, *, stream: bool = False, **kwargs: Any) -> httpx.Response:
-        """One request with retries (`contract.http_retry.send`: transport errors, 5xx, 429 with
-        Retry-After); every request of this API is safe to repeat (a submission is deduplicated)."""
+        """One request with retries (`contract.http_retry.send`: transport errors and 5xx, never a
+        4xx); every request of this API is safe to repeat (a submission is deduplicated)."""
         try:
             return http_retry.send(self._http, lambda: self._http.build_request(method, path, **kwargs),
                                    self.policy, stream=stream)[0]

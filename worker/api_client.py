@@ -4,7 +4,7 @@ Made in the pool child at its first job (never in the prefork parent): it holds 
 socket shared across a fork would interleave two processes' requests.
 
 Every request is retried on a transient failure (`contract.http_retry`, the policy the Python client
-shares: connection errors, 5xx, 429 with Retry-After; bounded exponential backoff, `WORKER_BACKOFF`),
+shares: connection errors and 5xx, never a 4xx; bounded exponential backoff, `WORKER_BACKOFF`),
 so an API restart or a proxy's 502 does not cost a checkpoint or a result upload. GET, PUT and DELETE
 are idempotent and retried fully; a POST (deliveries, trace, outcome) only when it never reached the
 API, since repeating one that did would count, append or decide twice. A 4xx is never retried. What

@@ -1,8 +1,9 @@
 """Retries of the API's two HTTP clients (`contract.http_retry`, shared by `worker.api_client.WorkerApi`
 and `nacrelab.client.Client`) against a real HTTP server on a loopback port (the standard library's,
-not NacreLab: it fails on purpose). Transient failures (503, 502, 429 with Retry-After, a refused
-connection, bytes that do not hash as claimed) are retried and the file arrives whole; a 4xx is
-answered at once; a POST is not repeated once it reached the server.
+not NacreLab: it fails on purpose). Transient failures (503, 502, a refused connection, bytes that do
+not hash as claimed) are retried and the file arrives whole; a 4xx is answered at once, a 429 with
+Retry-After included (the Python client's error carries the Retry-After); a POST is not repeated once
+it reached the server.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from harness import free_port
 
 from contract import http_retry
 from contract.worker_api import SHA256_HEADER, job_path
-from nacrelab.client import Client
+from nacrelab.client import APIError, Client
 from worker.api_client import ApiError, WorkerApi
 
 FAST = http_retry.Backoff(retries=4, backoff_s=0.01, backoff_max_s=0.05)
@@ -147,22 +148,19 @@ def test_a_400_is_not_retried(server: dict, a_file: Path) -> None:
     assert str(info.value) == f"PUT {job_path(JOB, 'checkpoint')}: 400 X-Content-SHA256: not a hex SHA-256"
 
 
-@pytest.mark.parametrize("headers, tries", [({"Retry-After": "0"}, 3), ({}, 1)])
-def test_a_429_is_retried_only_when_it_says_when(server: dict, a_file: Path, headers: dict, tries: int) -> None:
+@pytest.mark.parametrize("headers", [{"Retry-After": "0"}, {}], ids=["with Retry-After", "without"])
+def test_a_429_is_never_retried(server: dict, a_file: Path, headers: dict) -> None:
     st = server["state"]
     st.update(fail=2, code=429, headers=headers)
     api = WorkerApi(server["url"], "nlw_t", FAST)
     sha = hashlib.sha256(a_file.read_bytes()).hexdigest()
     try:
-        if tries > 1:
-            assert api.upload(JOB, "checkpoint", a_file, sha)["sha256"] == sha
-        else:
-            with pytest.raises(ApiError) as info:
-                api.upload(JOB, "checkpoint", a_file, sha)
-            assert info.value.status == 429
+        with pytest.raises(ApiError) as info:
+            api.upload(JOB, "checkpoint", a_file, sha)
     finally:
         api.close()
-    assert len(st["requests"]) == tries
+    assert info.value.status == 429 and info.value.attempts == 1
+    assert len(st["requests"]) == 1
 
 
 def test_a_download_rides_out_502s_and_a_bad_hash(server: dict, tmp_path: Path) -> None:
@@ -201,13 +199,33 @@ def test_no_server_is_retried_then_named() -> None:
 
 
 def test_the_python_client_shares_the_policy(server: dict) -> None:
-    """`Client` retries a 429 with Retry-After through the same helper (it did not before)."""
+    """`Client` retries a 503 through the same helper, honouring its Retry-After."""
     st = server["state"]
-    st.update(fail=2, code=429, headers={"Retry-After": "0"}, served=b'{"status": "ok"}')
+    st.update(fail=2, code=503, headers={"Retry-After": "0"}, served=b'{"status": "ok"}')
     with Client(server["url"], "t", retries=3, backoff_s=0.01) as c:
         assert c.request("GET", "/healthz").json() == {"status": "ok"}
         assert c.policy == http_retry.Backoff(3, 0.01, 8.0)
     assert len(st["requests"]) == 3
+
+
+@pytest.mark.parametrize("headers, expected", [({"Retry-After": "7"}, 7.0), ({"Retry-After": "date"}, 30.0),
+                                               ({}, None)], ids=["seconds", "HTTP date", "none"])
+def test_the_python_client_never_retries_a_429_and_hands_its_retry_after_over(
+        server: dict, headers: dict, expected: float | None) -> None:
+    if headers.get("Retry-After") == "date":
+        headers = {"Retry-After": format_datetime(datetime.now(UTC) + timedelta(seconds=30), usegmt=True)}
+    st = server["state"]
+    st.update(fail=5, code=429, headers=headers)
+    with Client(server["url"], "t", retries=3, backoff_s=0.01) as c:
+        with pytest.raises(APIError) as info:
+            c.request("GET", "/jobs")
+    assert len(st["requests"]) == 1  # answered at once: the caller decides whether to come back
+    err = info.value
+    assert type(err) is APIError and err.status_code == 429 and err.detail == "try later (429)"
+    if expected is None:
+        assert err.retry_after_s is None
+    else:
+        assert expected - 5 <= err.retry_after_s <= expected
 
 
 def test_retry_after_and_backoff_bounds() -> None:
@@ -225,5 +243,7 @@ def test_retry_after_and_backoff_bounds() -> None:
         assert d / 2 <= policy.delay(k) <= d
     assert http_retry.transient(httpx.Response(504)) and not http_retry.transient(httpx.Response(404))
     assert not http_retry.transient(httpx.Response(429))
+    assert not http_retry.transient(httpx.Response(429, headers={"Retry-After": "1"}))  # a 4xx all the same
+    assert http_retry.transient(httpx.Response(503, headers={"Retry-After": "1"}))
     with pytest.raises(ValueError, match=r"retries = -1: must be a number >= 0"):
         http_retry.Backoff(retries=-1)
