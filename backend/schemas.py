@@ -1,29 +1,19 @@
 """Response schemas, one family per resource (Public, list with `data` and `count`); shared with the
-CLI (`nacrelab submit`) so that both read the same fields."""
+CLI (`nacrelab submit`) so that both read the same fields. The result summary's family (and the
+analytic values it holds) is `backend.summary_schema`; stored dicts answered as written are
+`backend.open_model.OpenModel`s."""
 
 from __future__ import annotations
 
-import logging
-from collections.abc import Mapping
 from datetime import datetime
 from typing import Any
 
-from pydantic import (
-    BaseModel,
-    ConfigDict,
-    Field,
-    PrivateAttr,
-    SerializerFunctionWrapHandler,
-    ValidationError,
-    ValidatorFunctionWrapHandler,
-    model_serializer,
-    model_validator,
-)
+from pydantic import BaseModel, ConfigDict, Field
 
 from backend.models import Job
+from backend.open_model import OpenModel
+from backend.summary_schema import ResultSummary
 from backend.timeutil import aware
-
-log = logging.getLogger(__name__)
 
 
 class JobLinks(BaseModel):
@@ -246,39 +236,6 @@ class InputErrors(BaseModel):
     detail: list[InputErrorItem]
 
 
-class OpenModel(BaseModel):
-    """A typed open object: the listed keys are typed (and documented, with units, for a generated
-    client), any other key passes through; dumped, it holds exactly the keys it was given (a listed key
-    that was absent is not added as null), wherever it is nested and whatever the route's options."""
-
-    model_config = ConfigDict(extra="allow")
-
-    @model_serializer(mode="wrap")
-    def _given_keys_only(self, handler: SerializerFunctionWrapHandler):  # noqa: ANN202 (the schema stays the model's)
-        out = handler(self)
-        listed = type(self).model_fields
-        return {k: v for k, v in out.items() if k not in listed or k in self.model_fields_set}
-
-
-class ResultSummary(OpenModel):
-    """The result summary of DESIGN.md (SI units; more keys than those listed here may be present:
-    broken_bonds, timings [s], analytic, calibration, directions, provenance, ...)."""
-
-    E_x: float | None = Field(None, description="axial modulus [Pa] (Eq 22)")
-    E_y: float | None = Field(None, description="transverse modulus [Pa] (Eq 23)")
-    E: float | None = Field(None, description="Young's modulus of a bulk sample [Pa]")
-    nu: float | None = Field(None, description="Poisson's ratio of a bulk sample [-]")
-    sigma_init: float | None = Field(None, description="axial stress at 50 broken bonds [Pa]")
-    sigma_max: float | None = Field(None, description="peak axial stress [Pa]")
-    strain_at_max: float | None = Field(None, description="axial strain at sigma_max [-]")
-    dissipated_energy: float | None = Field(None, description="[J/m³]")
-    friction_work: float | None = Field(None, description="[J/m³]")
-    regime: int | None = Field(None, description="failure regime 1, 2 or 3 (null for bulk)")
-    particles: int | None = None
-    bonds: int | None = None
-    wall_time_s: float | None = Field(None, description="[s]")
-
-
 class JobProgress(OpenModel):
     """A job's last progress report, as its worker writes it (`worker.job.Progress`: the engine's
     report plus the estimate of `contract.progress.Estimator`; `contract.redis_schema`'s progress
@@ -311,44 +268,6 @@ class JobProgress(OpenModel):
                                                   "succeeded), else null and `eta_unknown` says why")
     eta_basis: str | None = Field(None, description="what `eta_s` rests on")
     eta_unknown: str | None = Field(None, description="why there is no `eta_s`")
-
-    _given: dict[str, Any] | None = PrivateAttr(None)
-
-    @model_validator(mode="wrap")
-    @classmethod
-    def _keep_as_given(cls, data: Any, handler: ValidatorFunctionWrapHandler) -> JobProgress:
-        try:
-            model = handler(data)
-        except ValidationError as exc:
-            if not isinstance(data, Mapping):
-                raise
-            # a report is the worker's, not the client's input: one odd value never costs the record
-            log.warning("progress report with unexpected values kept as written: %s",
-                        "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors()))
-            model = cls.model_construct(**data)
-        if isinstance(data, Mapping):
-            model._given = dict(data)
-        return model
-
-    @model_serializer(mode="wrap")
-    def _given_keys_only(self, handler: SerializerFunctionWrapHandler):  # noqa: ANN202 (the schema stays the model's)
-        if self._given is not None:  # exactly what the worker wrote (no 2.0 turned into 2, nor 0 into 0.0)
-            return self._given
-        out = handler(self)
-        return {k: v for k, v in out.items() if k not in type(self).model_fields or k in self.model_fields_set}
-
-
-class AnalyticValues(BaseModel):
-    """The analytic model values for a spec (PHYSICS.md's consistent forms; `<name>_printed`: the
-    paper's printed form). Moduli and stresses in Pa; null where a model does not apply."""
-
-    model_config = ConfigDict(extra="allow")
-
-    E_x_barthelat: float | None = Field(None, description="[Pa]")
-    E_x_begley: float | None = Field(None, description="[Pa]")
-    E_y_bertoldi: float | None = Field(None, description="[Pa]")
-    sigma_init_uniform: float | None = Field(None, description="[Pa]")
-    sigma_init_shear_lag: float | None = Field(None, description="[Pa]")
 
 
 class PlotlyFigure(BaseModel):

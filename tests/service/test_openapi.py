@@ -139,6 +139,53 @@ def test_units_are_in_the_schema(doc: dict[str, Any]) -> None:
         assert {"$ref": "#/components/schemas/ResultSummary"} in schemas[name]["properties"]["summary"]["anyOf"], name
 
 
+# The summary's nested parts: where the summary holds each, the schema that types it, and units that
+# fields of it state (issue 19: the document types what it returns, with units).
+NESTED = {
+    "broken_bonds": ("BrokenBonds", {"interface": "[count]", "tablet": "[count]", "mixed": "[count]"}),
+    "directions": ("Directions", {}),
+    "timings": ("Timings", {"packing": "[s]", "compile": "[s]", "solve": "[s]", "io": "[s]"}),
+    "analytic": ("AnalyticValues", {"E_x_barthelat": "[Pa]", "sigma_init_shear_lag": "[Pa]"}),
+    "calibration": ("Calibration", {}),
+    "code_version": ("CodeVersion", {}),
+    "libraries": ("Libraries", {}),
+    "elastic_route_error": ("ElasticRouteError", {"E_x": "[-]"}),
+}
+
+
+def _ref(prop: dict[str, Any]) -> str | None:
+    refs = [s["$ref"] for s in prop.get("anyOf", [prop]) if "$ref" in s]
+    return refs[0].rsplit("/", 1)[1] if refs else None
+
+
+def test_the_summary_types_its_nested_parts_with_units(doc: dict[str, Any]) -> None:
+    schemas = doc["components"]["schemas"]
+    props = schemas["ResultSummary"]["properties"]
+    for key, (name, units) in NESTED.items():
+        assert _ref(props[key]) == name, key
+        assert schemas[name]["type"] == "object" and schemas[name].get("additionalProperties", True) is not False
+        for field, unit in units.items():
+            assert unit in schemas[name]["properties"][field]["description"], (name, field)
+    d = schemas["Directions"]["properties"]
+    assert _ref(d["axial"]) == _ref(d["transverse"]) == "DirectionSummary"
+    per = schemas["DirectionSummary"]["properties"]
+    for field, unit in (("sigma_init", "[Pa]"), ("sigma_max", "[Pa]"), ("strain_at_max", "[-]"),
+                        ("dissipated_energy", "[J/m³]"), ("friction_work", "[J/m³]"), ("residual_stress", "[Pa]"),
+                        ("lateral_stress_at_max", "[Pa]"), ("lateral_stress_max", "[Pa]"), ("slope", "[Pa]")):
+        assert unit in per[field]["description"], field
+    assert _ref(per["broken_bonds"]) == "BrokenBonds"
+    assert per["slope"]["anyOf"][0] == {"type": "array", "items": {"type": "number"}}
+    cal = schemas["Calibration"]["properties"]
+    assert _ref(cal["tablet"]) == _ref(cal["interface"]) == "BondCalibration"
+    for field in ("sigma_n", "sigma_t", "strength"):
+        assert "[Pa]" in schemas["BondCalibration"]["properties"][field]["description"], field
+    assert set(schemas["CodeVersion"]["properties"]) == {"package", "numbers_hash", "key", "commit", "dirty"}
+    assert set(schemas["Libraries"]["properties"]) == {"numpy", "numba", "scipy", "pyamg", "h5py", "python"}
+    for key, unit in (("wall_time_s", "[s]"), ("E_x_static", "[Pa]"), ("bond_coordination", "[-]"),
+                      ("threads", "[count]")):
+        assert unit in props[key]["description"], key
+
+
 def test_the_design_paths_are_present(doc: dict[str, Any]) -> None:
     present = set(operations(doc))
     assert DESIGN_PATHS <= present, DESIGN_PATHS - present
@@ -157,10 +204,21 @@ def test_typed_open_models_pass_every_key_through_unchanged() -> None:
     (extra keys kept, no absent key added as null: response_model_exclude_unset)."""
     from test_api_support import summary_for
 
-    from backend.schemas import AnalyticValues, ResultSummary
+    from backend.summary_schema import AnalyticValues, DirectionSummary, ResultSummary
 
     summary = summary_for(regime=None, code_version={"package": "0.1.0"}, directions={"axial": {"sigma_max": 1.0}})
     assert ResultSummary.model_validate(summary).model_dump(mode="json", exclude_unset=True) == summary
+    # the nested parts are typed, yet each is answered as written: an integer where a float is typed
+    # stays an integer, a key the schema does not list stays, none is added
+    summary = summary_for(directions={"axial": {"sigma_max": 2, "slope": [1, 2.5], "broken_bonds": {"tablet": 3},
+                                                "new_key": [1]}}, timings={"solve": 2, "io": 0.5})
+    model = ResultSummary.model_validate(summary)
+    assert isinstance(model.directions.axial, DirectionSummary) and model.directions.axial.sigma_max == 2.0
+    assert model.timings.solve == 2.0 and model.broken_bonds.interface == 41
+    assert json.dumps(model.model_dump(mode="json")) == json.dumps(summary)
+    assert json.dumps(json.loads(model.model_dump_json())) == json.dumps(summary)
+    odd = summary_for(directions={"axial": {"steps": "n/a"}})  # an older writer's value: kept, no 500
+    assert ResultSummary.model_validate(odd).model_dump(mode="json") == odd
     # nested in a job's record, dumped without exclude_unset (as FastAPI does there): the same dict
     from backend.schemas import JobPublic
 

@@ -122,7 +122,16 @@ def test_a_generated_client_has_short_method_names_and_runs_a_small_job(
     s = out["summary"]
     assert s["type"] == "ResultSummary" and s["sigma_max_type"] == "float" and s["particles_type"] == "int", s
     assert s["sigma_max"] > 0 and s["particles"] > 250 and s["bonds"] > s["particles"] and s["wall_time_s"] > 0, s
-    assert {"broken_bonds", "code_version", "spec_hash", "analytic"} <= set(s["extra_keys"]), s
+    # every part the summary holds is typed: nothing it holds is left to additional properties but
+    # the engine's keys the schema does not list
+    assert not {"broken_bonds", "directions", "timings", "code_version", "spec_hash", "analytic"} & set(
+        s["extra_keys"]), s["extra_keys"]
+    assert s["nested_types"] == {"broken_bonds": "BrokenBonds", "directions": "Directions", "timings": "Timings",
+                                 "analytic": "AnalyticValues", "calibration": "Calibration",
+                                 "code_version": "CodeVersion", "libraries": "Libraries"}, s["nested_types"]
+    assert (s["axial_type"], s["axial_broken_type"]) == ("DirectionSummary", "BrokenBonds")
+    assert s["axial_sigma_max"] == s["sigma_max"] and s["tablet_sigma_n"] > 0 and s["solve_s"] > 0
+    assert s["numba"] and len(s["code_key"]) == 22
     assert s["as_dict_sigma_max"] == s["sigma_max"]
     assert out["job_summary_type"] == "ResultSummary" and out["job_summary_sigma_max"] == s["sigma_max"], out
     assert (out["job_progress_type"], out["job_progress_status"], out["job_progress_fraction"]) \
@@ -131,6 +140,11 @@ def test_a_generated_client_has_short_method_names_and_runs_a_small_job(
     with service.client("alice") as http:
         plain = http.get(f"/jobs/{out['job_id']}/summary.json").json()
     assert plain["sigma_max"] == s["sigma_max"] and plain["particles"] == s["particles"]
+    assert s["as_dict"] == plain  # the typed objects hold the whole summary, and give it back as it came
+    assert s["axial_broken"] == plain["directions"]["axial"]["broken_bonds"]
+    # the engine's summary fits its schema: no value fell back to "kept as written" (backend.open_model)
+    logs = "".join(p.read_text(errors="replace") for p in service.data.glob("*.log"))
+    assert "kept as written" not in logs, logs[-4000:]
     refused = out["refused"]
     assert [e["field"] for e in refused] == ["discretization.particles"] and refused[0]["value"] == 3, refused
     assert refused[0]["allowed"], refused

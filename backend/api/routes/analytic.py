@@ -12,8 +12,8 @@ from fastapi import APIRouter, Body, Query
 from backend.api.deps import CurrentUser
 from backend.api.responses import errors
 from backend.errors import input_error
-from backend.schemas import AnalyticValues
 from backend.services import validate_job_body
+from backend.summary_schema import AnalyticValues
 from engine.analytic import analytic_for_spec
 from engine.spec import SpecError
 

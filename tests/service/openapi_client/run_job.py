@@ -56,6 +56,18 @@ def main(base: str, token: str, spec_json: str, timeout_s: float) -> dict[str, o
             "bonds": summary.bonds, "wall_time_s": summary.wall_time_s,
             "extra_keys": sorted(summary.additional_properties),  # typed open model: the rest passes through
             "as_dict_sigma_max": summary.to_dict().get("sigma_max"),
+            "as_dict": summary.to_dict(),
+            # the nested parts are models of their own (issue 19), their fields attributes
+            "nested_types": {k: type(getattr(summary, k)).__name__ for k in (
+                "broken_bonds", "directions", "timings", "analytic", "calibration", "code_version", "libraries")},
+            "axial_type": type(summary.directions.axial).__name__,
+            "axial_sigma_max": summary.directions.axial.sigma_max,
+            "axial_broken_type": type(summary.directions.axial.broken_bonds).__name__,
+            "axial_broken": summary.directions.axial.broken_bonds.to_dict(),
+            "tablet_sigma_n": summary.calibration.tablet.sigma_n,
+            "solve_s": summary.timings.solve,
+            "code_key": summary.code_version.key,
+            "numba": summary.libraries.numba,
         }
     if isinstance(refused, InputErrors):
         out["refused"] = [{"field": e.field, "value": e.value, "allowed": e.allowed} for e in refused.detail]
