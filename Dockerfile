@@ -7,8 +7,9 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     NACRELAB_DATA_DIR=/data
 
 WORKDIR /app
-# Exactly the locked runtime versions, each checked against its hash (requirements.lock, `make lock`),
-# then the project itself with the locked setuptools: nothing unpinned is downloaded.
+# The server extra (API + workers + engine: `nacrelab[server]`) at exactly its locked versions, each
+# checked against its hash (requirements.lock, `make lock`), then the project itself with the locked
+# setuptools and no resolution of its own (--no-deps): nothing unpinned is downloaded.
 COPY requirements.lock ./
 RUN pip install --require-hashes -r requirements.lock
 COPY pyproject.toml README.md* ./

@@ -11,6 +11,8 @@ import importlib
 import sys
 from collections.abc import Sequence
 
+from nacrelab import extras
+
 # subcommand -> "module:function"; the function takes the parsed namespace and returns an exit code.
 HANDLERS = {
     "simulate": "nacrelab.cmd_simulate:main",
@@ -115,28 +117,42 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    # a command whose extra is not installed: one line naming it, before anything is imported
+    lacking = extras.problem(args.command)
+    if lacking is not None:
+        print(f"nacrelab {args.command}: {lacking}", file=sys.stderr)
+        return 2
     target = HANDLERS[args.command]
     module_name, func_name = target.split(":")
     try:
         module = importlib.import_module(module_name)
-    except ModuleNotFoundError as exc:
-        if exc.name != module_name:
-            raise
-        print(f"nacrelab {args.command}: not implemented yet", file=sys.stderr)
-        return 2
-    from pydantic import ValidationError
-
-    from backend.core.config import settings_error_lines
-
-    try:
         return int(getattr(module, func_name)(args) or 0)
-    except ValidationError as exc:
-        lines = settings_error_lines(exc)
+    except ModuleNotFoundError as exc:
+        line = extras.module_problem(args.command, exc)
+        if line is None:
+            raise
+        print(f"nacrelab {args.command}: {line}", file=sys.stderr)
+        return 2
+    except Exception as exc:
+        lines = _settings_error_lines(exc)
         if lines is None:
             raise
         for line in lines:  # a bad NACRELAB_* setting: its own line, not a traceback
             print(f"nacrelab {args.command}: {line}", file=sys.stderr)
         return 2
+
+
+def _settings_error_lines(exc: Exception) -> list[str] | None:
+    """The lines of a bad service setting (`backend.core.config.settings_error_lines`), None for any
+    other error. pydantic is looked up, not imported: a client command never loads it, and an error
+    of pydantic's can only come from a command that did."""
+    pydantic = sys.modules.get("pydantic")
+    if pydantic is None or not isinstance(exc, pydantic.ValidationError):
+        return None
+    from backend.core.config import settings_error_lines
+
+    return settings_error_lines(exc)
+
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -6,6 +6,10 @@
 #     sbatch deploy/slurm/nacrelab-worker.sbatch                # 16 cores, 24 h
 #     sbatch --cpus-per-task=32 --time=7-00:00:00 deploy/slurm/nacrelab-worker.sbatch
 #
+# `nacrelab` (or NACRELAB_COMMAND) must come from an install with the server extra: in a checkout,
+#     pip install --require-hashes -r requirements.lock && pip install --no-deps --no-build-isolation .
+# (docs/operations.md, "Starting a remote worker"); the base install alone refuses `worker` (exit 2).
+#
 # Secrets come from an env file readable by you only (chmod 600), never from the command line or
 # this script: NACRELAB_WORKER_ENV names it, default ~/.config/nacrelab/worker.env; see
 # worker.env.example beside this file.

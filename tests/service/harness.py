@@ -29,6 +29,22 @@ from contract.states import TERMINAL
 ROOT = Path(__file__).resolve().parents[2]
 PY = sys.executable
 
+
+def index_only_env() -> dict[str, str]:
+    """This environment for a pip of another virtual environment, against the package index alone,
+    as `make lock` compiles: this machine's pip configuration (local wheel folders, constraints) stays
+    out, so the hashes checked are the lock's; nothing of this venv or checkout is on its path."""
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("PIP_FIND_LINKS", "PIP_EXTRA_INDEX_URL", "PIP_INDEX_URL", "PIP_CONSTRAINT", "VIRTUAL_ENV",
+                        "PYTHONPATH", "PYTHONHOME")}
+    env["PIP_CONFIG_FILE"] = os.devnull
+    return env
+
+
+def kept_data_dir() -> Path:
+    """Where the service tests keep what outlives one run (isolated venvs, one per lock content)."""
+    return Path(os.environ.get("NACRELAB_DATA_DIR") or ROOT / ".pytest-data")
+
 #: Short timings so a fault test takes seconds (production defaults: worker/job.py).
 FAST_TIMINGS = {
     "NACRELAB_CHECKPOINT_INTERVAL_S": "1",

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import httpx
 import pytest
-from harness import ROOT, Service, bulk_spec, service_on_own_redis
+from harness import ROOT, Service, bulk_spec, index_only_env, kept_data_dir, service_on_own_redis
 
 LOCK = ROOT / "requirements-openapi-client.lock"
 SCRIPT = Path(__file__).resolve().parent / "openapi_client" / "run_job.py"
@@ -37,25 +37,11 @@ PACKAGE = "nacrelab_api"
 DEFAULT_ID = re.compile(r"_api_v1_|_(get|post|put|patch|delete)$")
 
 
-def _index_only_env() -> dict[str, str]:
-    """pip against the package index alone, as `make lock` compiles: this machine's pip configuration
-    (local wheel folders, constraints) stays out, so the hashes checked are the lock's."""
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("PIP_FIND_LINKS", "PIP_EXTRA_INDEX_URL", "PIP_INDEX_URL", "PIP_CONSTRAINT", "VIRTUAL_ENV",
-                        "PYTHONPATH")}
-    env["PIP_CONFIG_FILE"] = os.devnull
-    return env
-
-
-def _data_dir() -> Path:
-    return Path(os.environ.get("NACRELAB_DATA_DIR") or ROOT / ".pytest-data")
-
-
 @pytest.fixture(scope="session")
 def generator_venv() -> Path:
     """The isolated environment (created on first use, one per lock content)."""
     digest = hashlib.sha256(LOCK.read_bytes()).hexdigest()[:16]
-    venv = _data_dir() / "openapi-client" / f"venv-{digest}"
+    venv = kept_data_dir() / "openapi-client" / f"venv-{digest}"
     done = venv / ".installed"
     if done.is_file():
         return venv
@@ -63,7 +49,7 @@ def generator_venv() -> Path:
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=120)
     pip = subprocess.run([str(venv / "bin" / "python"), "-m", "pip", "install", "-q", "--require-hashes",
                           "--no-deps", "-r", str(LOCK)], capture_output=True, text=True, timeout=600,
-                         env=_index_only_env())
+                         env=index_only_env())
     if pip.returncode != 0:
         pytest.fail(f"could not install {LOCK.name} into {venv} (is the package index reachable?):\n"
                     f"{pip.stdout[-2000:]}\n{pip.stderr[-4000:]}")
@@ -83,7 +69,7 @@ def generate(venv: Path, base: str, out: Path) -> Path:
     assert doc.status_code == 200, doc.text
     spec = out / "openapi.json"
     spec.write_text(doc.text)
-    env = _index_only_env()
+    env = index_only_env()
     env["PATH"] = f"{venv / 'bin'}{os.pathsep}{env.get('PATH', '')}"  # its post-hooks run the venv's ruff
     r = subprocess.run([str(venv / "bin" / "openapi-python-client"), "generate", "--path", str(spec),
                         "--meta", "none", "--output-path", str(out / PACKAGE)],
