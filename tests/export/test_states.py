@@ -16,6 +16,7 @@ import h5py
 import meshio
 import numpy as np
 import pytest
+from lammps_format import parse_lammps
 
 import engine
 from engine.export import ExportError, lammps_data, read_state, write_lammps, write_vtu
@@ -149,6 +150,11 @@ def test_the_file_holds_the_states(failure_run: Any) -> None:
 def test_vtu_read_back(failure_run: Any, tmp_path: Path) -> None:
     r, path = failure_run
     n, nb = len(r.particles["radius"]), len(r.bonds["pairs"])
+    with h5py.File(path) as f:  # what the VTU must say, from the result file itself
+        h5 = {"phase": f["particles/phase"][()], "bond_phase": f["bonds/phase"][()],
+              "at": f["states/axial/broken_at_strain"][()], "bonds_at": f["bonds/broken_at_strain"][()],
+              "broken": {s: f[f"states/axial/{s}/broken"][()] for s in ("init", "peak", "final")}}
+    assert np.isnan(h5["at"]).any() and not np.isnan(h5["at"]).all()  # some bonds broke, not all
     for state in ("reference", "init", "peak", "final"):
         st = read_state(path, "axial", state)
         mesh = meshio.read(write_vtu(st, tmp_path / f"{state}.vtu"))
@@ -161,8 +167,17 @@ def test_vtu_read_back(failure_run: Any, tmp_path: Path) -> None:
         assert lines.shape == (nb, 2) and mesh.cells_dict["hexahedron"].shape == (1, 8)
         broken = mesh.cell_data_dict["broken"]["line"]
         assert int(broken.sum()) == int(st.broken.sum())
-        np.testing.assert_array_equal(np.isnan(mesh.cell_data_dict["broken_at_strain"]["line"]),
-                                      np.isnan(r.bonds["broken_at_strain"]))
+        # the axial run's strain of each break, value for value (NaN where intact), in every state
+        at = mesh.cell_data_dict["broken_at_strain"]["line"]
+        np.testing.assert_array_equal(at, h5["at"])
+        np.testing.assert_array_equal(at, h5["bonds_at"])  # axial is the run /bonds keeps
+        np.testing.assert_array_equal(mesh.cell_data_dict["phase"]["line"], h5["bond_phase"])
+        np.testing.assert_array_equal(broken, h5["broken"][state] if state != "reference" else np.zeros(nb, bool))
+        # each particle's phase; an image point has its particle's, the cell's corners -1
+        phase, pid = mesh.point_data["phase"], mesh.point_data["particle_id"]
+        np.testing.assert_array_equal(phase[:n], h5["phase"])
+        np.testing.assert_array_equal(phase[kind == 1], h5["phase"][pid[kind == 1]])
+        assert np.all(phase[kind == 2] == -1)
         # every bond is drawn to the minimum image: shorter than half the cell along each axis
         seg = mesh.points[lines[:, 1]] - mesh.points[lines[:, 0]]
         assert np.all(np.abs(seg) <= 0.5 * st.box + 1e-15)
@@ -177,26 +192,26 @@ def test_vtu_read_back(failure_run: Any, tmp_path: Path) -> None:
     assert int(meshio.read(tmp_path / "reference.vtu").cell_data_dict["broken"]["line"].sum()) == 0
 
 
-def parse_lammps(text: str) -> dict[str, Any]:
-    """A parser of the data-file format (LAMMPS manual, read_data): header counts and box, then the
-    Atoms (hybrid sphere bond: id type x y z diameter density molecule) and Bonds sections."""
-    lines = [ln.split("#")[0].strip() for ln in text.splitlines()[1:]]
-    out: dict[str, Any] = {"box": {}}
-    i = 0
-    while i < len(lines):
-        ln = lines[i]
-        w = ln.split()
-        if ln.endswith(("atoms", "bonds", "atom types", "bond types")):
-            out[ln.split(None, 1)[1]] = int(w[0])
-        elif len(w) == 4 and w[2].endswith("lo"):
-            out["box"][w[2][0]] = (float(w[0]), float(w[1]))
-        elif ln in ("Atoms", "Bonds"):
-            count = out["atoms" if ln == "Atoms" else "bonds"]
-            rows = [r.split() for r in lines[i + 2:i + 2 + count]]
-            out[ln] = np.array(rows, float)
-            i += 1 + count
-        i += 1
-    return out
+def test_vtu_phases_are_the_results_on_a_two_phase_cell(tmp_path: Path) -> None:
+    """The bulk cell above is one phase: on a brick-and-mortar cell (tablets and interface; the
+    moduli route, seconds) each VTU point and line carries the phase the result file holds."""
+    s = {"name": "export rve", "geometry": {"type": "brick_and_mortar", "aspect_ratio": 6, "overlap_ratio": 0.5,
+                                            "tablet_fraction": 0.75, "thickness_layers": 3},
+         "interface": {"young_modulus": 2e9, "poisson_ratio": 0.2, "strength": 50e6},
+         "loading": {"directions": ["axial"], "max_strain": None},
+         "discretization": {"particles": 600, "seed": 1}, "solver": {"mode": "moduli"}}
+    path = engine.run(s).write_hdf5(tmp_path / "rve.h5")
+    with h5py.File(path) as f:
+        phase, bond_phase = f["particles/phase"][()], f["bonds/phase"][()]
+    assert set(np.unique(phase)) == {0, 1} and set(np.unique(bond_phase)) == {0, 1, 2}
+    for state in ("reference", "final"):
+        mesh = meshio.read(write_vtu(read_state(path, "axial", state), tmp_path / f"{state}.vtu"))
+        kind, pid = mesh.point_data["kind"], mesh.point_data["particle_id"]
+        n = int(np.sum(kind == 0))
+        assert n == len(phase)
+        np.testing.assert_array_equal(mesh.point_data["phase"][:n], phase)
+        np.testing.assert_array_equal(mesh.point_data["phase"][kind == 1], phase[pid[kind == 1]])
+        np.testing.assert_array_equal(mesh.cell_data_dict["phase"]["line"], bond_phase)
 
 
 def test_lammps_data_parsed_back(failure_run: Any, tmp_path: Path) -> None:

@@ -20,6 +20,7 @@ import meshio
 import numpy as np
 import pytest
 from harness import PY, ROOT, Service, bulk_spec, free_port, service_on_own_redis, wait_for
+from lammps_format import parse_lammps
 
 from nacrelab.client import Client, Job, NotFound
 
@@ -73,6 +74,8 @@ def test_vtu_and_lammps_over_rest_and_the_client(service: Service, done: tuple[J
     s = job.summary
     with h5py.File(path) as f:
         radius = f["particles/radius"][()]
+        phase = f["particles/phase"][()]
+        broken_at = f["states/axial/broken_at_strain"][()]
         final_box = f["states/axial/final/box"][()]
         peak_broken = int(f["states/axial/peak/broken"][()].sum())
     vtu = job.download_export(tmp_path, format="vtk", direction="axial", state="final")
@@ -80,6 +83,8 @@ def test_vtu_and_lammps_over_rest_and_the_client(service: Service, done: tuple[J
     mesh = meshio.read(vtu)
     assert int(np.sum(mesh.point_data["kind"] == 0)) == s["particles"]
     np.testing.assert_array_equal(mesh.point_data["radius"][: s["particles"]], radius)
+    np.testing.assert_array_equal(mesh.point_data["phase"][: s["particles"]], phase)
+    np.testing.assert_array_equal(mesh.cell_data_dict["broken_at_strain"]["line"], broken_at)  # NaN: intact
     assert len(mesh.cells_dict["line"]) == s["bonds"]
     assert int(mesh.cell_data_dict["broken"]["line"].sum()) == sum(s["broken_bonds"].values())
 
@@ -132,6 +137,38 @@ def test_cli_jobs_show_download(service: Service, done: tuple[Job, Path], tmp_pa
     assert meshio.read(tmp_path / f"{job.id}-peak.vtu").points.shape[0] > job.summary["particles"]
     r = cli(service, "download", job.id, "--format", "vtk", "-o", str(tmp_path / "named.vtu"))
     assert r.returncode == 0 and (tmp_path / "named.vtu").is_file()
+
+
+@e2e
+def test_cli_download_lammps_parsed_back(service: Service, done: tuple[Job, Path], tmp_path: Path) -> None:
+    """`nacrelab download ID --format lammps`: the data file of the final state, read back with a
+    parser of the format (tests/lammps_format.py) and checked against the HDF5 result."""
+    job, path = done
+    r = cli(service, "download", job.id, "--format", "lammps", "-o", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    saved = tmp_path / f"{job.id}-final.data"
+    assert r.stdout == f"{saved}\n" and r.stderr == ""
+    d = parse_lammps(saved.read_text())
+    with h5py.File(path) as f:
+        radius, phase, pairs = f["particles/radius"][()], f["particles/phase"][()], f["bonds/pairs"][()]
+        final = f["states/axial/final"]
+        box, position, broken = final["box"][()], final["position"][()], final["broken"][()]
+        density = json.loads(f.attrs["spec"])["solver"]["particle_density"]
+    n, nb = len(radius), len(pairs)
+    assert (d["atoms"], d["bonds"], d["atom types"], d["bond types"]) == (n, nb, 2, 2)
+    assert (n, nb) == (job.summary["particles"], job.summary["bonds"])
+    for a, name in enumerate("xyz"):  # the deformed cell at the end, 12 significant digits
+        assert d["box"][name][0] == 0 and d["box"][name][1] == pytest.approx(box[a], rel=1e-11)
+    atoms, bonds = d["Atoms"], d["Bonds"]
+    np.testing.assert_array_equal(atoms[:, 0], np.arange(1, n + 1))
+    np.testing.assert_array_equal(atoms[:, 1], phase + 1)  # atom type 1 tablet, 2 interface
+    np.testing.assert_allclose(atoms[:, 2:5], np.mod(position, box), rtol=1e-11, atol=1e-11 * box.max())
+    np.testing.assert_allclose(atoms[:, 5], 2 * radius, rtol=1e-11)
+    assert np.all(atoms[:, 6] == density)
+    np.testing.assert_array_equal(bonds[:, 0], np.arange(1, nb + 1))
+    np.testing.assert_array_equal(bonds[:, 2:4] - 1, pairs)
+    np.testing.assert_array_equal(bonds[:, 1], np.where(broken, 2, 1))  # bond type 2: broken by the end
+    assert int(broken.sum()) == sum(job.summary["broken_bonds"].values()) > 0
 
 
 @e2e
