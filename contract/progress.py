@@ -10,45 +10,64 @@ points at the same or larger strain (a resumed run equals an uninterrupted one).
 
 Estimate (`Estimator`, run by the worker on each report; its fields go to the progress hash): the
 direction (k of n), strain, stress against its peak so far, broken bonds, the strain rate over the
-last seconds (`RATE_SPAN_S`), and an ETA only where there is a basis for one:
+last seconds (`RATE_SPAN_S`), and an ETA only where it was right within a factor of two (0.5-2x
+the true remaining time, every report after 10 % of the run) on the recorded traces of the
+benchmark cases (tests/service/data/progress_traces/, `bench/progress_traces.py`; docs/CONTRACTS-internal.md,
+"Progress estimate"). The rule, each step with the reason the traces gave:
 
-- `loading.max_strain` set: every direction ends at that strain at the latest, so the remaining
-  strain (this direction's and the next ones' whole caps) over the measured strain rate is the ETA
-  (`eta_basis` says so), while that rate is steady (the last seconds' rate agrees with the rate of
-  the seconds before: `STEADY_REL`); else `eta_unknown` says the rate is changing. It is an upper
-  bound where failure completes before the cap.
+- `loading.max_strain` set, the last direction loading: the remaining strain to the cap over the
+  strain rate of the last WINDOW_SHARE of this direction's reports (at least MIN_WINDOW_S), which is
+  `eta_s` while all of these hold (else `eta_unknown` says which does not):
+  - the stress is at least PAST_PEAK of its peak so far: past a peak the cell softens, its strain
+    rate grows and failure may complete before the cap (a two-direction trace's transverse loading
+    fails at 0.30 % of a 0.45 % cap: the time to the cap was 2.4-2.6x the true time);
+  - the rate of the window's newer half is within STEADY_RATIO of its older half's (the route's
+    strain rate falls ten-fold in the first breaks, 0.2-0.5x ETAs before this check);
+  - the ETA reaches no further ahead than this direction has been measured (HORIZON): the rate
+    drifts within a factor of two over a run, so a rate measured over t seconds says little of the
+    t seconds after those;
+  - it is at least MIN_ETA_S: below, the reports (one a second) cannot time it to a factor of two,
+    and `eta_unknown` says it is finishing (true remaining under 2 x MIN_ETA_S on every trace).
+- an earlier direction of several: the next directions' loading is not measured, and differs (a
+  transverse loading of the same cap took half the axial's time, failing before its cap): no ETA.
 - loading to failure (`max_strain` null): the end comes when the stress has fallen below a fraction
-  of a peak that is not known in advance; no rate gives that time, so `eta_s` is null and
-  `eta_unknown` says why. The engine's own fraction for such a run (`fraction`) is a guess.
+  of a peak that is not known in advance (or the crack arrests past it); no rate gives that time,
+  so `eta_s` is null and `eta_unknown` says why (the numbers: docs/CONTRACTS-internal.md). The
+  engine's own fraction for such a run (`fraction`) is a guess.
 
 The fraction done by strain (`strain_fraction`, capped runs only) is the one the dashboard draws.
 """
 
 from __future__ import annotations
 
+import bisect
 import json
 import math
 import os
-from collections import deque
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-#: The strain rate is measured over spans of RATE_SPAN_S seconds of this direction's reports (one
-#: report a second: two or three reports a span), the newest STEADY_SPANS spans compared: the
-#: explicit route's strain step adapts (it grows while the kinetic energy stays low, shrinks after
-#: breaks), so a rate is extrapolated only while it holds: every span's rate within STEADY_REL of
-#: the newest. Two recorded runs of the browser test's job (tests/service/data/trace_*: 15 s of
-#: loading to a strain cap) show why it must be strict: the rate grows nine-fold in steps, with
-#: plateaus of 4-6 s between them; the mean rate of the last 30 s gave ETAs 1.6-2.5x too long, three
-#: agreeing 2 s spans 2.4x on a plateau. With four spans (8 s) within 10 % neither run gets an ETA:
-#: the page says "unknown: the strain rate is still changing", which is true.
+#: The strain rate shown (`strain_rate`): over the last RATE_SPAN_S seconds of this direction's
+#: reports (one report a second: two or three reports).
 RATE_SPAN_S = 2.0
-STEADY_SPANS = 4
-STEADY_REL = 0.10
-#: No ETA before this fraction of the first direction's cap: the first strain steps are the
-#: kernel's start-up (the adaptive step grows from its initial value).
-MIN_ETA_FRACTION = 0.1
+#: The ETA's strain rate: over the last WINDOW_SHARE of the time this direction has been reported
+#: (at least MIN_WINDOW_S): the recent rate, long enough to average the route's bursts (a break
+#: cascade holds the strain for seconds, then it moves on). On the 2,000-particle traces 0.3 gave
+#: ETAs 0.99-1.8x, 0.4 and 0.5 up to 2.1x (the rate grows towards the cap: an older rate is slower).
+WINDOW_SHARE = 0.3
+MIN_WINDOW_S = 4.0
+#: the window's newer half's rate within this factor of its older half's (module docstring)
+STEADY_RATIO = 1.5
+#: the stress below this share of its peak so far: past the peak (module docstring)
+PAST_PEAK = 0.9
+#: no ETA further ahead than HORIZON x the time this direction has been reported (module docstring)
+HORIZON = 1.0
+#: below this ETA [s] the report says "finishing" instead (module docstring)
+MIN_ETA_S = 5.0
+#: a direction's reports kept for the window: every other one is dropped when there are more (a run
+#: of days at one report a second), the first and the newest always kept
+MAX_POINTS = 4096
 #: The trace stops growing past this many lines (a run of days at one report a second stays below).
 MAX_TRACE_LINES = 500_000
 
@@ -56,6 +75,10 @@ UNKNOWN_TO_FAILURE = "loading to failure: the end is not known in advance"
 UNKNOWN_MEASURING = "measuring the strain rate"
 UNKNOWN_CHANGING = "the strain rate is still changing"
 UNKNOWN_STARTING = "building the sample"
+UNKNOWN_NEXT = "the next direction's loading is not measured yet"
+UNKNOWN_PAST_PEAK = "past the peak so far: failure may complete before the strain cap"
+UNKNOWN_AHEAD = "further ahead than the loading measured so far"
+UNKNOWN_FINISHING = f"finishing: under {MIN_ETA_S:g} s at the strain rate so far"
 
 
 def _num(v: Any) -> float | None:
@@ -141,33 +164,50 @@ class Estimator:
         self.directions = [str(d) for d in (loading.get("directions") or ["axial"])]
         self.cap = _num(loading.get("max_strain"))
         self.direction: str | None = None
-        self.window: deque[tuple[float, float]] = deque()
+        self.points: list[tuple[float, float]] = []  # this direction's reports: (t [s], strain [-])
         self.peak: float | None = None
 
-    def _rate_between(self, i: int, j: int) -> float | None:
-        (t0, e0), (t1, e1) = self.window[i], self.window[j]
-        return (e1 - e0) / (t1 - t0) if t1 > t0 and e1 > e0 else None
+    def _at(self, t: float) -> int | None:
+        """The index of the latest point at or before time `t`, or None."""
+        i = bisect.bisect_right(self.points, (t, math.inf)) - 1
+        return i if i >= 0 else None
 
-    def _back(self, j: int) -> int | None:
-        """The latest report at least RATE_SPAN_S before report j, or None."""
-        t = self.window[j][0]
-        for i in range(j - 1, -1, -1):
-            if t - self.window[i][0] >= RATE_SPAN_S:
-                return i
-        return None
+    def _rate_since(self, i: int | None, j: int) -> float | None:
+        if i is None or i >= j:
+            return None
+        (t0, e0), (t1, e1) = self.points[i], self.points[j]
+        return (e1 - e0) / (t1 - t0) if t1 > t0 else None
 
-    def rates(self) -> list[float | None]:
-        """The rates [1/s] of the newest STEADY_SPANS spans of RATE_SPAN_S, newest first (fewer
-        while the direction is young; None for a span whose strain did not grow)."""
-        out: list[float | None] = []
-        j = len(self.window) - 1
-        while len(out) < STEADY_SPANS and j > 0:
-            i = self._back(j)
-            if i is None:
-                break
-            out.append(self._rate_between(i, j))
-            j = i
-        return out
+    def rate(self) -> float | None:
+        """The strain rate [1/s] over the last RATE_SPAN_S (None while the direction is younger)."""
+        j = len(self.points) - 1
+        return self._rate_since(self._at(self.points[j][0] - RATE_SPAN_S), j) if j > 0 else None
+
+    def eta(self, strain: float, stress: float | None, k: int) -> tuple[float | None, str | None]:
+        """(eta_s, None) or (None, why) for the newest report of direction k (module docstring)."""
+        if self.cap is None:
+            return None, UNKNOWN_TO_FAILURE
+        if k < len(self.directions) - 1:
+            return None, UNKNOWN_NEXT
+        if stress is not None and self.peak is not None and self.peak > 0 and stress < PAST_PEAK * self.peak:
+            return None, UNKNOWN_PAST_PEAK
+        j = len(self.points) - 1
+        t, measured = self.points[j][0], self.points[j][0] - self.points[0][0]
+        window = max(MIN_WINDOW_S, WINDOW_SHARE * measured)
+        if measured < window:
+            return None, UNKNOWN_MEASURING
+        a, m = self._at(t - window), self._at(t - window / 2)
+        older, newer, rate = self._rate_since(a, m), self._rate_since(m, j), self._rate_since(a, j)
+        if older is None or newer is None or rate is None:
+            return None, UNKNOWN_MEASURING
+        if older <= 0 or newer <= 0 or not 1 / STEADY_RATIO <= newer / older <= STEADY_RATIO:
+            return None, UNKNOWN_CHANGING
+        eta = max(self.cap - strain, 0.0) / rate
+        if eta > HORIZON * measured:
+            return None, UNKNOWN_AHEAD
+        if eta < MIN_ETA_S:
+            return None, UNKNOWN_FINISHING
+        return eta, None
 
     def update(self, report: Mapping[str, Any], t: float) -> dict[str, Any]:
         """The estimate fields for the progress hash after `report` at Unix time `t`."""
@@ -178,33 +218,24 @@ class Estimator:
                     "strain_fraction": 0.0 if self.cap is not None else None}
         if d != self.direction:
             self.direction, self.peak = d, None
-            self.window.clear()
-        self.window.append((t, strain))
-        while len(self.window) > 2 and t - self.window[1][0] >= (STEADY_SPANS + 2) * RATE_SPAN_S:
-            self.window.popleft()
+            self.points = []
+        if self.points and t <= self.points[-1][0]:  # a clock step back or a repeated stamp: not a rate
+            self.points.pop()
+        self.points.append((t, strain))
+        if len(self.points) > MAX_POINTS:
+            self.points = self.points[:-1:2] + [self.points[-1]]
         if stress is not None:
             self.peak = stress if self.peak is None else max(self.peak, stress)
         k = self.directions.index(d) if d in self.directions else 0
-        spans = self.rates()
-        rate = spans[0] if spans else None
+        eta, why = self.eta(strain, stress, k)
         out: dict[str, Any] = {"direction_index": k, "directions": n, "peak_stress": self.peak,
-                               "strain_rate": rate, "eta_s": None, "eta_basis": None, "eta_unknown": None,
+                               "strain_rate": self.rate(), "eta_s": eta, "eta_unknown": why,
+                               "eta_basis": None if eta is None else (
+                                   "the strain cap at the strain rate of the last seconds (earlier if "
+                                   "failure completes first)"),
                                "strain_fraction": None}
-        if self.cap is None:
-            out["eta_unknown"] = UNKNOWN_TO_FAILURE
-            return out
-        done = min(max(strain / self.cap, 0.0), 1.0)
-        out["strain_fraction"] = (k + done) / n
-        if rate is None or len(spans) < STEADY_SPANS or (k == 0 and done < MIN_ETA_FRACTION):
-            out["eta_unknown"] = UNKNOWN_MEASURING
-            return out
-        if any(r is None or abs(r / rate - 1.0) > STEADY_REL for r in spans):
-            out["eta_unknown"] = UNKNOWN_CHANGING
-            return out
-        remaining = max(self.cap - strain, 0.0) + self.cap * (n - k - 1)
-        out["eta_s"] = remaining / rate
-        out["eta_basis"] = ("the strain cap at the steady strain rate of the last seconds"
-                            " (earlier if failure completes first)")
+        if self.cap is not None:
+            out["strain_fraction"] = (k + min(max(strain / self.cap, 0.0), 1.0)) / n
         return out
 
 
