@@ -34,6 +34,14 @@ import pytest
 from playwright.sync_api import Page, expect
 
 from backend.quota import human
+from contract.progress import (
+    UNKNOWN_AHEAD,
+    UNKNOWN_CHANGING,
+    UNKNOWN_FINISHING,
+    UNKNOWN_MEASURING,
+    UNKNOWN_PAST_PEAK,
+    read_trace,
+)
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(300)]  # a hung page fails its test, fixtures still stop
 
@@ -51,6 +59,8 @@ JOB_TIMEOUT_MS = 150_000  # the first job of a machine may also pay the Numba co
 LAPTOP = {"width": 1366, "height": 900}
 PHONE = {"width": 390, "height": 844}
 WIDTHS = (1280, 390)  # the desktop and phone widths every page touched here is checked at (assert_fits)
+# the reasons a capped one-direction run's live line may give for having no ETA (contract.progress)
+ETA_REASONS = (UNKNOWN_MEASURING, UNKNOWN_CHANGING, UNKNOWN_AHEAD, UNKNOWN_PAST_PEAK, UNKNOWN_FINISHING)
 SMALL = {"geometry.tablet_fraction": "0.75", "geometry.thickness_layers": "3", "discretization.particles": "2000",
          "loading.max_strain": "0.08"}  # see the module docstring
 
@@ -208,14 +218,16 @@ def test_alumina_job_live_then_result(page: Page, service, console) -> None:
     if again["status"] == "running":  # (a finish in between shows the result's curve instead)
         assert again["n"] >= seen, again
     # what is known, and the ETA or why there is none (contract.progress: a capped run gets one once
-    # its strain rate has held for 6 s; the numbers are checked on the recorded trace below)
+    # its strain rate has held over the last 30 % of its reports and for as long as the ETA reaches;
+    # the numbers are checked on the recorded trace below)
     live = page.wait_for_function("""() => { const s = document.querySelector('#page-job')?.dataset.status;
         const t = document.querySelector('#job-live')?.textContent || '';
         return s !== 'running' ? 'ended: ' + s : t.includes('strain/s') ? t : null; }""",
         timeout=JOB_TIMEOUT_MS).json_value()
     assert not live.startswith("ended"), f"the job {live} before its strain rate was shown"
     assert "direction 1 of 1" in live and "peak so far" in live, live
-    assert re.search(r"ETA (\d|unknown: (measuring the strain rate|the strain rate is still changing))", live), live
+    reasons = "|".join(re.escape(why) for why in ETA_REASONS)
+    assert re.search(rf"ETA (\d|unknown: ({reasons}))", live), live
     wait_progress_above(page, first, done_counts=True)
     shot(page, "job-running")
     if page.locator("#page-job").get_attribute("data-status") == "running":
@@ -277,11 +289,13 @@ def test_alumina_job_live_then_result(page: Page, service, console) -> None:
 def check_eta_on_the_trace(service, job_id: str) -> None:
     """The ETA of each report, replayed from the job's trace (the estimator the worker ran), against
     the loading's true remaining time: every ETA given within a factor of two (the issue's
-    criterion); a report without one names why. On this short run the strain rate rarely holds
-    for the 8 s an ETA needs (contract.progress), so there may be none: the check is that none is
-    wrong. The loading's end is the last report (the route reports after every chunk, the last one
-    at the cap); what follows it (the summary, the result file) is not loading."""
-    from contract.progress import read_trace, replay
+    criterion); a report without one names why. On this 15 s run an ETA may not be given at all
+    (contract.progress: none further ahead than the loading measured, none under 5 s), so the check
+    is that none is wrong; that one is given on runs capped long enough is checked on the recorded
+    traces (tests/service/test_live_progress.py). The loading's end is the last report (the route
+    reports after every chunk, the last one at the cap); what follows it (the summary, the result
+    file) is not loading."""
+    from contract.progress import replay
 
     spec = httpx.get(f"{service.base}/api/v1/jobs/{job_id}", headers=auth(service), timeout=30).json()["spec"]
     rows = replay(read_trace(service.data / "jobs" / job_id / "trace.jsonl"), spec)
@@ -291,6 +305,89 @@ def check_eta_on_the_trace(service, job_id: str) -> None:
     assert all(r["eta_unknown"] for r in rows if r["eta_s"] is None)
     ratios = [r["eta_s"] / (t_end - r["t"]) for r in with_eta]
     assert all(0.5 <= q <= 2.0 for q in ratios), [round(q, 2) for q in ratios]
+
+
+# Both directions of the small alumina job (SMALL's cell) to a 0.1 % cap on the explicit route at a
+# tolerance of 1e-8, the paper's loading slowed so that a direction lasts long enough to open the page
+# in: measured on 2 busy cores, axial 4-29 s of the run (25 reports), transverse 30-46 s (17) at a 0.08 %
+# cap, 47 s and 35 s at 0.12 %; 0.1 % leaves the transverse loading about 25 s.
+TWO_DIRECTIONS = {"name": "two directions live (browser test)",
+                  "geometry": {"type": "brick_and_mortar", "aspect_ratio": 14, "overlap_ratio": 0.25,
+                               "tablet_fraction": 0.75, "thickness_layers": 3},
+                  "tablet": {"young_modulus": 4.0e11, "poisson_ratio": 0.2, "strength": 5.3e9},
+                  "interface": {"young_modulus": 4.0e10, "poisson_ratio": 0.2, "strength": 5.3e8},
+                  "loading": {"directions": ["axial", "transverse"], "max_strain": 0.001},
+                  "discretization": {"particles": 2000, "seed": 5},
+                  "solver": {"mode": "full", "kinetic_energy_tolerance": 1e-8}}
+
+
+def wait_job(service, job_id: str, until, timeout_s: float, poll_s: float = 0.2) -> dict:
+    """Poll GET /jobs/{id} until `until(job)` holds; fail with the job if it ends first or time runs out."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        job = api_job(service, job_id)
+        if until(job):
+            return job
+        assert job["status"] in ("queued", "running") and time.monotonic() < deadline, job
+        time.sleep(poll_s)
+
+
+def live_points(page: Page) -> dict[str, list[list[float]]]:
+    """The live stress-strain traces the job page draws: direction -> [x (strain %), y (stress MPa)]."""
+    return page.evaluate("""() => Object.fromEntries((document.querySelector('#plot-stress').data || [])
+        .filter((t) => t.name.endsWith(', live)')).map((t) => [t.name.split(' ')[0], [[...t.x], [...t.y]]]))""")
+
+
+def test_two_directions_opened_during_the_second(page: Page, service, console) -> None:
+    """The issue's case: a job loading both directions, its page opened while the second runs (the
+    first finished). The page draws the whole curve so far of each direction at once, from
+    GET /jobs/{id}/live (the axial curve as the worker's trace holds it, every report from the first to
+    the cap), then the transverse curve grows while the page stays open; at laptop and phone width,
+    no console error. The job is cancelled once seen growing (its result is the other tests' part)."""
+    r = httpx.post(f"{service.base}/api/v1/jobs", json=TWO_DIRECTIONS, headers=auth(service), timeout=30)
+    assert r.status_code == 202, r.text
+    job_id = r.json()["id"]
+    try:
+        # the API's progress says the transverse loading runs (so the axial one has ended)
+        wait_job(service, job_id, lambda j: (j.get("progress") or {}).get("direction") == "transverse",
+                 JOB_TIMEOUT_MS / 1000 + 120)
+        login(page, service)
+        page.goto(f"{service.base}/#/jobs/{job_id}")
+        stress = page.locator("#plot-stress")
+        expect(stress).to_have_attribute("data-state", "ready", timeout=30_000)
+        page.wait_for_function("""() => (document.querySelector('#plot-stress').data || [])
+            .filter((t) => t.name.endsWith(', live)')).length === 2""")
+        drawn = live_points(page)
+        served = httpx.get(f"{service.base}/api/v1/jobs/{job_id}/live", headers=auth(service), timeout=30).json()
+        assert served["status"] == "running" and served["directions"] == ["axial", "transverse"], served["status"]
+        axial = next(t for t in served["plots"]["stress_strain"]["data"] if t["name"] == "axial (σ_xx, live)")
+        # the axial direction ended before the page opened: its whole curve is drawn, point for point
+        assert drawn["axial"][0] == pytest.approx(axial["x"], rel=1e-12), (drawn["axial"][0], axial["x"])
+        assert drawn["axial"][1] == pytest.approx(axial["y"], rel=1e-12)
+        assert drawn["axial"][0][-1] == pytest.approx(100 * TWO_DIRECTIONS["loading"]["max_strain"], rel=1e-9)
+        if service.data is not None:  # and it is every report of the worker's trace (none thinned out)
+            trace = read_trace(service.data / "jobs" / job_id / "trace.jsonl")
+            assert len(drawn["axial"][0]) == len(trace["axial"]) >= 10, (len(drawn["axial"][0]), len(trace["axial"]))
+            assert drawn["axial"][0][0] == pytest.approx(100 * trace["axial"][0]["e"], rel=1e-12)
+        n0 = len(drawn["transverse"][0])
+        assert n0 >= 1, drawn
+        # then the running direction grows on the open page (the page asks /live every 3 s)
+        grown = page.wait_for_function("""(n) => { const s = document.querySelector('#page-job').dataset.status;
+            if (s !== 'running') return 'ended: ' + s;
+            const t = (document.querySelector('#plot-stress').data || []).find((d) => d.name.startsWith('transverse'));
+            return t && t.x.length > n ? t.x.length : null; }""", arg=n0, timeout=60_000).json_value()
+        assert isinstance(grown, int), f"the job {grown} before the transverse curve grew past {n0} points"
+        after = live_points(page)
+        print(f"\nopened during the transverse loading: axial {len(drawn['axial'][0])} points drawn at once, "
+              f"transverse {n0} then {len(after['transverse'][0])}")
+        assert after["axial"] == drawn["axial"], "the finished direction's curve changed"
+        assert after["transverse"][0][:n0] == pytest.approx(drawn["transverse"][0])  # grown, not redrawn anew
+        assert after["transverse"][0][-1] > drawn["transverse"][0][-1]
+        assert_fits(page)
+        assert_clean(console)
+    finally:
+        httpx.delete(f"{service.base}/api/v1/jobs/{job_id}", headers=auth(service), timeout=30)
+    wait_job(service, job_id, lambda j: j["status"] in ("cancelled", "failed", "succeeded"), JOB_TIMEOUT_MS / 1000)
 
 
 def test_study_builder_two_by_two(page: Page, service, console) -> None:
@@ -354,22 +451,39 @@ def test_study_builder_two_by_two(page: Page, service, console) -> None:
     assert_clean(console)
 
 
+# Two small jobs of their own for the compare test, differing in the interface modulus only: the nacre
+# cell of bench/time_to_solution.py at 600 particles, axially to 0.1 % (below its first break at about
+# 0.19 %) on the explicit route with the static predictor, about a second of loading each.
+COMPARE_SPEC = {"geometry": {"type": "brick_and_mortar", "aspect_ratio": 6, "overlap_ratio": 0.5,
+                             "tablet_fraction": 0.75, "thickness_layers": 3},
+                "tablet": {"young_modulus": 1.0e11, "poisson_ratio": 0.2, "strength": 3.0e8},
+                "loading": {"directions": ["axial"], "max_strain": 0.001},
+                "discretization": {"particles": 600, "seed": 1},
+                "solver": {"mode": "full", "predictor": "static"}}
+
+
 def test_compare_finished_jobs(page: Page, service, console) -> None:
-    """Jobs ticked in the jobs table (any finished ones: here the alumina job and the study's) open
-    side by side: their stress-strain curves overlaid, the key numbers in one table with a unit a
-    column, the spec fields that differ; the address reopens the same comparison."""
+    """Jobs ticked in the jobs table (two of its own, submitted here) open side by side: their
+    stress-strain curves overlaid, the key numbers in one table with a unit a column, the spec
+    fields that differ (the interface modulus); the address reopens the same comparison."""
+    ids = []
+    for ei in (1.0e10, 2.0e10):
+        spec = {**COMPARE_SPEC, "name": f"compare (browser test) E_i {ei / 1e9:g} GPa",
+                "interface": {"young_modulus": ei, "poisson_ratio": 0.2, "strength": 5.0e7}}
+        r = httpx.post(f"{service.base}/api/v1/jobs", json=spec, headers=auth(service), timeout=30)
+        assert r.status_code == 202, r.text
+        ids.append(r.json()["id"])
+    for job_id in ids:
+        assert wait_job(service, job_id, lambda j: j["status"] not in ("queued", "running"),
+                        JOB_TIMEOUT_MS / 1000)["status"] == "succeeded"
     done = httpx.get(f"{service.base}/api/v1/jobs?status=succeeded&limit=100", headers=auth(service),
                      timeout=30).json()["data"]
-    if len(done) < 2:
-        pytest.skip("needs two finished jobs (the alumina and study tests make five)")
     login(page, service)
     page.select_option("#filter-status", "succeeded")
     boxes = page.locator("#jobs-body input[data-action=compare]")
     expect(boxes).to_have_count(min(len(done), 20))
     expect(page.locator("#compare-selected")).to_be_disabled()  # two at least
-    alumina = [j["id"] for j in done if j["name"].startswith("alumina small")]
-    first = alumina[0] if alumina else done[0]["id"]
-    other = next(j["id"] for j in done if j["id"] != first)
+    first, other = ids
     for job_id in (first, other):
         page.check(f"#jobs-body tr[data-id='{job_id}'] input[data-action=compare]")
     expect(page.locator("#compare-selected")).to_have_text("Compare 2")
@@ -389,7 +503,9 @@ def test_compare_finished_jobs(page: Page, service, console) -> None:
     ex = page.locator(f"#compare-body tr[data-id='{first}'] td[data-key=E_x]").inner_text()
     assert re.fullmatch(r"\d+(\.\d+)?", ex.strip()), ex  # E_x in GPa, a plain number under its unit
     expect(page.locator(f"#compare-body tr[data-id='{first}'] td[data-key=route]")).to_have_text("explicit")
-    expect(page.locator("#compare-differs-table tbody tr")).not_to_have_count(0)  # they differ somewhere
+    # the one field set apart (the name is no difference; the defaults filled in are the same)
+    expect(page.locator("#compare-differs-table tbody tr")).to_have_count(1)
+    expect(page.locator("#compare-differs-table tr[data-path='interface.young_modulus']")).to_have_count(1)
     assert "/#/compare?ids=" in page.url
     assert_fits(page)
     shot(page, "compare")
