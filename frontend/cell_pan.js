@@ -1,10 +1,11 @@
 // The deformed cell's pan (issue 22): a mouse drag on the plot moves the view by the viewer's own code,
 // at most once an animation frame (Plotly.relayout of the two axis ranges), and while the view moves it
 // draws a level of detail: the particles inside the view and a margin around it and, where more than
-// PAN_POINTS remain, a deterministic subsample that keeps every class (one trace each: a broken-bond
-// count or a phase) visible. When the drag ends every particle is drawn again (one Plotly.react), so a
-// view at rest always shows every particle in range. While a subsample is drawn the plot says so (a
-// small note in its corner) and the div carries data-lod="pan" and data-drawn (the points drawn).
+// the drag's budget of points remain, a deterministic subsample that keeps every class (one trace each:
+// a broken-bond count or a phase) visible. When the drag ends every particle is drawn again (one
+// Plotly.react), so a view at rest always shows every particle in range. While a subsample is drawn the
+// plot says so (a small note in its corner) and the div carries data-lod="pan" and data-drawn (the
+// points drawn) and data-pan-budget (the drag's budget of points).
 //
 // Why: a frame's time is the drawing of the points, not the page's code. A Chrome trace of plotly's
 // pan of 80,000 particles in headless Chromium with software WebGL (SwiftShader), 220 ms a frame:
@@ -13,14 +14,57 @@
 // points 210-270 ms a frame, 8,000 41-44 ms, 6,000 34-35 ms, 4,000 24-33 ms, 2,000 19-23 ms. plotly's
 // own pan draws every point on every mousemove. Left to plotly (every point drawn): a touch drag, a
 // shift-drag (its zoom box) or ctrl-drag, the scroll zoom.
+//
+// The budget adapts to the machine (a software rasteriser's frame scales with the CPU: the same 4,000
+// points took 45-56 ms a frame on a 2-core machine 4x slower per core): the drag measures its own
+// frame intervals (the time from a frame that moved the view to the next frame, where the pointer moved
+// on at once: a frame counter ticks every animation frame of the drag, so a pause of the pointer is no
+// slow frame; nor is the frame that swapped in a new subsample) and, when the median of
+// FRAMES_JUDGED frames is over FRAME_BUDGET_MS, draws fewer points from the next frame on
+// (nextBudget: in proportion, at most a quarter as many, never below MIN_PAN_POINTS). Where frames stay
+// slow at that floor, or are over twice the target at any budget (wantLowres: a busy machine, where the
+// frame's fixed cost, the WebGL canvas rasterised in software and the relayout's JavaScript, is most
+// of it; measured 60-90 ms at 500 points with both cores busy), the canvas is drawn at LOW_RES of its
+// pixel ratio until the drag ends (a quarter of the pixels: 42-61 -> 32-39 ms a frame at 500 points in
+// one drag; the switch, a new plot of the canvas, costs one frame of 300-350 ms). The budget only falls during a drag (no back and forth
+// while the pointer moves); the next drag starts from it (and at the lower resolution if this one ended
+// there), raised again by RAISE, at full resolution, when the last frames were well under the target
+// (below RAISE_BELOW of it). When the drag ends every particle is drawn at the full resolution.
 
 const PAN_POINTS = 4000; // the most particles drawn while a drag moves the view (about 30 ms, see above)
+const MIN_PAN_POINTS = 500; // the fewest: the cell's shape still reads at this many
+const FRAME_BUDGET_MS = 35; // the target frame interval while dragging (the issue's 50 ms, with room)
+const FRAMES_JUDGED = 3; // frames drawn at one budget before their median is judged
+const RAISE = 1.5; // the next drag's budget after a drag whose last frames were fast
+const RAISE_BELOW = 0.5; // ... below this share of FRAME_BUDGET_MS
+const LOW_RES = 0.5; // of the canvas's pixel ratio, while frames are slow at MIN_PAN_POINTS
 const MARGIN = 1; // drawn while dragging: the view and this many view widths (heights) on each side
 const FLOOR_SHARE = 0.25; // of the budget, shared equally by the classes first (a rare class stays seen)
 const MIN_MOVE_PX = 3; // a press that moves less is a click (and two of them plotly's double-click reset)
 const GOLDEN = 0.6180339887498949; // the rank of point j of a trace: frac((j + 1) φ⁻¹), a Weyl sequence
 
-export { PAN_POINTS };
+export { FRAME_BUDGET_MS, MIN_PAN_POINTS, PAN_POINTS };
+
+/** The budget [points] of the next frames of a drag drawn at `budget` whose last frame intervals were
+ *  `frames` [ms]: lower in proportion to the median's excess over FRAME_BUDGET_MS (at most a quarter as
+ *  many, at least 10 % less, never below MIN_PAN_POINTS) when that median is over it; else the same. */
+function median(values) {
+  const s = values.slice().sort((a, b) => a - b);
+  return s.length % 2 ? s[(s.length - 1) / 2] : (s[s.length / 2 - 1] + s[s.length / 2]) / 2;
+}
+
+export function nextBudget(budget, frames) {
+  const med = median(frames);
+  if (!(med > FRAME_BUDGET_MS) || budget <= MIN_PAN_POINTS) return budget;
+  return Math.max(MIN_PAN_POINTS, Math.floor(budget * Math.min(0.9, Math.max(0.25, FRAME_BUDGET_MS / med))));
+}
+
+/** Whether the drag's canvas goes to LOW_RES after `frames` [ms] drawn at `budget` [points]: their
+ *  median over FRAME_BUDGET_MS at the floor of points, or over twice it at any budget. */
+export function wantLowres(budget, frames) {
+  const med = median(frames);
+  return med > 2 * FRAME_BUDGET_MS || (med > FRAME_BUDGET_MS && budget <= MIN_PAN_POINTS);
+}
 
 /** The indices of the points of one trace (arrays `x`, `y`) inside `r` = [x0, x1, y0, y1]. */
 function inRegion(x, y, r) {
@@ -88,7 +132,8 @@ function contains(r, want) {
 }
 
 function noteOf(detail) {
-  return { text: `panning: ${detail.drawn.toLocaleString("en")} of ${detail.total.toLocaleString("en")} particles drawn`,
+  return { text: `panning: ${detail.drawn.toLocaleString("en")} of ${detail.total.toLocaleString("en")} particles drawn${
+    detail.lowres ? ", at half resolution" : ""}`,
     xref: "paper", yref: "paper", x: 1, y: 1, xanchor: "right", yanchor: "top", showarrow: false,
     font: { size: 11, color: "#5f6b73" }, bgcolor: "rgba(255,255,255,0.75)", name: "cell-pan-note" };
 }
@@ -96,7 +141,7 @@ function noteOf(detail) {
 /** The layout with the axis ranges of `want` and, while a subsample is drawn, its note. */
 function layoutWith(layout, want, detail) {
   const annotations = (layout.annotations || []).filter((a) => a.name !== "cell-pan-note");
-  if (detail && detail.drawn < detail.total) annotations.push(noteOf(detail));
+  if (detail && (detail.drawn < detail.total || detail.lowres)) annotations.push(noteOf(detail));
   return { ...layout, annotations, xaxis: { ...layout.xaxis, range: want.xr, autorange: false },
     yaxis: { ...layout.yaxis, range: want.yr, autorange: false } };
 }
@@ -108,8 +153,29 @@ function mark(div, drawn, lod) {
 
 const warn = (what) => (err) => console.warn(`${what} failed:`, err?.message || err);
 
+/** Notes the interval [ms] since the drag's last drawn frame where it measures a drawing (module
+ *  comment): that frame was the last one (p.ticks, the frame counter, moved by one) and drew no new
+ *  subsample. Judged every FRAMES_JUDGED such frames: p.budget falls by nextBudget() when they were slow. */
+function judge(p, now) {
+  const [prev, prevTick, swapped] = [p.frameAt, p.frameTick, p.swapped];
+  [p.frameAt, p.frameTick, p.swapped] = [now, p.ticks, false];
+  if (prev === null || swapped || p.ticks - prevTick !== 1) return;
+  p.frames.push(now - prev);
+  if (p.frames.length < FRAMES_JUDGED) return;
+  p.judged = p.frames;
+  p.frames = [];
+  p.lowres = p.lowres || wantLowres(p.budget, p.judged);
+  p.budget = nextBudget(p.budget, p.judged);
+}
+
+/** The plot's config with the WebGL canvas at `lowres` (LOW_RES of the drag's pixel ratio) or not. */
+function configOf(p, lowres) {
+  return { ...p.config, plotGlPixelRatio: (p.config.plotGlPixelRatio || 1) * (lowres ? LOW_RES : 1) };
+}
+
 /** One animation frame of a drag `p`: the view at p.want, by a relayout of the ranges, or by a react
- *  with the level of detail when the view has left the region drawn (or none is drawn yet). */
+ *  with the level of detail when the view has left the region drawn, the budget fell, or none is drawn
+ *  yet. */
 function step(div, p) {
   p.raf = 0;
   const want = p.want;
@@ -118,16 +184,31 @@ function step(div, p) {
     p.raf = requestAnimationFrame(() => step(div, p));
     return;
   }
+  judge(p, performance.now());
   p.shown = want;
-  const lod = p.total > PAN_POINTS && (!p.detail || !contains(p.detail.region, want));
+  const lod = (p.total > p.budget || p.lowres) && (!p.detail || p.detail.budget !== p.budget
+    || p.detail.lowres !== p.lowres || !contains(p.detail.region, want));
   if (lod) {
-    p.detail = panDetail(p.full, regionAround(want));
+    p.detail = { ...panDetail(p.full, regionAround(want), p.budget), budget: p.budget, lowres: p.lowres };
+    p.swapped = true;
     mark(div, p.detail.drawn, "pan");
-    p.busy = window.Plotly.react(div, p.detail.traces, layoutWith(div.layout, want, p.detail));
+    div.dataset.panBudget = String(p.budget);
+    div.dataset.lowres = p.lowres ? "1" : "0";
+    p.busy = window.Plotly.react(div, p.detail.traces, layoutWith(div.layout, want, p.detail),
+      p.lowres || p.resLowered ? configOf(p, p.lowres) : undefined);
+    p.resLowered = p.resLowered || p.lowres;
   } else {
     p.busy = window.Plotly.relayout(div, { "xaxis.range": want.xr, "yaxis.range": want.yr });
   }
   p.busy.catch(warn("pan")).finally(() => { p.busy = null; });
+}
+
+/** The budget the next drag on `div` starts from: this drag's, raised by RAISE (up to PAN_POINTS) when
+ *  its last frames judged were all well under FRAME_BUDGET_MS. */
+function keepBudget(div, p) {
+  const fast = p.judged.length > 0 && p.judged.every((f) => f < RAISE_BELOW * FRAME_BUDGET_MS);
+  div._panBudget = fast ? Math.min(PAN_POINTS, Math.floor(p.budget * RAISE)) : p.budget;
+  div._panLowres = p.lowres && !fast;
 }
 
 /** The drag ended: the last view, with every particle drawn again when a subsample was. */
@@ -136,9 +217,12 @@ async function finish(div, p) {
   await p.busy;
   if (div._cellPan !== p) return; // a new drawing (drawCell) replaced the traces meanwhile
   div._cellPan = null;
+  keepBudget(div, p);
   const want = p.want;
-  if (p.detail) {
-    await window.Plotly.react(div, p.full, layoutWith(div.layout, want || { xr: p.xr, yr: p.yr }, null)).catch(warn("redraw"));
+  if (p.detail) { // every particle, at the full resolution again
+    await window.Plotly.react(div, p.full, layoutWith(div.layout, want || { xr: p.xr, yr: p.yr }, null),
+      p.resLowered ? configOf(p, false) : undefined).catch(warn("redraw"));
+    div.dataset.lowres = "0";
   } else if (want && want !== p.shown) {
     await window.Plotly.relayout(div, { "xaxis.range": want.xr, "yaxis.range": want.yr }).catch(warn("pan"));
   }
@@ -155,8 +239,16 @@ function press(div, e) {
   const [xr, yr] = [fl.xaxis.range.slice(), fl.yaxis.range.slice()];
   const p = { id: e.pointerId, cx: e.clientX, cy: e.clientY, xr, yr, ux: (xr[1] - xr[0]) / s.w, uy: (yr[1] - yr[0]) / s.h,
     full: div.data, total: div.data.reduce((n, t) => n + (t.x?.length || 0), 0), moved: false, raf: 0, busy: null,
-    want: null, shown: null, detail: null };
+    want: null, shown: null, detail: null, budget: div._panBudget || PAN_POINTS, frameAt: null, frameTick: 0,
+    ticks: 0, swapped: false, frames: [], judged: [], lowres: Boolean(div._panLowres), resLowered: false,
+    config: { ...div._context } };
   div._cellPan = p;
+  const tick = () => { // the drag's frame counter (judge): one a frame until the drag ends
+    if (div._cellPan !== p) return;
+    p.ticks++;
+    requestAnimationFrame(tick);
+  };
+  requestAnimationFrame(tick);
   const move = (ev) => {
     if (ev.pointerId !== p.id || div._cellPan !== p) return;
     const [dx, dy] = [ev.clientX - p.cx, ev.clientY - p.cy];

@@ -53,16 +53,22 @@ WARMUP = 3
 # 8x larger, the region picked again every third frame) measured medians 34-47 ms, p90 53-68 ms: held
 # to the net only.
 # The frame interval is mostly SwiftShader's CPU rasterising, so it scales with the machine: on a 2-core
-# machine ~4x slower per core (twelfth session) the same drag gave medians 45 ms (all layers) and 56 ms
-# (one z-layer) with the page's JavaScript at 11 ms, and the full-detail redraw 463 ms. The interval is
-# therefore held to the machine's own full redraw measured in the same run (PAN_SPEEDUP: measured 9-11x
-# on both machines), and the page's own JavaScript a frame to the issue's 50 ms.
+# machine ~4x slower per core (twelfth session) the same 4,000-point drag gave medians 45 ms (all layers)
+# and 56 ms (one z-layer). So the viewer's budget adapts (cell_pan.js, nextBudget): the drag measures its
+# own frames and draws fewer points while their median is over FRAME_BUDGET_MS (35 ms), down to
+# MIN_PAN_POINTS, and then (or at once, over twice the target) draws the canvas at half resolution; the
+# median frame is held to the issue's 50 ms, the page's JavaScript a frame to 50 ms too. Measured on a
+# 2-core machine with both cores busy (another session's engine run and test suite, load average 2.3-4):
+# fewer points alone gave medians 38.8-92 ms (at 500 points 42-61 ms a frame: the fixed cost, the page's
+# JavaScript alone 12-35 ms); with the resolution step 40.7 and 48.0 ms (one z-layer 28.2 ms).
 PAN_FRAME_MS = 50.0
-PAN_SPEEDUP = 4.0
 HEADLESS_FRAME_MS = 1500.0
 # the viewer's budget of points while a drag moves the view (its quotas add up to it; the pick keeps about
 # that many), read from the module so that the two never differ
-PAN_POINTS = int(re.search(r"^const PAN_POINTS = (\d+);", (ROOT / "frontend" / "cell_pan.js").read_text(), re.M)[1])
+_PAN_JS_SRC = (ROOT / "frontend" / "cell_pan.js").read_text()
+PAN_POINTS, MIN_PAN_POINTS, FRAME_BUDGET_MS = (
+    int(re.search(rf"^const {name} = (\d+);", _PAN_JS_SRC, re.M)[1])
+    for name in ("PAN_POINTS", "MIN_PAN_POINTS", "FRAME_BUDGET_MS"))
 # The full-detail redraw after the drag ends (one Plotly.react of 80,000 points): 217-377 ms measured;
 # bounded at ten times that, a net for a redraw that never comes or comes per frame.
 FULL_REDRAW_MS = 3000.0
@@ -81,14 +87,14 @@ PAN_JS = """async ([frames, warmup, step]) => {
     const div = document.querySelector('#plot-cell');
     const raf = () => new Promise((r) => requestAnimationFrame(() => r(performance.now())));
     await raf(); await raf();
-    const area = div.querySelector('.nsewdrag');
-    const box = area.getBoundingClientRect();
-    const ev = (type, x, y) => area.dispatchEvent(new PointerEvent(type, {bubbles: true, cancelable: true,
-        composed: true, pointerId: 7, isPrimary: true, pointerType: 'mouse', clientX: x, clientY: y,
+    const box = div.querySelector('.nsewdrag').getBoundingClientRect();
+    // each event at plotly's drag area as it is then (a change of the canvas's resolution redraws the plot)
+    const ev = (type, x, y) => div.querySelector('.nsewdrag').dispatchEvent(new PointerEvent(type, {bubbles: true,
+        cancelable: true, composed: true, pointerId: 7, isPrimary: true, pointerType: 'mouse', clientX: x, clientY: y,
         button: type === 'pointermove' ? -1 : 0, buttons: type === 'pointerup' ? 0 : 1}));
     let x = box.left + box.width / 2, y = box.top + box.height / 2;
     ev('pointerdown', x, y);
-    const intervals = [], js = [], drawn = [], lod = [], warm = [];
+    const intervals = [], js = [], drawn = [], lod = [], warm = [], budget = [], lowres = [];
     let prev = null, pre = null;
     for (let k = 0; k < frames + warmup; k++) {
         const t = await raf();
@@ -96,6 +102,8 @@ PAN_JS = """async ([frames, warmup, step]) => {
             intervals.push(t - prev);
             js.push(t - pre);
             drawn.push(Number(div.dataset.drawn));
+            budget.push(Number(div.dataset.panBudget));
+            lowres.push(div.dataset.lowres === '1');
             lod.push(div.dataset.lod);
         } else if (prev !== null) {
             warm.push(t - prev);  // the first frames: the level of detail swapped in (one Plotly.react)
@@ -120,8 +128,10 @@ PAN_JS = """async ([frames, warmup, step]) => {
             if (tr.x[i] >= x0 && tr.x[i] <= x1 && tr.y[i] >= y0 && tr.y[i] <= y1) inside++;
         }
     }
-    return {intervals, js, drawn, lod, note, warm, full, inside, points, range: [x0, x1, y0, y1],
-            after: {lod: div.dataset.lod, drawn: Number(div.dataset.drawn),
+    const canvas = div.querySelector('.gl-container canvas');
+    return {intervals, js, drawn, budget, lowres, lod, note, warm, full, inside, points, range: [x0, x1, y0, y1],
+            after: {lod: div.dataset.lod, drawn: Number(div.dataset.drawn), lowres: div.dataset.lowres,
+                    canvas: canvas.width === Math.round(div._fullLayout.width * window.devicePixelRatio),
                     note: [...div.querySelectorAll('.annotation-text')].map((a) => a.textContent)},
             traces: div.data.length, size: div._fullData[0].marker.size};
 }"""
@@ -185,12 +195,12 @@ def test_80000_particles_pan_zoom_and_bytes(page: Page, service, console, big_jo
     median, p90 = statistics.median(frames), pct(frames, 0.9)
     js_median, js_p90 = statistics.median(ms["js"]), pct(ms["js"], 0.9)
     print(f"\n{N:,} particles, {ms['traces']} traces, marker {ms['size']} px: drag pan frame median {median:.1f} ms, "
-          f"p90 {p90:.1f} ms (page JS median {js_median:.1f} ms, p90 {js_p90:.1f} ms), {ms['drawn'][0]:,} points drawn "
-          f"while moving; every point again {ms['full']:.0f} ms after the drag; state {len(plain.content):,} bytes "
-          f"as JSON, {wire[0]['encoded']:,} on the wire")
+          f"p90 {p90:.1f} ms (page JS median {js_median:.1f} ms, p90 {js_p90:.1f} ms), {ms['drawn'][0]:,} to "
+          f"{ms['drawn'][-1]:,} points drawn while moving; every point again {ms['full']:.0f} ms after the drag; "
+          f"state {len(plain.content):,} bytes as JSON, {wire[0]['encoded']:,} on the wire")
     print("frames: " + ", ".join(f"{f:.0f}" for f in frames) + "; the first (untimed): "
           + ", ".join(f"{f:.0f}" for f in ms["warm"]))
-    assert median < ms["full"] / PAN_SPEEDUP and js_median < PAN_FRAME_MS and p90 < HEADLESS_FRAME_MS, ms
+    assert median < PAN_FRAME_MS and js_median < PAN_FRAME_MS and p90 < HEADLESS_FRAME_MS, ms
     assert_pan_detail(ms, N)
     assert_all_in_range(ms, state, N)
 
@@ -207,8 +217,8 @@ def test_80000_particles_pan_zoom_and_bytes(page: Page, service, console, big_jo
     layer = int(cell.get_attribute("data-points") or 0)
     one = page.evaluate(PAN_JS, [PAN_FRAMES // 2, WARMUP, 0.02])
     print(f"one z-layer ({layer:,} particles): drag pan frame median {statistics.median(one['intervals']):.1f} ms, "
-          f"p90 {pct(one['intervals'], 0.9):.1f} ms, {one['drawn'][0]:,} drawn while moving")
-    assert 0 < layer < N / 2 and statistics.median(one["intervals"]) < ms["full"] / PAN_SPEEDUP, one
+          f"p90 {pct(one['intervals'], 0.9):.1f} ms, {one['drawn'][0]:,} to {one['drawn'][-1]:,} drawn while moving")
+    assert 0 < layer < N / 2 and statistics.median(one["intervals"]) < PAN_FRAME_MS, one
     assert_pan_detail(one, layer)
     page.select_option("#cell-layer", "all")
     expect(cell).to_have_attribute("data-points", str(N))
@@ -241,7 +251,8 @@ def test_80000_particles_pan_zoom_and_bytes(page: Page, service, console, big_jo
     # thinned to the budget, picked again each time the view leaves that region; all in range after
     far = page.evaluate(PAN_JS, [20, WARMUP, 0.4])
     print(f"zoomed in 8x, a drag of 2 views: frame median {statistics.median(far['intervals']):.1f} ms, p90 "
-          f"{pct(far['intervals'], 0.9):.1f} ms, drawn while moving {sorted(set(far['drawn']))}")
+          f"{pct(far['intervals'], 0.9):.1f} ms, drawn while moving {sorted(set(far['drawn']))}, budgets "
+          f"{sorted(set(far['budget']))}")
     assert set(far["lod"]) == {"pan"} and len(set(far["drawn"])) > 1, far
     assert all(0 < d <= 1.05 * PAN_POINTS for d in far["drawn"]) and far["after"]["drawn"] == N, far
     assert far["full"] < FULL_REDRAW_MS and statistics.median(far["intervals"]) < HEADLESS_FRAME_MS, far
@@ -264,14 +275,23 @@ def test_80000_particles_pan_zoom_and_bytes(page: Page, service, console, big_jo
 
 
 def assert_pan_detail(ms: dict, total: int) -> None:
-    """While the drag moved the view: a subsample of about PAN_POINTS drawn (data-lod "pan"), the same
-    size on every frame (one region: the fitted cell lies inside the view and its margin) and said on
-    the plot; after it: every particle again, the note gone."""
+    """While the drag moved the view: a subsample drawn (data-lod "pan") of about the drag's budget of
+    points on every frame (quotas add up to it; the pick keeps about that many), the budget at most
+    PAN_POINTS and never rising during the drag (cell_pan.js lowers it while frames are slow, then the
+    canvas's resolution, never back during a drag; one region: the fitted cell lies inside the view
+    and its margin), and said on the plot; after it: every particle again at the full resolution
+    (the canvas at the screen's pixel ratio), the note gone."""
     assert set(ms["lod"]) == {"pan"}, ms["lod"]
-    assert len(set(ms["drawn"])) == 1 and 0.9 * PAN_POINTS < ms["drawn"][0] <= 1.05 * PAN_POINTS, ms["drawn"]
-    assert ms["note"] == [f"panning: {ms['drawn'][0]:,} of {total:,} particles drawn"], ms["note"]
+    budget, drawn = ms["budget"], ms["drawn"]
+    assert all(a >= b for a, b in zip(budget, budget[1:], strict=False)), budget
+    assert MIN_PAN_POINTS <= budget[-1] and budget[0] <= PAN_POINTS, budget
+    assert all(0.9 * b < d <= 1.05 * b for b, d in zip(budget, drawn, strict=True)), (budget, drawn)
+    lowres = ms["lowres"]
+    assert all(a <= b for a, b in zip(lowres, lowres[1:], strict=False)), lowres
+    half = ", at half resolution" if lowres[-1] else ""
+    assert ms["note"] == [f"panning: {drawn[-1]:,} of {total:,} particles drawn{half}"], ms["note"]
     assert ms["full"] < FULL_REDRAW_MS, ms["full"]
-    assert ms["after"] == {"lod": "full", "drawn": total, "note": []}, ms["after"]
+    assert ms["after"] == {"lod": "full", "drawn": total, "lowres": "0", "canvas": True, "note": []}, ms["after"]
     assert ms["points"] == total, ms["points"]
 
 
@@ -324,3 +344,25 @@ def real_mouse_drag(page: Page, state: dict) -> None:
     assert rng[3] == pytest.approx(before["yr"][1] + 40 * uy, abs=0.5 * uy), (before, after)  # 40 px down
     assert rng[1] - rng[0] == pytest.approx(before["xr"][1] - before["xr"][0], rel=1e-9), (before, after)
     assert after["drawn"] == N and after["inside"] == inside(state, rng), after
+
+
+def test_the_pan_budget_falls_with_slow_frames(page: Page, service, console) -> None:
+    """cell_pan.js's nextBudget and wantLowres, the adaptive level of detail's steps, in the page's own
+    module: frames whose median is over FRAME_BUDGET_MS lower the budget in proportion (at least 10 %
+    less, at most to a quarter, never under MIN_PAN_POINTS), frames under it keep it; the canvas goes
+    to half resolution at the floor of points still over the target, or at once over twice it. (On a
+    machine whose drag stays under the target the 80,000-particle test takes neither step: here they
+    are taken on given frame times.)"""
+    login(page, service)
+    got = page.evaluate("""async () => { const m = await import('/cell_pan.js');
+        const f = (ms) => [ms, ms, ms];
+        return {budget: [m.nextBudget(4000, f(30)), m.nextBudget(4000, f(50)), m.nextBudget(4000, f(36)),
+                         m.nextBudget(4000, f(200)), m.nextBudget(700, f(200)), m.nextBudget(500, f(200)),
+                         m.nextBudget(4000, [20, 60, 60]), m.nextBudget(4000, [20, 30, 90])],
+                lowres: [m.wantLowres(4000, f(50)), m.wantLowres(4000, f(80)), m.wantLowres(500, f(40)),
+                         m.wantLowres(500, f(30)), m.wantLowres(1000, [20, 30, 200])]}; }""")
+    b = FRAME_BUDGET_MS
+    assert got["budget"] == [4000, int(4000 * b / 50), int(4000 * 0.9), 1000, MIN_PAN_POINTS, MIN_PAN_POINTS,
+                             int(4000 * b / 60), 4000], got  # the median of three: 60, then 30
+    assert got["lowres"] == [False, True, True, False, False], got
+    assert_clean(console)
