@@ -451,4 +451,10 @@ def test_a_checkpoint_of_other_code_is_refused_and_the_job_restarts(worker, cele
     assert out["resumed"] is False and out["attempt"] == 1, out
     assert out["summary"]["resumed_from_checkpoint"] is False
     assert f"checkpoint {path} was written by other code (code key '{other}'" in worker.output()
-    assert not path.exists()  # the job is final: its checkpoint is gone
+    # the job is final: its checkpoint is gone. The worker removes it just after it writes the outcome
+    # (a crash in between leaves a stale file, never a lost state), so the outcome can be read a moment
+    # before: allow that moment (10 s on a loaded machine; it is milliseconds on an idle one)
+    deadline = time.monotonic() + 10.0
+    while path.exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not path.exists()
